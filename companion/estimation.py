@@ -1,0 +1,161 @@
+"""Target belief b(s^t) ~ N(mu, P) from range/bearing radar measurements (paper II.A).
+
+:class:`ExtendedKalmanTracker` wraps filterpy's ``ExtendedKalmanFilter``: constant-
+velocity prediction (2)-(3), range/bearing update (4)-(6) with the bearing residual
+wrapped to (-pi, pi] and a per-measurement R. An EKF rather than a UKF: at the
+ranges flown the polar model is only mildly nonlinear (bearing std << 1 rad), the
+Jacobian is exact and cheap, and filterpy's update is Joseph-form (P stays SPD,
+symmetrised after every step). The filter initialises from the first measurement
+(polar -> Cartesian, covariance through the Jacobian) and coasts (predict only)
+when measurements stop; an estimate older than ``stale_after`` is flagged stale.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from companion.errors import EstimationError
+from companion.maths.angles import wrap_pi
+from companion.maths.models import (
+    cv_process_noise,
+    cv_transition,
+    measurement_std,
+    polar_jacobian,
+    polar_measurement,
+)
+from companion.types import FloatArray, RadarMeasurement, TargetEstimate
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class TrackerConfig:
+    """Radar model (6) and filter tuning."""
+
+    sigma_r: float = 0.01  # range std per metre of range
+    sigma_phi: float = 0.0001  # bearing std (rad) per metre of range
+    accel_noise: float = 0.5  # q of (2), m/s^2: covers road bends and manoeuvres
+    init_speed_std: float = 20.0  # m/s, velocity prior at initialisation
+    stale_after: float = 5.0  # s without a measurement -> the track is stale
+    min_std_range: float = 0.05  # m, floor on the range std (r -> 0)
+    min_std_bearing: float = 1e-4  # rad, floor on the bearing std
+
+
+def _residual(z: FloatArray, hx: FloatArray) -> FloatArray:
+    y = z - hx
+    y[1, 0] = wrap_pi(float(y[1, 0]))
+    return y
+
+
+class ExtendedKalmanTracker:
+    """Gaussian belief of the target state (n, e, vn, ve), updated from radar."""
+
+    def __init__(self, config: TrackerConfig | None = None) -> None:
+        self.config = config or TrackerConfig()
+        self._kf: ExtendedKalmanFilter | None = None
+        self._time = 0.0
+        self._last_measurement_time = -math.inf
+        self.updates = 0
+        self.rejected = 0
+
+    @property
+    def initialised(self) -> bool:
+        return self._kf is not None
+
+    @property
+    def last_measurement_time(self) -> float:
+        return self._last_measurement_time
+
+    def reset(self) -> None:
+        """Forget the track (e.g. after an autopilot clock restart)."""
+        self._kf = None
+        self._last_measurement_time = -math.inf
+
+    def _noise(self, m: RadarMeasurement) -> FloatArray:
+        sr, sp = measurement_std(m.range, self.config.sigma_r, self.config.sigma_phi)
+        if m.range_std > 0.0:
+            sr = m.range_std
+        if m.bearing_std > 0.0:
+            sp = m.bearing_std
+        sr = max(sr, self.config.min_std_range)
+        sp = max(sp, self.config.min_std_bearing)
+        return np.diag([sr * sr, sp * sp])
+
+    def update(self, m: RadarMeasurement, uav_position: FloatArray) -> bool:
+        """Fuse one measurement taken from ``uav_position`` (n, e). False if rejected.
+
+        Measurements older than the filter's time are rejected (the belief is kept
+        at the latest measurement time; decisions predict a copy forward).
+        """
+        if not (math.isfinite(m.range) and math.isfinite(m.bearing) and m.range >= 0.0):
+            self.rejected += 1
+            return False
+        if self._kf is not None and m.time < self._time:
+            self.rejected += 1
+            return False
+        uav = np.asarray(uav_position, dtype=float).reshape(2)
+        r_cov = self._noise(m)
+        if self._kf is None:
+            self._initialise(m, uav, r_cov)
+            return True
+        kf = self._kf
+        self._predict_to(m.time)
+
+        def hx(x: FloatArray) -> FloatArray:
+            return polar_measurement(x[:2, 0] - uav).reshape(2, 1)
+
+        def jac(x: FloatArray) -> FloatArray:
+            h = np.zeros((2, 4))
+            h[:, :2] = polar_jacobian(x[:2, 0] - uav)
+            return h
+
+        z = np.array([[m.range], [wrap_pi(m.bearing)]])
+        kf.update(z, jac, hx, R=r_cov, residual=_residual)
+        kf.P = 0.5 * (kf.P + kf.P.T)
+        self._last_measurement_time = m.time
+        self.updates += 1
+        return True
+
+    def _initialise(self, m: RadarMeasurement, uav: FloatArray, r_cov: FloatArray) -> None:
+        c, s = math.cos(m.bearing), math.sin(m.bearing)
+        pos = uav + m.range * np.array([c, s])
+        # d(n, e)/d(r, b) for n = r cos b, e = r sin b.
+        jac = np.array([[c, -m.range * s], [s, m.range * c]])
+        p = np.zeros((4, 4))
+        p[:2, :2] = jac @ r_cov @ jac.T + np.eye(2) * 1e-6
+        p[2:, 2:] = np.eye(2) * self.config.init_speed_std**2
+        kf = ExtendedKalmanFilter(dim_x=4, dim_z=2)
+        kf.x = np.array([[pos[0]], [pos[1]], [0.0], [0.0]])
+        kf.P = p
+        self._kf = kf
+        self._time = m.time
+        self._last_measurement_time = m.time
+        self.updates += 1
+
+    def _predict_to(self, t: float) -> None:
+        assert self._kf is not None
+        dt = t - self._time
+        if dt > 0.0:
+            kf = self._kf
+            kf.F = cv_transition(dt)
+            kf.Q = cv_process_noise(dt, self.config.accel_noise)
+            kf.predict()
+            kf.P = 0.5 * (kf.P + kf.P.T)
+            self._time = t
+
+    def estimate(self, t: float) -> TargetEstimate:
+        """The belief predicted to time ``t`` (the filter itself is not advanced)."""
+        if self._kf is None:
+            raise EstimationError("no radar measurement yet")
+        dt = max(0.0, t - self._time)
+        a = cv_transition(dt)
+        x = a @ self._kf.x[:, 0]
+        p = a @ self._kf.P @ a.T + cv_process_noise(dt, self.config.accel_noise)
+        p = 0.5 * (p + p.T)
+        stale = (t - self._last_measurement_time) > self.config.stale_after
+        return TargetEstimate(time=t, mean=x, cov=p, stale=stale)

@@ -1,0 +1,167 @@
+"""Objectives over a rollout of (1) with exact gradients by reverse-mode
+differentiation, in fused scalar passes (the optimisers' inner loop).
+
+:func:`forward` rolls model (1) out; :func:`information` evaluates log f_tracking
+(12) from (9)-(11) at waypoints 2..H+1 with the adjoints of those positions;
+:func:`backward` carries position adjoints back to the controls. They compute the
+same numbers as :func:`companion.maths.trajectory.rollout` composed with
+:func:`companion.maths.fisher.log_tracking_objective_and_grad` (tests check it) in
+O(H) scalar work, several times faster than the array version at H = 5-10.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from companion.maths.models import G
+
+
+@dataclass(slots=True)
+class Path:
+    """A rollout: positions p_0..p_{H+1}, speeds/courses v_j, theta_j for j = 0..H."""
+
+    px: list[float]
+    py: list[float]
+    v: list[float]
+    th: list[float]
+    cos: list[float]
+    sin: list[float]
+    tan_bank: list[float]
+    free: list[bool]  # speed not clamped at step j (the speed adjoint flows)
+    dt: float
+
+
+def forward(
+    n0: float, e0: float, v0: float, th0: float, z: Sequence[float], dt: float,
+    speed_min: float, speed_max: float,
+) -> Path:
+    """Apply ``z = [a_0..a_{H-1}, phi_0..phi_{H-1}]`` to model (1)."""
+    h = len(z) // 2
+    v = [0.0] * (h + 1)
+    th = [0.0] * (h + 1)
+    free = [False] * h
+    px = [0.0] * (h + 2)
+    py = [0.0] * (h + 2)
+    cs = [0.0] * (h + 1)
+    sn = [0.0] * (h + 1)
+    tb = [0.0] * h
+    v[0] = v0 if v0 > 1e-3 else 1e-3
+    th[0] = th0
+    px[0], py[0] = n0, e0
+    gdt = G * dt
+    for j in range(h + 1):
+        c = math.cos(th[j])
+        s = math.sin(th[j])
+        cs[j], sn[j] = c, s
+        px[j + 1] = px[j] + v[j] * dt * c
+        py[j + 1] = py[j] + v[j] * dt * s
+        if j < h:
+            t = math.tan(z[h + j])
+            tb[j] = t
+            th[j + 1] = th[j] + gdt * t / v[j]
+            vn = v[j] + z[j] * dt
+            if speed_min < vn < speed_max:
+                v[j + 1] = vn
+                free[j] = True
+            else:
+                v[j + 1] = speed_min if vn <= speed_min else speed_max
+    return Path(px, py, v, th, cs, sn, tb, free, dt)
+
+
+def information(
+    path: Path, target: Sequence[Sequence[float]], sigma_r: float, sigma_phi: float,
+    r_floor: float, want_grad: bool = True,
+) -> tuple[float, list[float], list[float]]:
+    """(log sum_i |G_i|, dJ/dpx, dJ/dpy) with G accumulated by (9) at waypoints 2..H+1."""
+    px, py = path.px, path.py
+    h = len(px) - 2
+    kr = 4.0 + 1.0 / (sigma_r * sigma_r)
+    kp = 1.0 / (sigma_phi * sigma_phi)
+    eps2 = r_floor * r_floor
+    g11 = g12 = g22 = 0.0
+    total = 0.0
+    cum: list[tuple[float, float, float]] = []
+    parts: list[tuple[float, float, float, float, float]] = []
+    for i in range(2, h + 2):
+        x = target[i][0] - px[i]
+        y = target[i][1] - py[i]
+        sq = x * x + y * y + eps2
+        s2 = sq * sq
+        s3 = s2 * sq
+        g11 += kr * x * x / s2 + kp * y * y / s3
+        g12 += kr * x * y / s2 - kp * x * y / s3
+        g22 += kr * y * y / s2 + kp * x * x / s3
+        total += g11 * g22 - g12 * g12
+        cum.append((g11, g12, g22))
+        parts.append((x, y, s2, s3, s3 * sq))
+    if total < 1e-300:
+        total = 1e-300
+    value = math.log(total)
+    pxb = [0.0] * (h + 2)
+    pyb = [0.0] * (h + 2)
+    if not want_grad:
+        return value, pxb, pyb
+    b11 = b12 = b22 = 0.0
+    for k in range(h - 1, -1, -1):
+        c11, c12, c22 = cum[k]
+        b11 += c22
+        b12 += -2.0 * c12
+        b22 += c11
+        x, y, s2, s3, s4 = parts[k]
+        d11x = kr * (2 * x / s2 - 4 * x**3 / s3) - 6 * kp * x * y * y / s4
+        d11y = -4 * kr * x * x * y / s3 + kp * (2 * y / s3 - 6 * y**3 / s4)
+        d12x = kr * (y / s2 - 4 * x * x * y / s3) - kp * (y / s3 - 6 * x * x * y / s4)
+        d12y = kr * (x / s2 - 4 * x * y * y / s3) - kp * (x / s3 - 6 * x * y * y / s4)
+        d22x = -4 * kr * x * y * y / s3 + kp * (2 * x / s3 - 6 * x**3 / s4)
+        d22y = kr * (2 * y / s2 - 4 * y**3 / s3) - 6 * kp * x * x * y / s4
+        # rel = target - p  =>  dJ/dp = -dJ/drel
+        pxb[k + 2] = -(b11 * d11x + b12 * d12x + b22 * d22x) / total
+        pyb[k + 2] = -(b11 * d11y + b12 * d12y + b22 * d22y) / total
+    return value, pxb, pyb
+
+
+def backward(path: Path, pxb: list[float], pyb: list[float]) -> list[float]:
+    """Gradient wrt ``z`` of a function whose position adjoints are ``pxb``, ``pyb``.
+
+    ``pxb``/``pyb`` are consumed (accumulated in place).
+    """
+    h = len(path.v) - 1
+    dt = path.dt
+    gdt = G * dt
+    v, cs, sn, tb = path.v, path.cos, path.sin, path.tan_bank
+    grad = [0.0] * (2 * h)
+    vb = [0.0] * (h + 1)
+    thb = [0.0] * (h + 1)
+    for j in range(h, -1, -1):
+        # p_{j+1} = p_j + v_j dt (cos th_j, sin th_j)
+        bx, by = pxb[j + 1], pyb[j + 1]
+        pxb[j] += bx
+        pyb[j] += by
+        vb[j] += dt * (bx * cs[j] + by * sn[j])
+        thb[j] += v[j] * dt * (by * cs[j] - bx * sn[j])
+        if j < h:
+            # th_{j+1} = th_j + g dt tan(phi_j) / v_j
+            tbar = thb[j + 1]
+            thb[j] += tbar
+            grad[h + j] = tbar * gdt * (1.0 + tb[j] * tb[j]) / v[j]
+            vb[j] += -tbar * gdt * tb[j] / (v[j] * v[j])
+            # v_{j+1} = clamp(v_j + a_j dt)
+            if path.free[j]:
+                vb[j] += vb[j + 1]
+                grad[j] = vb[j + 1] * dt
+    return grad
+
+
+def tracking_value_and_grad(
+    n0: float, e0: float, v0: float, th0: float, z: Sequence[float], dt: float,
+    speed_min: float, speed_max: float, target: Sequence[Sequence[float]],
+    sigma_r: float, sigma_phi: float, r_floor: float, want_grad: bool = True,
+) -> tuple[float, list[float]]:
+    """(log f_tracking, d/dz) for controls ``z`` from the UAV state (n0, e0, v0, th0)."""
+    path = forward(n0, e0, v0, th0, z, dt, speed_min, speed_max)
+    value, pxb, pyb = information(path, target, sigma_r, sigma_phi, r_floor, want_grad)
+    if not want_grad:
+        return value, []
+    return value, backward(path, pxb, pyb)

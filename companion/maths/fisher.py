@@ -1,0 +1,103 @@
+"""Fisher information of range/bearing radar measurements, eqs. (9)-(12).
+
+With ``s = x^2 + y^2`` the squared relative range (x north, y east), (9)-(11) give
+
+    dG = (4/s + 1/(s sigma_r^2)) dG_r + 1/(s sigma_phi^2) dG_phi
+    dG_r   = [[x^2, xy], [xy, y^2]] / s
+    dG_phi = [[y^2, -xy], [-xy, x^2]] / s^2
+
+which is the Fisher information of one measurement (4) with the range-dependent
+covariance (6): the ``4/s`` term comes from the covariance's own dependence on range.
+``r_floor`` regularises ``s -> s + r_floor^2`` so nothing diverges with the UAV right
+above the target (r -> 0); with ``r_floor`` well below the ranges flown, the
+objective is unchanged where it matters.
+
+Increments are returned as their three distinct components (11, 12, 22), vectorised
+over a leading axis of waypoints.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from companion.types import FloatArray
+
+
+def fim_increment(
+    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0
+) -> FloatArray:
+    """dG of (9) for relative positions ``rel`` (shape (N, 2)) -> (N, 3) as (g11, g12, g22)."""
+    x = rel[..., 0]
+    y = rel[..., 1]
+    s = x * x + y * y + r_floor * r_floor
+    kr = 4.0 + 1.0 / (sigma_r * sigma_r)
+    kp = 1.0 / (sigma_phi * sigma_phi)
+    s2 = s * s
+    s3 = s2 * s
+    g11 = kr * x * x / s2 + kp * y * y / s3
+    g12 = kr * x * y / s2 - kp * x * y / s3
+    g22 = kr * y * y / s2 + kp * x * x / s3
+    return np.stack([g11, g12, g22], axis=-1)
+
+
+def fim_increment_grad(
+    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0
+) -> FloatArray:
+    """d(dG)/d(rel): shape (N, 3, 2), components (g11, g12, g22) by (x, y)."""
+    x = rel[..., 0]
+    y = rel[..., 1]
+    s = x * x + y * y + r_floor * r_floor
+    kr = 4.0 + 1.0 / (sigma_r * sigma_r)
+    kp = 1.0 / (sigma_phi * sigma_phi)
+    s2 = s * s
+    s3 = s2 * s
+    s4 = s3 * s
+    out = np.empty((*x.shape, 3, 2))
+    out[..., 0, 0] = kr * (2 * x / s2 - 4 * x**3 / s3) - 6 * kp * x * y * y / s4
+    out[..., 0, 1] = -4 * kr * x * x * y / s3 + kp * (2 * y / s3 - 6 * y**3 / s4)
+    out[..., 1, 0] = kr * (y / s2 - 4 * x * x * y / s3) - kp * (y / s3 - 6 * x * x * y / s4)
+    out[..., 1, 1] = kr * (x / s2 - 4 * x * y * y / s3) - kp * (x / s3 - 6 * x * y * y / s4)
+    out[..., 2, 0] = -4 * kr * x * y * y / s3 + kp * (2 * x / s3 - 6 * x**3 / s4)
+    out[..., 2, 1] = kr * (2 * y / s2 - 4 * y**3 / s3) - 6 * kp * x * x * y / s4
+    return out
+
+
+def accumulated_information(increments: FloatArray, g0: FloatArray | None = None) -> FloatArray:
+    """G_i = G_{i-1} + dG_i of (9), from ``G_0`` (default 0): (N, 3) cumulative components."""
+    g = np.cumsum(increments, axis=0)
+    if g0 is not None:
+        g = g + g0
+    return g
+
+
+def det_components(g: FloatArray) -> FloatArray:
+    """|G| for (…, 3) component arrays (g11, g12, g22)."""
+    return g[..., 0] * g[..., 2] - g[..., 1] * g[..., 1]
+
+
+def tracking_objective(
+    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0
+) -> float:
+    """f_tracking of (12): sum over the horizon of |G_i|, G_0 = 0."""
+    g = accumulated_information(fim_increment(rel, sigma_r, sigma_phi, r_floor))
+    return float(np.sum(det_components(g)))
+
+
+def log_tracking_objective_and_grad(
+    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0
+) -> tuple[float, FloatArray]:
+    """log f_tracking (12) and its gradient wrt each relative position, shape (N, 2).
+
+    The log is a monotone transform (same argmax) that keeps the optimiser's scale
+    sane while det(G) spans orders of magnitude with range (about r^-6).
+    """
+    inc = fim_increment(rel, sigma_r, sigma_phi, r_floor)
+    dinc = fim_increment_grad(rel, sigma_r, sigma_phi, r_floor)
+    g = np.cumsum(inc, axis=0)
+    f = float(np.sum(det_components(g)))
+    f = max(f, 1e-300)
+    # dF/dG_i for each cumulative G_i, then dF/d(inc_j) = sum_{i >= j} dF/dG_i.
+    dfdg = np.stack([g[:, 2], -2.0 * g[:, 1], g[:, 0]], axis=-1)
+    dfdinc = np.cumsum(dfdg[::-1], axis=0)[::-1]
+    grad = np.einsum("nc,ncd->nd", dfdinc, dinc) / f
+    return float(np.log(f)), grad

@@ -1,0 +1,81 @@
+"""Motion and measurement models of the paper.
+
+- UAV kinematics (1): ``x += v T cos(theta)``, ``y += v T sin(theta)``,
+  ``v = clamp(v + a T)``, ``theta += g T tan(phi) / v`` (x north, y east, theta
+  clockwise from north, bank positive = turn right).
+- Target constant-velocity model (2)-(3) with white-acceleration noise.
+- Radar range/bearing model (4)-(6) with range-proportional standard deviations.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from companion.maths.angles import wrap_pi
+from companion.types import Control, FloatArray, UAVState, VehicleLimits
+
+G = 9.80665  # m/s^2, standard gravity
+
+
+def clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+def clamp_control(u: Control, limits: VehicleLimits) -> Control:
+    """The control projected onto the vehicle limits (NaN maps to 0)."""
+    a = 0.0 if not math.isfinite(u.accel) else u.accel
+    phi = 0.0 if not math.isfinite(u.bank) else u.bank
+    return Control(
+        accel=clamp(a, -limits.accel_max, limits.accel_max),
+        bank=clamp(phi, -limits.bank_max, limits.bank_max),
+    )
+
+
+def uav_step(s: UAVState, u: Control, dt: float, limits: VehicleLimits) -> UAVState:
+    """One step of the discrete kinematic model (1)."""
+    return UAVState(
+        north=s.north + s.speed * dt * math.cos(s.course),
+        east=s.east + s.speed * dt * math.sin(s.course),
+        speed=clamp(s.speed + u.accel * dt, limits.speed_min, limits.speed_max),
+        course=wrap_pi(s.course + G * dt * math.tan(u.bank) / s.speed),
+    )
+
+
+def cv_transition(dt: float) -> FloatArray:
+    """State transition matrix A of (3) for the state (n, e, vn, ve)."""
+    a = np.eye(4)
+    a[0, 2] = a[1, 3] = dt
+    return a
+
+
+def cv_process_noise(dt: float, q: float) -> FloatArray:
+    """Q of (2): white acceleration of std ``q`` (m/s^2) per axis, discretised over ``dt``.
+
+    Per axis ``q^2 [[dt^3/3, dt^2/2], [dt^2/2, dt]]`` on (position, velocity).
+    """
+    b = q * q * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
+    out = np.zeros((4, 4))
+    out[np.ix_([0, 2], [0, 2])] = b
+    out[np.ix_([1, 3], [1, 3])] = b
+    return out
+
+
+def polar_measurement(rel: FloatArray) -> FloatArray:
+    """eta(s^o) of (5): range and bearing (clockwise from north) of a relative position."""
+    n, e = float(rel[0]), float(rel[1])
+    return np.array([math.hypot(n, e), wrap_pi(math.atan2(e, n))])
+
+
+def measurement_std(r: float, sigma_r: float, sigma_phi: float) -> tuple[float, float]:
+    """Standard deviations of range and bearing at range ``r``, eq. (6)."""
+    return sigma_r * r, sigma_phi * r
+
+
+def polar_jacobian(rel: FloatArray, r_floor: float = 1e-6) -> FloatArray:
+    """d eta / d (target n, e): the 2x2 Jacobian of (5) wrt the target position."""
+    n, e = float(rel[0]), float(rel[1])
+    r2 = max(n * n + e * e, r_floor * r_floor)
+    r = math.sqrt(r2)
+    return np.array([[n / r, e / r], [-e / r2, n / r2]])

@@ -1,0 +1,150 @@
+"""Data types shared by estimation, guidance, the service and the simulator.
+
+Frames and units (design section 2): local NED metres (north, east), angles in
+radians clockwise from north, speeds in m/s. Plain frozen dataclasses: no behaviour
+beyond small derived quantities, so algorithms stay in their own modules.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleLimits:
+    """Bounds of model (1): ground speed, forward acceleration and bank angle."""
+
+    speed_min: float
+    speed_max: float
+    accel_max: float
+    bank_max: float  # rad
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.speed_min <= self.speed_max):
+            raise ValueError("need 0 < speed_min <= speed_max")
+        if not (self.accel_max > 0.0 and 0.0 < self.bank_max < math.pi / 2):
+            raise ValueError("need accel_max > 0 and 0 < bank_max < 90 deg")
+
+
+@dataclass(frozen=True, slots=True)
+class UAVState:
+    """UAV state of model (1): position, ground speed and course over ground."""
+
+    north: float
+    east: float
+    speed: float
+    course: float  # rad, clockwise from north
+
+    @property
+    def position(self) -> FloatArray:
+        return np.array([self.north, self.east])
+
+    @property
+    def velocity(self) -> FloatArray:
+        return self.speed * np.array([math.cos(self.course), math.sin(self.course)])
+
+
+@dataclass(frozen=True, slots=True)
+class Control:
+    """One decision's control u = (a, phi): forward acceleration and bank angle."""
+
+    accel: float  # m/s^2
+    bank: float  # rad, positive = right wing down = turn right
+
+
+@dataclass(frozen=True, slots=True)
+class RadarMeasurement:
+    """A range/bearing measurement (4)-(6) of the target relative to the UAV.
+
+    ``range_std`` / ``bearing_std`` of 0 mean "unknown": the configured radar model
+    (std proportional to range, eq. 6) is used instead.
+    """
+
+    time: float  # s, autopilot clock
+    range: float  # m
+    bearing: float  # rad, clockwise from north, in (-pi, pi]
+    range_std: float = 0.0
+    bearing_std: float = 0.0
+    target_id: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Zone:
+    """A danger zone around a no-fly zone: circle or ellipse, static or moving.
+
+    For an ellipse ``r_nofly`` and ``r_danger`` are semi-major axes and
+    ``minor_ratio`` the semi-minor / semi-major ratio; ``orientation`` is the major
+    axis, clockwise from north. ``time`` is when (north, east) was observed.
+    """
+
+    zone_id: int
+    north: float
+    east: float
+    r_nofly: float
+    r_danger: float
+    vel_north: float = 0.0
+    vel_east: float = 0.0
+    minor_ratio: float = 1.0
+    orientation: float = 0.0
+    time: float = 0.0
+
+    def centre_at(self, t: float) -> FloatArray:
+        """Centre predicted at time ``t`` (constant velocity)."""
+        dt = t - self.time
+        return np.array([self.north + self.vel_north * dt, self.east + self.vel_east * dt])
+
+    @property
+    def velocity(self) -> FloatArray:
+        return np.array([self.vel_north, self.vel_east])
+
+    @property
+    def is_circle(self) -> bool:
+        return self.minor_ratio >= 1.0 - 1e-12
+
+
+@dataclass(frozen=True, slots=True)
+class TargetEstimate:
+    """The Gaussian belief N(mean, cov) of the target state (n, e, vn, ve) at ``time``."""
+
+    time: float
+    mean: FloatArray
+    cov: FloatArray
+    stale: bool = False
+
+    @property
+    def position(self) -> FloatArray:
+        return self.mean[:2]
+
+    @property
+    def velocity(self) -> FloatArray:
+        return self.mean[2:]
+
+    @property
+    def position_std(self) -> float:
+        """Root of the trace of the position covariance (an error radius, m)."""
+        return float(math.sqrt(max(0.0, self.cov[0, 0] + self.cov[1, 1])))
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """What a policy decided for one cycle.
+
+    ``mode`` is TRACK, AVOID or COAST; ``plan`` holds all H controls (rows a, phi) of
+    which the first is applied; ``objective`` is the policy's achieved objective;
+    ``threats`` are the ids of zones whose collision cone contains the UAV velocity.
+    """
+
+    control: Control
+    mode: str
+    objective: float
+    plan: FloatArray
+    threats: tuple[int, ...] = ()
+    info_gain: float = 0.0
+    solve_time: float = 0.0
+    details: dict[str, float] = field(default_factory=dict)

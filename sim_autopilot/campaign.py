@@ -1,0 +1,213 @@
+"""The Monte Carlo campaign (design section 6): Table I and Figures 2-5, in-process.
+
+Run ``i`` uses seed ``S + i`` for every policy (common random numbers). Runs are
+independent, so they spread over K local processes (``--workers``) or a
+dask.distributed cluster (``--executor dask --scheduler ADDRESS``); results are
+keyed by (policy, run) and do not depend on where they ran.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companion.guidance import GuidanceConfig
+from sim_autopilot.inprocess import RunResult, guidance_config_for, run_one
+from sim_autopilot.scenario import Scenario
+
+log = logging.getLogger(__name__)
+
+PER_RUN_KEYS = ("mean_distance_error_m", "mean_decision_time_s", "danger_waypoints",
+                "nofly_waypoints", "min_nofly_clearance_m")
+
+
+@dataclass(frozen=True, slots=True)
+class Task:
+    scenario: Scenario
+    policy: str
+    run: int
+    seed: int
+    config: GuidanceConfig | None
+
+
+def _execute(task: Task) -> RunResult:
+    return run_one(task.scenario, task.policy, task.seed, task.config, run=task.run)
+
+
+def tasks_for(scenario: Scenario, policies: Sequence[str], runs: int, seed: int,
+              config: GuidanceConfig | None) -> list[Task]:
+    return [Task(scenario, p, i, seed + i, config) for i in range(runs) for p in policies]
+
+
+def run_tasks(
+    tasks: Sequence[Task],
+    *,
+    workers: int = 1,
+    executor: str = "process",
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[RunResult]:
+    """Run every task; results in task order whatever the executor."""
+    results: dict[int, RunResult] = {}
+    done = 0
+
+    def finished(i: int, r: RunResult) -> None:
+        nonlocal done
+        results[i] = r
+        done += 1
+        if progress is not None:
+            progress(done, len(tasks))
+
+    if executor == "dask":
+        from distributed import Client, as_completed as dask_completed
+
+        with Client(scheduler) as client:
+            futs = {client.submit(_execute, t, pure=False): i for i, t in enumerate(tasks)}
+            for fut in dask_completed(list(futs)):
+                finished(futs[fut], fut.result())
+    elif workers <= 1:
+        for i, t in enumerate(tasks):
+            finished(i, _execute(t))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            pfuts = {pool.submit(_execute, t): i for i, t in enumerate(tasks)}
+            for pf in as_completed(pfuts):
+                finished(pfuts[pf], pf.result())
+    return [results[i] for i in range(len(tasks))]
+
+
+def _p99(values: Iterable[float]) -> float:
+    arr = np.asarray(list(values), dtype=float)
+    return float(np.percentile(arr, 99)) if arr.size else math.nan
+
+
+def summarise(scenario: Scenario, results: Sequence[RunResult], runs: int, seed: int,
+              config: GuidanceConfig) -> dict[str, Any]:
+    """The ``summary.json`` document of design section 7."""
+    policies: dict[str, Any] = {}
+    for name in dict.fromkeys(r.policy for r in results):
+        rs = sorted((r for r in results if r.policy == name), key=lambda r: r.run)
+        per_run = [{"run": r.run, "seed": r.seed, **{k: r.metrics[k] for k in PER_RUN_KEYS}}
+                   for r in rs]
+        all_times = [t for r in rs for t in r.decision_times]
+        policies[name] = {
+            "mean_distance_error_m": float(np.mean([p["mean_distance_error_m"] for p in per_run])),
+            "mean_decision_time_s": float(np.mean([p["mean_decision_time_s"] for p in per_run])),
+            "p99_decision_time_s": _p99(all_times),
+            "danger_waypoints_total": int(sum(p["danger_waypoints"] for p in per_run)),
+            "danger_waypoints_mean": float(np.mean([p["danger_waypoints"] for p in per_run])),
+            "nofly_waypoints_total": int(sum(p["nofly_waypoints"] for p in per_run)),
+            "runs_with_nofly": int(sum(1 for p in per_run if p["nofly_waypoints"] > 0)),
+            "min_nofly_clearance_m": float(min(p["min_nofly_clearance_m"] for p in per_run)),
+            "per_run": per_run,
+        }
+    return {
+        "scenario": scenario.name,
+        "runs": runs,
+        "seed": seed,
+        "horizon": config.horizon,
+        "decision_period_s": config.decision_period,
+        "policies": policies,
+    }
+
+
+def table_markdown(summary: dict[str, Any]) -> str:
+    """Table I's layout: one row per run; metric groups with a column per policy."""
+    pols = list(summary["policies"])
+    groups = [("Distance Error (m)", "mean_distance_error_m", "{:.4f}"),
+              ("Computation Time (s)", "mean_decision_time_s", "{:.4f}"),
+              ("Waypoints in Danger Zone", "danger_waypoints", "{:d}"),
+              ("Waypoints in No-fly Zone", "nofly_waypoints", "{:d}")]
+    head1 = "| No. | " + " | ".join(f"{g} {p}" for g, _, _ in groups for p in pols) + " |"
+    sep = "|---|" + "---|" * (len(groups) * len(pols))
+    lines = [f"Scenario `{summary['scenario']}`: {summary['runs']} runs from seed "
+             f"{summary['seed']}, H = {summary['horizon']}, T = "
+             f"{summary['decision_period_s']} s.", "", head1, sep]
+    per = {p: summary["policies"][p]["per_run"] for p in pols}
+    for i in range(summary["runs"]):
+        cells = []
+        for _, key, fmt in groups:
+            for p in pols:
+                v = per[p][i][key]
+                cells.append(fmt.format(int(v)) if fmt == "{:d}" else fmt.format(v))
+        lines.append(f"| {i + 1} | " + " | ".join(cells) + " |")
+    for label, fn in (("mean", np.mean), ("std", np.std)):
+        cells = []
+        for _, key, _ in groups:
+            for p in pols:
+                cells.append(f"{fn([r[key] for r in per[p]]):.4f}")
+        lines.append(f"| **{label}** | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("| policy | runs with no-fly waypoints | min no-fly clearance (m) | "
+                 "p99 decision time (s) |")
+    lines.append("|---|---|---|---|")
+    for p in pols:
+        s = summary["policies"][p]
+        lines.append(f"| {p} | {s['runs_with_nofly']} | {s['min_nofly_clearance_m']:.1f} | "
+                     f"{s['p99_decision_time_s']:.4f} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_runs_csv(path: Path, results: Sequence[RunResult]) -> None:
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["policy", "run", "seed", *PER_RUN_KEYS])
+        for r in sorted(results, key=lambda r: (r.policy, r.run)):
+            w.writerow([r.policy, r.run, r.seed, *(r.metrics[k] for k in PER_RUN_KEYS)])
+
+
+def run_campaign(
+    scenario: Scenario,
+    policies: Sequence[str],
+    runs: int,
+    seed: int,
+    out: Path,
+    *,
+    config: GuidanceConfig | None = None,
+    workers: int = 1,
+    executor: str = "process",
+    scheduler: str | None = None,
+    progress: bool = True,
+    plots: bool = True,
+) -> dict[str, Any]:
+    """Run the campaign and write summary.json, table.md, runs.csv and the plots to ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    tasks = tasks_for(scenario, policies, runs, seed, config)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), desc=f"{scenario.name}", unit="run", leave=True)
+
+    def tick(done: int, total: int) -> None:
+        if bar is not None:
+            bar.update(1)
+
+    t0 = time.perf_counter()
+    results = run_tasks(tasks, workers=workers, executor=executor, scheduler=scheduler,
+                        progress=tick)
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - t0
+    cfg = guidance_config_for(scenario, policies[0], config)
+    summary = summarise(scenario, results, runs, seed, cfg)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "table.md").write_text(table_markdown(summary))
+    write_runs_csv(out / "runs.csv", results)
+    if plots:
+        from sim_autopilot import plots as plotting
+
+        plotting.write_campaign_plots(out, scenario, results)
+    log.info("campaign %s: %d runs x %d policies in %.1f s wall", scenario.name, runs,
+             len(policies), wall)
+    return summary

@@ -1,0 +1,127 @@
+"""``sim-autopilot``: the software autopilot over MAVLink, and the Monte Carlo campaign.
+
+    sim-autopilot --mavlink URL [--scenario FILE] [--seed N] [--lockstep] ...
+    sim-autopilot campaign --scenario FILE --runs N --seed S --policies a,b,c --out DIR
+
+Exit codes: 0 success, 2 bad input (one line naming the file and key), 1 runtime failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from companion.errors import ConfigError, GuidanceError
+from companion.guidance import POLICIES
+
+log = logging.getLogger("sim_autopilot")
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
+
+
+def _policies(text: str) -> list[str]:
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    bad = [n for n in names if n not in POLICIES]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown policy {', '.join(bad) or '(none)'}; choose from {', '.join(POLICIES)}")
+    return names
+
+
+def campaign_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sim-autopilot campaign",
+        description="In-process Monte Carlo campaign: Table I, runs.csv and Figures 2-5.")
+    p.add_argument("--scenario", required=True,
+                   help="scenario YAML, or a bundled name (reference, crossing, corridor)")
+    p.add_argument("--runs", type=int, default=20, help="runs per policy (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="run i uses seed S+i (default 0)")
+    p.add_argument("--policies", type=_policies, default=["penalty", "hierarchical"],
+                   help="comma-separated: none, penalty, hierarchical, constrained")
+    p.add_argument("--config", help="field config YAML (guidance settings)")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes")
+    p.add_argument("--executor", choices=["process", "dask"], default="process")
+    p.add_argument("--scheduler", help="dask.distributed scheduler address (with --executor dask)")
+    p.add_argument("--horizon", type=int, help="override the horizon H")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--out", required=True, type=Path, help="output directory")
+    _add_common(p)
+    return p
+
+
+def run_campaign_cli(argv: Sequence[str]) -> int:
+    args = campaign_parser().parse_args(argv)
+    _logging(args.verbose)
+    from dataclasses import replace
+
+    from sim_autopilot.campaign import run_campaign
+    from sim_autopilot.scenario import load_scenario
+
+    if args.runs < 1 or args.workers < 1:
+        raise ConfigError("--runs and --workers must be >= 1", key="arguments")
+    if args.executor == "dask" and not args.scheduler:
+        raise ConfigError("--executor dask needs --scheduler ADDRESS", key="--scheduler")
+    scenario = load_scenario(args.scenario)
+    config = None
+    if args.config:
+        from companion.config import load_config
+
+        config = load_config(args.config, {}).guidance_config()
+    if args.horizon is not None:
+        from sim_autopilot.inprocess import guidance_config_for
+
+        base = config or guidance_config_for(scenario, args.policies[0])
+        config = replace(base, horizon=args.horizon)
+    summary = run_campaign(
+        scenario, args.policies, args.runs, args.seed, args.out, config=config,
+        workers=args.workers, executor=args.executor, scheduler=args.scheduler,
+        progress=sys.stderr.isatty(), plots=not args.no_plots,
+    )
+    for name, s in summary["policies"].items():
+        log.info("%-12s error %.3f m  time %.4f s  danger %d  no-fly %d (runs %d)", name,
+                 s["mean_distance_error_m"], s["mean_decision_time_s"],
+                 s["danger_waypoints_total"], s["nofly_waypoints_total"], s["runs_with_nofly"])
+    log.info("wrote %s", args.out)
+    return 0
+
+
+def run_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sim-autopilot",
+        description="ArduPlane-like software autopilot over MAVLink "
+                    "(`sim-autopilot campaign --help` for the Monte Carlo campaign).")
+    from sim_autopilot.runner import add_run_arguments
+
+    add_run_arguments(p)
+    _add_common(p)
+    return p
+
+
+def _logging(verbose: int) -> None:
+    level = logging.WARNING - 10 * min(verbose + 1, 2)
+    logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if argv and argv[0] == "campaign":
+            return run_campaign_cli(argv[1:])
+        args = run_parser().parse_args(argv)
+        _logging(args.verbose)
+        from sim_autopilot.runner import run_from_args
+
+        return run_from_args(args)
+    except ConfigError as exc:
+        print(f"sim-autopilot: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except GuidanceError as exc:
+        print(f"sim-autopilot: {exc}", file=sys.stderr)
+        return 1

@@ -1,0 +1,194 @@
+"""Scenario files (design section 5): schema, validation and loading.
+
+A bad scenario raises :class:`~companion.errors.ConfigError` whose message is one
+line naming the file and the key. Bundled scenarios ship in ``sim_autopilot/scenarios``
+and load by bare name (``reference``) as well as by path.
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from companion.errors import ConfigError
+from companion.frames import LocalFrame
+from companion.types import VehicleLimits, Zone
+
+_STRICT = ConfigDict(extra="forbid", frozen=True)
+
+
+class Origin(BaseModel):
+    model_config = _STRICT
+    lat_deg: float = Field(ge=-90, le=90)
+    lon_deg: float = Field(ge=-180, le=180)
+    alt_m: float = 0.0
+
+    @property
+    def frame(self) -> LocalFrame:
+        return LocalFrame(self.lat_deg, self.lon_deg, self.alt_m)
+
+
+class Limits(BaseModel):
+    model_config = _STRICT
+    speed_min: float = Field(gt=0)
+    speed_max: float = Field(gt=0)
+    accel_max: float = Field(gt=0)
+    bank_max_deg: float = Field(gt=0, lt=90)
+
+    @model_validator(mode="after")
+    def _order(self) -> Limits:
+        if self.speed_min > self.speed_max:
+            raise ValueError("speed_min must not exceed speed_max")
+        return self
+
+    def to_limits(self) -> VehicleLimits:
+        return VehicleLimits(self.speed_min, self.speed_max, self.accel_max,
+                             math.radians(self.bank_max_deg))
+
+
+class UAV(BaseModel):
+    model_config = _STRICT
+    north: float
+    east: float
+    speed: float = Field(gt=0)
+    heading_deg: float
+    altitude_m: float = 100.0
+    limits: Limits
+
+    @model_validator(mode="after")
+    def _speed_in_limits(self) -> UAV:
+        if not (self.limits.speed_min <= self.speed <= self.limits.speed_max):
+            raise ValueError("speed must lie within limits.speed_min..speed_max")
+        return self
+
+
+class Target(BaseModel):
+    """Either constant velocity with noise, or a road ``path`` driven at ``speed``."""
+
+    model_config = _STRICT
+    north: float | None = None
+    east: float | None = None
+    vel_north: float = 0.0
+    vel_east: float = 0.0
+    accel_noise_std: float = Field(default=0.0, ge=0)
+    path: list[tuple[float, float]] | None = None
+    speed: float | None = Field(default=None, gt=0)
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> Target:
+        if self.path is not None:
+            if len(self.path) < 2 or self.speed is None:
+                raise ValueError("a path target needs >= 2 points and a speed")
+        elif self.north is None or self.east is None:
+            raise ValueError("give north/east (constant velocity) or path + speed")
+        return self
+
+
+class Radar(BaseModel):
+    model_config = _STRICT
+    sigma_r: float = Field(gt=0)
+    sigma_phi: float = Field(gt=0)
+    period_s: float = Field(default=1.0, gt=0)
+
+
+class Obstacle(BaseModel):
+    model_config = _STRICT
+    north: float
+    east: float
+    r_nofly: float = Field(gt=0)
+    r_danger: float = Field(gt=0)
+    vel_north: float = 0.0
+    vel_east: float = 0.0
+    minor_ratio: float = Field(default=1.0, gt=0, le=1)
+    orientation_deg: float = 0.0
+
+    @model_validator(mode="after")
+    def _radii(self) -> Obstacle:
+        if self.r_nofly > self.r_danger:
+            raise ValueError("r_nofly must not exceed r_danger")
+        return self
+
+    def to_zone(self, zone_id: int, dn: float = 0.0, de: float = 0.0) -> Zone:
+        return Zone(zone_id, self.north + dn, self.east + de, self.r_nofly, self.r_danger,
+                    self.vel_north, self.vel_east, self.minor_ratio,
+                    math.radians(self.orientation_deg), 0.0)
+
+
+class Randomize(BaseModel):
+    model_config = _STRICT
+    uav_position_std_m: float = Field(default=0.0, ge=0)
+    obstacle_position_std_m: float = Field(default=0.0, ge=0)
+
+
+class Scenario(BaseModel):
+    model_config = _STRICT
+    name: str
+    description: str = ""
+    duration_s: float = Field(gt=0, le=86_400)
+    origin: Origin
+    uav: UAV
+    target: Target
+    radar: Radar
+    obstacle_detection_range_m: float = Field(gt=0)
+    obstacles: list[Obstacle] = Field(default_factory=list)
+    randomize: Randomize = Field(default_factory=Randomize)
+
+    @field_validator("obstacles")
+    @classmethod
+    def _few(cls, v: list[Obstacle]) -> list[Obstacle]:
+        if len(v) > 1000:
+            raise ValueError("at most 1000 obstacles")
+        return v
+
+
+def bundled_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    root = resources.files("sim_autopilot") / "scenarios"
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
+
+
+def _resolve(spec: str | Path) -> tuple[str, str]:
+    """(display name, YAML text) for a path or a bundled scenario name."""
+    p = Path(spec)
+    if p.exists():
+        try:
+            return str(p), p.read_text()
+        except OSError as exc:
+            raise ConfigError(f"cannot read: {exc.strerror}", source=str(p)) from None
+    name = str(spec)
+    res = resources.files("sim_autopilot") / "scenarios" / f"{name}.yaml"
+    if res.is_file():
+        return f"{name} (bundled)", res.read_text()
+    raise ConfigError(
+        f"no such file or bundled scenario (bundled: {', '.join(bundled_scenarios())})",
+        source=str(spec),
+    )
+
+
+def parse_scenario(data: Any, source: str) -> Scenario:
+    """Validate a parsed YAML document; errors name the source and the first bad key."""
+    if not isinstance(data, dict):
+        raise ConfigError("top level must be a mapping", source=source)
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        key = ".".join(str(x) for x in err["loc"]) or "(top)"
+        raise ConfigError(err["msg"], source=source, key=key) from None
+
+
+def load_scenario(spec: str | Path) -> Scenario:
+    """Load a scenario by path or bundled name (``reference``, ``crossing``, ``corridor``)."""
+    source, text = _resolve(spec)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"invalid YAML{where}", source=source) from None
+    return parse_scenario(data, source)

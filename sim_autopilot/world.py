@@ -1,0 +1,221 @@
+"""The simulated world: vehicle, target, obstacles, radar and obstacle sensor, metrics.
+
+Every random draw comes from the run's seed through independent streams (initial
+perturbations, target noise, radar noise), so two policies flown with the same seed
+meet the same perturbations and the same noise sequence (common random numbers,
+as Table I pairs its runs).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from companion.maths.angles import wrap_pi
+from companion.maths.geometry import signed_distance
+from companion.types import FloatArray, RadarMeasurement, UAVState, Zone
+from sim_autopilot.dynamics import VehicleDynamics
+from sim_autopilot.scenario import Scenario
+
+
+class TargetTruth:
+    """The ground target: constant velocity + white acceleration (2)-(3), or a road path."""
+
+    def __init__(self, scenario: Scenario, rng: np.random.Generator) -> None:
+        t = scenario.target
+        self._rng = rng
+        self._path: FloatArray | None = None
+        if t.path is not None:
+            self._path = np.asarray(t.path, dtype=float)
+            seg = np.diff(self._path, axis=0)
+            self._cum = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
+            self._speed = float(t.speed or 0.0)
+            self.state = np.array([*self._path[0], 0.0, 0.0])
+            self._s = 0.0
+            self._update_path_state()
+        else:
+            assert t.north is not None and t.east is not None
+            self.state = np.array([t.north, t.east, t.vel_north, t.vel_east], dtype=float)
+            self._q = t.accel_noise_std
+
+    def _update_path_state(self) -> None:
+        assert self._path is not None
+        s = min(self._s, self._cum[-1])
+        k = int(np.searchsorted(self._cum, s, side="right") - 1)
+        k = min(k, len(self._path) - 2)
+        seg = self._path[k + 1] - self._path[k]
+        length = float(np.hypot(*seg))
+        u = seg / length if length > 0 else np.zeros(2)
+        pos = self._path[k] + u * (s - self._cum[k])
+        moving = self._s < self._cum[-1]
+        self.state = np.array([*pos, *(u * self._speed if moving else (0.0, 0.0))])
+
+    def step(self, dt: float) -> None:
+        if self._path is not None:
+            self._s += self._speed * dt
+            self._update_path_state()
+            return
+        # Exact discretisation of white acceleration noise over dt, per axis.
+        q = self._q
+        w = self._rng.standard_normal(4)
+        if q > 0.0:
+            c11, c12, c22 = q * q * dt**3 / 3.0, q * q * dt**2 / 2.0, q * q * dt
+            l11 = math.sqrt(c11)
+            l21 = c12 / l11
+            l22 = math.sqrt(max(c22 - l21 * l21, 0.0))
+            dpos = np.array([l11 * w[0], l11 * w[1]])
+            dvel = np.array([l21 * w[0] + l22 * w[2], l21 * w[1] + l22 * w[3]])
+        else:
+            dpos = dvel = np.zeros(2)
+        self.state[:2] += self.state[2:] * dt + dpos
+        self.state[2:] += dvel
+
+    @property
+    def position(self) -> FloatArray:
+        return self.state[:2].copy()
+
+
+@dataclass
+class RunMetrics:
+    """What a run is judged on (design section 8), collected as it flies."""
+
+    danger_waypoints: int = 0
+    nofly_waypoints: int = 0
+    min_nofly_clearance: float = math.inf
+    distance_errors: list[float] = field(default_factory=list)
+    decision_times: list[float] = field(default_factory=list)
+    waypoints: list[tuple[float, float, float]] = field(default_factory=list)  # t, n, e
+    targets: list[tuple[float, float, float]] = field(default_factory=list)
+    estimates: list[tuple[float, float, float]] = field(default_factory=list)
+    modes: list[str] = field(default_factory=list)
+
+    @property
+    def mean_distance_error(self) -> float:
+        return float(np.mean(self.distance_errors)) if self.distance_errors else math.nan
+
+    @property
+    def mean_decision_time(self) -> float:
+        return float(np.mean(self.decision_times)) if self.decision_times else math.nan
+
+    def per_run(self) -> dict[str, float | int]:
+        return {
+            "mean_distance_error_m": self.mean_distance_error,
+            "mean_decision_time_s": self.mean_decision_time,
+            "danger_waypoints": self.danger_waypoints,
+            "nofly_waypoints": self.nofly_waypoints,
+            "min_nofly_clearance_m": self.min_nofly_clearance,
+        }
+
+
+class World:
+    """Scenario truth advanced at the physics rate, with its sensors and metrics."""
+
+    def __init__(self, scenario: Scenario, seed: int, physics_rate_hz: float = 50.0,
+                 roll_time_constant: float = 0.0) -> None:
+        self.scenario = scenario
+        self.seed = seed
+        self.physics_dt = 1.0 / physics_rate_hz
+        ss = np.random.SeedSequence(seed)
+        init_rng, target_rng, radar_rng = (np.random.default_rng(s) for s in ss.spawn(3))
+        self._radar_rng = radar_rng
+        rnd = scenario.randomize
+        u = scenario.uav
+        dn, de = init_rng.standard_normal(2) * rnd.uav_position_std_m
+        start = UAVState(u.north + dn, u.east + de, u.speed, wrap_pi(math.radians(u.heading_deg)))
+        self.limits = u.limits.to_limits()
+        self.vehicle = VehicleDynamics(start, self.limits, roll_time_constant)
+        self.zones: list[Zone] = []
+        for i, ob in enumerate(scenario.obstacles):
+            on, oe = init_rng.standard_normal(2) * rnd.obstacle_position_std_m
+            self.zones.append(ob.to_zone(i + 1, on, oe))
+        self.target = TargetTruth(scenario, target_rng)
+        self.time = 0.0
+        self._detected: set[int] = set()
+        self.metrics = RunMetrics()
+        self._sample_clearance()
+        self._update_detection()
+
+    # -- truth ------------------------------------------------------------------
+    @property
+    def uav(self) -> UAVState:
+        return self.vehicle.state
+
+    def zone_now(self, zone: Zone) -> Zone:
+        """The zone with its centre moved to the current time."""
+        c = zone.centre_at(self.time)
+        return Zone(zone.zone_id, float(c[0]), float(c[1]), zone.r_nofly, zone.r_danger,
+                    zone.vel_north, zone.vel_east, zone.minor_ratio, zone.orientation, self.time)
+
+    @property
+    def finished(self) -> bool:
+        return self.time >= self.scenario.duration_s - 1e-9
+
+    # -- time -------------------------------------------------------------------
+    def advance(self, duration: float) -> None:
+        """Integrate vehicle, target and zones over ``duration`` at the physics rate."""
+        steps = max(1, round(duration / self.physics_dt))
+        dt = duration / steps
+        for _ in range(steps):
+            self.vehicle.step(dt)
+            self.target.step(dt)
+            self.time += dt
+            self._sample_clearance()
+        self.time = round(self.time, 9)
+        self._update_detection()
+
+    def _sample_clearance(self) -> None:
+        p = self.vehicle.state.position
+        for z in self.zones:
+            d = signed_distance(z, z.r_nofly, p, self.time)
+            if d < self.metrics.min_nofly_clearance:
+                self.metrics.min_nofly_clearance = d
+
+    def _update_detection(self) -> None:
+        p = self.vehicle.state.position
+        r_d = self.scenario.obstacle_detection_range_m
+        for z in self.zones:
+            if z.zone_id not in self._detected:
+                c = z.centre_at(self.time)
+                if math.hypot(c[0] - p[0], c[1] - p[1]) <= r_d:
+                    self._detected.add(z.zone_id)
+
+    # -- sensors ----------------------------------------------------------------
+    def radar_measurement(self) -> RadarMeasurement:
+        """A range/bearing measurement (4)-(6) of the target now (std 0 = 'use the model')."""
+        rel = self.target.position - self.vehicle.state.position
+        r = float(math.hypot(rel[0], rel[1]))
+        b = math.atan2(rel[1], rel[0])
+        w = self._radar_rng.standard_normal(2)
+        rad = self.scenario.radar
+        r_meas = abs(r + w[0] * rad.sigma_r * r)
+        b_meas = wrap_pi(b + w[1] * rad.sigma_phi * r)
+        return RadarMeasurement(self.time, r_meas, b_meas)
+
+    def reported_zones(self) -> list[Zone]:
+        """Zones the obstacle sensor reports: once within range, tracked from then on."""
+        return [self.zone_now(z) for z in self.zones if z.zone_id in self._detected]
+
+    # -- metrics ----------------------------------------------------------------
+    def record_waypoint(self) -> None:
+        """Count the current position as a waypoint (design section 3)."""
+        p = self.vehicle.state.position
+        m = self.metrics
+        m.waypoints.append((self.time, float(p[0]), float(p[1])))
+        tp = self.target.position
+        m.targets.append((self.time, float(tp[0]), float(tp[1])))
+        in_danger = in_nofly = False
+        for z in self.zones:
+            if signed_distance(z, z.r_danger, p, self.time) <= 0.0:
+                in_danger = True
+            if signed_distance(z, z.r_nofly, p, self.time) <= 0.0:
+                in_nofly = True
+        m.danger_waypoints += int(in_danger)
+        m.nofly_waypoints += int(in_nofly)
+
+    def record_estimate(self, t: float, north: float, east: float) -> None:
+        """Distance error of an estimate at time ``t`` (must be the current time)."""
+        tp = self.target.position
+        self.metrics.estimates.append((t, north, east))
+        self.metrics.distance_errors.append(float(math.hypot(north - tp[0], east - tp[1])))
