@@ -105,7 +105,8 @@ class Zone:
 
     @property
     def is_circle(self) -> bool:
-        return self.minor_ratio >= 1.0 - 1e-12
+        """A minor ratio of 0 or 1 means a circle (design section 4)."""
+        return self.minor_ratio >= 1.0 - 1e-12 or self.minor_ratio <= 0.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -69,7 +69,8 @@ def run_tasks(
             progress(done, len(tasks))
 
     if executor == "dask":
-        from distributed import Client, as_completed as dask_completed
+        from distributed import Client
+        from distributed import as_completed as dask_completed
 
         with Client(scheduler) as client:
             futs = {client.submit(_execute, t, pure=False): i for i, t in enumerate(tasks)}

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from companion.guidance import GuidanceConfig, GuidanceCore
+from companion.link.constants import MAV_CMD_GUIDED_CHANGE_SPEED
 from companion.maths.models import clamp
 from companion.telemetry import (
     airspeed_for_groundspeed,
@@ -29,6 +30,7 @@ from companion.telemetry import (
     zone_from_fields,
 )
 from sim_autopilot import telemetry as wire
+from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
 from sim_autopilot.scenario import Scenario
 from sim_autopilot.world import World
 
@@ -81,6 +83,8 @@ def run_one(
     """Fly one run of ``scenario`` with ``policy`` from ``seed``."""
     cfg = guidance_config_for(scenario, policy, config)
     world = World(scenario, seed, physics_rate_hz)
+    modes = mode_machine_for(world, scenario.uav.speed)
+    airframe = GuidedAirframe(world, modes)
     core = GuidanceCore(cfg)
     frame = scenario.origin.frame
     alt = scenario.uav.altitude_m
@@ -119,17 +123,15 @@ def run_one(
             res.times.append(t)
         world.metrics.decision_times.append(decision.solve_time)
         res.modes.append(decision.mode)
-        # Setpoints as the companion sends them, applied as the sim's GUIDED mode does.
+        # Setpoints as the companion sends them, handled by the sim's GUIDED mode.
         target_speed = clamp(uav.speed + decision.control.accel * period,
                              lim.speed_min, lim.speed_max)
-        _, airspeed, rate = change_speed_params(
+        params = change_speed_params(
             airspeed_for_groundspeed(target_speed, uav.course), decision.control.accel
         )
-        world.vehicle.command_speed(airspeed, rate)
-        world.vehicle.command_bank(
-            wire.bank_from_attitude_target(attitude_target_fields(decision.control.bank, ms))
-        )
-        world.advance(period)
+        modes.command(MAV_CMD_GUIDED_CHANGE_SPEED, params, t)
+        modes.set_attitude_target(attitude_target_fields(decision.control.bank, ms), t)
+        airframe.advance_to(round(t + period, 9))
     m = world.metrics
     res.metrics = m.per_run()
     res.distance_errors = list(m.distance_errors)

@@ -10,13 +10,13 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.patches import Ellipse  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.patches import Ellipse
 
-from sim_autopilot.inprocess import RunResult  # noqa: E402
-from sim_autopilot.scenario import Scenario  # noqa: E402
+from sim_autopilot.inprocess import RunResult
+from sim_autopilot.scenario import Scenario
 
 COLOURS = {"none": "tab:gray", "penalty": "tab:orange", "hierarchical": "tab:blue",
            "constrained": "tab:green"}

@@ -8,11 +8,10 @@ campaign, which skips the wire, sees exactly the values a MAVLink run delivers.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from typing import Any
 
 from companion.frames import LocalFrame
-from companion.telemetry import f32, quaternion_bank
+from companion.telemetry import f32
 from companion.types import RadarMeasurement, UAVState, Zone
 
 
@@ -94,7 +93,3 @@ def no_fly_zone(zone: Zone, frame: LocalFrame, time_s: float) -> dict[str, Any]:
         "orientation": f32(zone.orientation),
     }
 
-
-def bank_from_attitude_target(fields: Mapping[str, Any]) -> float:
-    """The roll demand of a SET_ATTITUDE_TARGET (its quaternion's roll)."""
-    return quaternion_bank([float(v) for v in fields["q"]])

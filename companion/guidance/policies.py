@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
-from companion.guidance.problem import DecisionProblem, ZoneTrack
+from companion.guidance.problem import DecisionProblem, ZoneTrack, _ratio
 from companion.maths.adjoint import Path, backward
 from companion.types import Control, Decision, FloatArray
 
@@ -288,13 +288,17 @@ class ConstrainedPolicy(Policy):
         self._tracker = TrackingPolicy(**kw)
 
     def _relevant(self, problem: DecisionProblem) -> list[ZoneTrack]:
-        """Zones a plan could reach within the horizon (others cannot bind)."""
-        reach = problem.limits.speed_max * problem.dt * (problem.horizon + 1)
+        """Zones a plan could reach within the horizon (others cannot bind).
+
+        The UAV and a moving zone close at most at ``speed_max + |v_zone|``.
+        """
+        steps = problem.dt * (problem.horizon + 1)
         out = []
         for zt in problem.zones:
+            reach = (problem.limits.speed_max + float(np.hypot(*zt.zone.velocity))) * steps
             rho = zt.normalized_radius(problem.uav.position[None, :], self.params.margin)[0]
-            # rho * minor axis bounds the distance from below.
-            minor = (zt.zone.r_danger + self.params.margin) * min(1.0, zt.zone.minor_ratio or 1.0)
+            # (rho - 1) * semi-minor axis bounds the distance to the boundary from below.
+            minor = (zt.zone.r_danger + self.params.margin) * _ratio(zt.zone)
             if (rho - 1.0) * minor <= reach:
                 out.append(zt)
         return out

@@ -64,30 +64,35 @@ def _ellipse_distance(a: float, b: float, u: float, w: float) -> float:
     bisection on Eberly's monotone function; robust for points on the axes.
     """
     u, w = abs(u), abs(w)
-    if w < 1e-12:
+    # Within 1e-6 b of the major axis treat the point as on it: the distance is
+    # 1-Lipschitz, so the error is at most w, while the bisection below loses
+    # relative precision there (s + 1 -> 0).
+    if w <= 1e-6 * b:
         if u < a - b * b / a:
             # Closest point off the major-axis vertex (interior, near the centre).
             x0 = a * a * u / (a * a - b * b)
             y0 = b * math.sqrt(max(0.0, 1.0 - (x0 / a) ** 2))
             return math.hypot(x0 - u, y0)
         return abs(u - a)
-    if u < 1e-12:
+    if u <= 1e-6 * b:
         return abs(w - b)
     z0, z1 = u / a, w / b
     g = z0 * z0 + z1 * z1 - 1.0
-    if abs(g) < 1e-15:
+    if g == 0.0:
         return 0.0
     r0 = (a / b) ** 2
     n0 = r0 * z0
     s0 = z1 - 1.0
     s1 = 0.0 if g < 0 else math.hypot(n0, z1) - 1.0
     s = 0.0
-    for _ in range(100):
+    for _ in range(200):
         s = 0.5 * (s0 + s1)
+        if s in (s0, s1):
+            break  # bisected to the last bit (Eberly's termination)
         ratio0 = n0 / (s + r0)
         ratio1 = z1 / (s + 1.0)
         gs = ratio0 * ratio0 + ratio1 * ratio1 - 1.0
-        if abs(gs) < 1e-14 or (s1 - s0) < 1e-14:
+        if gs == 0.0:
             break
         if gs > 0:
             s0 = s

@@ -34,12 +34,12 @@ def clamp_control(u: Control, limits: VehicleLimits) -> Control:
 
 
 def uav_step(s: UAVState, u: Control, dt: float, limits: VehicleLimits) -> UAVState:
-    """One step of the discrete kinematic model (1)."""
+    """One step of the discrete kinematic model (1) (speed floored at 1 mm/s for the turn)."""
     return UAVState(
         north=s.north + s.speed * dt * math.cos(s.course),
         east=s.east + s.speed * dt * math.sin(s.course),
         speed=clamp(s.speed + u.accel * dt, limits.speed_min, limits.speed_max),
-        course=wrap_pi(s.course + G * dt * math.tan(u.bank) / s.speed),
+        course=wrap_pi(s.course + G * dt * math.tan(u.bank) / max(s.speed, 1e-3)),
     )
 
 

@@ -1,0 +1,157 @@
+"""Decision-time benchmark: our solvers against the paper's way, on the same problems.
+
+Records the decision problems (and warm starts) met along a reference-scenario run,
+then solves each again with every policy's own solver, and with the baseline the
+paper used — SLSQP with finite-difference gradients over a plain implementation of
+the objective (like MATLAB's fmincon), from the same start — and prints median and
+p99 decision time, the speed ratio, and both achieved objective values (evaluated
+by the same function).
+
+    python benchmarks/decision_time.py [--scenario reference] [--horizons 5,10] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+from scipy.optimize import minimize
+
+from companion.guidance import GuidanceCore, make_policy
+from companion.guidance.policies import PenaltyPolicy, Policy
+from companion.guidance.problem import DecisionProblem
+from companion.maths.fisher import det_components, fim_increment
+from companion.maths.models import uav_step
+from companion.types import Control, FloatArray
+from sim_autopilot.inprocess import guidance_config_for, run_one
+from sim_autopilot.scenario import load_scenario
+
+
+def plain_tracking(problem: DecisionProblem, z: FloatArray) -> float:
+    """log f_tracking (12) written the straightforward way: step (1), accumulate (9)."""
+    h = problem.horizon
+    s = problem.uav
+    g = np.zeros(3)
+    total = 0.0
+    positions = [s.position]
+    for j in range(h + 1):
+        u = Control(z[j], z[h + j]) if j < h else Control(0.0, 0.0)
+        s = uav_step(s, u, problem.dt, problem.limits)
+        positions.append(s.position)
+    for i in range(2, h + 2):
+        rel = (problem.target_positions[i] - positions[i])[None, :]
+        g = g + fim_increment(rel, problem.radar.sigma_r, problem.radar.sigma_phi,
+                              problem.radar.r_floor)[0]
+        total += float(det_components(g))
+    return math.log(max(total, 1e-300))
+
+
+def baseline_solve(problem: DecisionProblem, z0: FloatArray, penalty: PenaltyPolicy | None
+                   ) -> tuple[FloatArray, float]:
+    """SLSQP, finite-difference gradients, plain objective (penalised if ``penalty``)."""
+    def f(z: FloatArray) -> float:
+        v = plain_tracking(problem, z)
+        if penalty is not None:
+            v -= penalty.params.alpha * penalty.penalty(problem, problem.path(z))[0]
+        return -v
+
+    res = minimize(f, z0, method="SLSQP", bounds=problem.bounds, options={"maxiter": 100})
+    return res.x, -float(res.fun)
+
+
+def record(scenario_name: str, policy: str, seed: int, horizon: int
+           ) -> list[tuple[DecisionProblem, FloatArray | None]]:
+    """The decision problems a run meets, with the warm start each had."""
+    scenario = load_scenario(scenario_name)
+    cfg = replace(guidance_config_for(scenario, policy), horizon=horizon)
+    seen: list[tuple[DecisionProblem, FloatArray | None]] = []
+    original = Policy.decide
+
+    real_init = GuidanceCore.__init__
+
+    def init(self: GuidanceCore, config):  # type: ignore[no-untyped-def]
+        real_init(self, config)
+        inner = self.policy.decide
+
+        def spy(problem: DecisionProblem, warm: FloatArray | None = None):  # type: ignore[no-untyped-def]
+            seen.append((problem, None if warm is None else warm.copy()))
+            return inner(problem, warm)
+
+        self.policy.decide = spy  # type: ignore[method-assign]
+
+    GuidanceCore.__init__ = init  # type: ignore[method-assign]
+    try:
+        run_one(scenario, policy, seed, cfg)
+    finally:
+        GuidanceCore.__init__ = real_init  # type: ignore[method-assign]
+    del original
+    return seen
+
+
+def objective_of(policy: Policy, problem: DecisionProblem, z: FloatArray) -> float:
+    if isinstance(policy, PenaltyPolicy):
+        return policy.objective(problem, z)[0]
+    return problem.tracking_value(z)
+
+
+def bench(scenario: str, policy_name: str, horizon: int, seed: int) -> dict[str, float]:
+    problems = record(scenario, policy_name, seed, horizon)
+    sc = load_scenario(scenario)
+    cfg = replace(guidance_config_for(sc, policy_name), horizon=horizon)
+    policy = make_policy(cfg)
+    ours_t, base_t, ours_v, base_v = [], [], [], []
+    for problem, warm in problems:
+        t0 = time.perf_counter()
+        d = policy.decide(problem, warm)
+        ours_t.append(time.perf_counter() - t0)
+        z_ours = np.concatenate([d.plan[0], d.plan[1]])
+        z0 = warm if warm is not None else np.zeros(2 * horizon)
+        pen = policy if isinstance(policy, PenaltyPolicy) else None
+        t0 = time.perf_counter()
+        z_base, _ = baseline_solve(problem, z0, pen)
+        base_t.append(time.perf_counter() - t0)
+        if d.mode != "AVOID" or isinstance(policy, PenaltyPolicy):
+            ours_v.append(objective_of(policy, problem, z_ours))
+            base_v.append(objective_of(policy, problem, z_base))
+    q = lambda xs, p: float(np.percentile(xs, p))  # noqa: E731
+    return {
+        "n": len(problems),
+        "ours_median_ms": q(ours_t, 50) * 1e3, "ours_p99_ms": q(ours_t, 99) * 1e3,
+        "base_median_ms": q(base_t, 50) * 1e3, "base_p99_ms": q(base_t, 99) * 1e3,
+        "ratio_median": q(base_t, 50) / q(ours_t, 50),
+        "ours_objective": statistics.fmean(ours_v) if ours_v else math.nan,
+        "base_objective": statistics.fmean(base_v) if base_v else math.nan,
+        "ours_not_worse": float(np.mean(np.asarray(ours_v) >= np.asarray(base_v) - 1e-6))
+        if ours_v else math.nan,
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="reference")
+    ap.add_argument("--horizons", default="5,10")
+    ap.add_argument("--policies", default="none,penalty,hierarchical,constrained")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    print(f"scenario {args.scenario}, seed {args.seed}; baseline = SLSQP + finite differences "
+          "over the plain objective, same start; objective = mean log f over tracking decisions")
+    print(f"{'policy':<13}{'H':>3}{'n':>5}{'ours med':>10}{'ours p99':>10}{'base med':>10}"
+          f"{'base p99':>10}{'ratio':>8}{'obj ours':>10}{'obj base':>10}{'ours>=base':>11}")
+    for h in (int(x) for x in args.horizons.split(",")):
+        for p in args.policies.split(","):
+            r = bench(args.scenario, p, h, args.seed)
+            print(f"{p:<13}{h:>3}{r['n']:>5}{r['ours_median_ms']:>9.2f}m{r['ours_p99_ms']:>9.2f}m"
+                  f"{r['base_median_ms']:>9.2f}m{r['base_p99_ms']:>9.2f}m{r['ratio_median']:>7.1f}x"
+                  f"{r['ours_objective']:>10.3f}{r['base_objective']:>10.3f}"
+                  f"{r['ours_not_worse']:>10.0%}")
+            sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,521 @@
+"""Runs the simulated ArduPlane: world + GUIDED mode machine + MAVLink endpoint.
+
+Two clocks:
+
+* **Real time** with a speedup X: simulated time runs X times faster than the wall
+  clock; telemetry streams, the radar (every ``radar.period_s``) and the obstacle
+  sensor (every decision period) follow simulated time.
+* **Lockstep** (design section 4): for decision step k the sim publishes, at
+  autopilot time ``k*T``, the radar measurements due, the zones in sensor range, the
+  due streams and last ``GLOBAL_POSITION_INT`` (the companion decides on the position
+  message), after a settle time (default 1 s wall) once the companion is first heard.
+  It then holds simulated time until it receives a ``SET_ATTITUDE_TARGET``
+  stamped with that ``time_boot_ms``, or a wall timeout (default 5 s, a missed
+  decision), applies it and advances by T. The publishing order and the random draws
+  are those of :func:`sim_autopilot.inprocess.run_one`, so both agree for one seed.
+
+What the companion reports feeds the run summary (design section 7): its policy from
+a ``STATUSTEXT`` ``"policy=<name>"`` (sent once at start), decision times from
+``NAMED_VALUE_FLOAT`` ``"dec_time"`` (seconds), and target estimates from
+``FOLLOW_TARGET``, compared with the truth at their timestamps. Setpoints stamped
+older than the newest one seen are dropped (``attitude_stale``) so a late re-send
+cannot undo a decision.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import bisect
+import json
+import logging
+import math
+import os
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from companion.errors import ConfigError, GuidanceError
+from companion.link import constants as mav
+from companion.link.base import Link, Message
+from companion.telemetry import follow_target_position
+from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
+from sim_autopilot.endpoint import SimEndpoint
+from sim_autopilot.modes import GuidedModeMachine
+from sim_autopilot.scenario import Scenario, load_scenario
+from sim_autopilot.world import World
+
+log = logging.getLogger(__name__)
+
+DEFAULT_URL = "udpout:127.0.0.1:14550"
+HEARTBEAT_PERIOD_S = 1.0  # wall clock
+_EPS = 1e-9
+
+
+@dataclass(frozen=True, slots=True)
+class RunOptions:
+    """How to run: clock, pacing, timeouts and where to write results."""
+
+    lockstep: bool = False
+    speedup: float = 1.0
+    decision_period: float = 1.0
+    decision_timeout: float = 5.0
+    connect_timeout: float = 60.0
+    settle_time: float = 1.0
+    physics_rate_hz: float = 50.0
+    roll_time_constant: float = 0.0
+    summary_path: str | os.PathLike[str] | None = None
+
+    def __post_init__(self) -> None:
+        if not (self.speedup > 0 and self.decision_period > 0 and self.decision_timeout > 0):
+            raise ConfigError("speedup, decision period and decision timeout must be > 0")
+        if self.settle_time < 0 or self.connect_timeout <= 0:
+            raise ConfigError("settle time must be >= 0 and the connect timeout > 0")
+        if not (self.physics_rate_hz > 0 and self.roll_time_constant >= 0):
+            raise ConfigError("physics rate must be > 0 and the roll time constant >= 0")
+
+
+class TruthHistory:
+    """Target truth positions by time, to score estimates stamped in the past."""
+
+    def __init__(self, horizon_s: float = 120.0) -> None:
+        self._horizon = horizon_s
+        self._times: deque[float] = deque()
+        self._pos: deque[tuple[float, float]] = deque()
+
+    def record(self, t: float, north: float, east: float) -> None:
+        if self._times and t <= self._times[-1]:
+            return
+        self._times.append(t)
+        self._pos.append((north, east))
+        while self._times and self._times[0] < t - self._horizon:
+            self._times.popleft()
+            self._pos.popleft()
+
+    def at(self, t: float) -> tuple[float, float] | None:
+        """Linear interpolation at ``t``; None outside the recorded span."""
+        times = self._times
+        if not times or t < times[0] - 1e-6 or t > times[-1] + 1e-6:
+            return None
+        i = bisect.bisect_left(times, t - 1e-9)
+        if i >= len(times):
+            i = len(times) - 1
+        if abs(times[i] - t) <= 1e-6 or i == 0:
+            return self._pos[i]
+        t0, t1 = times[i - 1], times[i]
+        (n0, e0), (n1, e1) = self._pos[i - 1], self._pos[i]
+        w = (t - t0) / (t1 - t0)
+        return n0 + w * (n1 - n0), e0 + w * (e1 - e0)
+
+
+class CompanionReports:
+    """What the companion told the sim: policy, decision times, target estimates."""
+
+    def __init__(self, world: World, truth: TruthHistory) -> None:
+        self._world = world
+        self._truth = truth
+        self.policy: str | None = None
+        self.estimates_received = 0
+        self.estimates_unscored = 0
+        self.info_gains: list[float] = []
+
+    def observe(self, msg: Message) -> None:
+        if msg.name == "STATUSTEXT":
+            text = str(msg.get("text", "")).strip()
+            if text.startswith(mav.STATUSTEXT_POLICY_PREFIX):
+                self.policy = text[len(mav.STATUSTEXT_POLICY_PREFIX):].strip() or None
+        elif msg.name == "NAMED_VALUE_FLOAT":
+            name, value = str(msg.get("name", "")), float(msg.get("value", math.nan))
+            if not math.isfinite(value):
+                return
+            if name == mav.NAMED_VALUE_DECISION_TIME:
+                self._world.metrics.decision_times.append(value)
+            elif name == mav.NAMED_VALUE_INFO_GAIN:
+                self.info_gains.append(value)
+        elif msg.name == "FOLLOW_TARGET":
+            self.estimates_received += 1
+            self._score(msg)
+
+    def _score(self, msg: Message) -> None:
+        try:
+            t, north, east = follow_target_position(msg.fields, self._world.scenario.origin.frame)
+        except (KeyError, TypeError, ValueError):
+            self.estimates_unscored += 1
+            return
+        truth = self._truth.at(t)
+        if truth is None:
+            self.estimates_unscored += 1
+            return
+        metrics = self._world.metrics
+        metrics.estimates.append((t, north, east))
+        metrics.distance_errors.append(math.hypot(north - truth[0], east - truth[1]))
+
+
+class SimRunner:
+    """One run of the simulated autopilot over ``link`` (see the module docstring)."""
+
+    def __init__(
+        self, scenario: Scenario, seed: int, link: Link, options: RunOptions | None = None
+    ) -> None:
+        self.options = options or RunOptions()
+        self.scenario = scenario
+        self.seed = seed
+        self.link = link
+        self.world = World(scenario, seed, self.options.physics_rate_hz,
+                           self.options.roll_time_constant)
+        self.modes = mode_machine_for(self.world, scenario.uav.speed)
+        self.airframe = _RecordingAirframe(self.world, self.modes, self)
+        self.endpoint = SimEndpoint(link, self.world, self.modes)
+        self.truth = TruthHistory()
+        self.reports = CompanionReports(self.world, self.truth)
+        self.decisions_applied = 0
+        self.decisions_missed = 0
+        self._newest_stamp = -1
+        self._awaited_stamp: int | None = None
+        self._stamp_arrived = asyncio.Event()
+        self._heard_companion = asyncio.Event()
+        self._wall_start = 0.0
+        self._record_truth()
+
+    # -- top level ------------------------------------------------------------------
+
+    async def run(self) -> dict[str, Any]:
+        """Fly the scenario to its end; return (and write, if asked) the run summary."""
+        self._wall_start = time.monotonic()
+        tasks = [asyncio.create_task(self._receive_loop(), name="sim-rx"),
+                 asyncio.create_task(self._heartbeat_loop(), name="sim-heartbeat")]
+        try:
+            if self.options.lockstep:
+                await self._run_lockstep()
+            else:
+                await self._run_realtime()
+        finally:
+            for task in tasks:
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+        summary = self.summary()
+        if self.options.summary_path is not None:
+            write_summary(summary, self.options.summary_path)
+        return summary
+
+    def summary(self) -> dict[str, Any]:
+        """The run summary of design section 7 (NaN / infinity written as null)."""
+        per_run = self.world.metrics.per_run()
+        out: dict[str, Any] = {
+            "scenario": self.scenario.name,
+            "run": 0,
+            "seed": self.seed,
+            **per_run,
+            "policy": self.reports.policy,
+            "decisions_applied": self.decisions_applied,
+            "decisions_missed": self.decisions_missed,
+            "estimates_received": self.reports.estimates_received,
+            "commands_rejected": dict(sorted(self.modes.rejected.items())),
+            "guided_timeouts": self.modes.guided_timeouts,
+            "max_abs_bank_deg_applied": math.degrees(self.modes.max_abs_bank),
+            "sim_time_s": self.world.time,
+            "wall_time_s": time.monotonic() - self._wall_start,
+            "lockstep": self.options.lockstep,
+            "link_rejected": dict(sorted(self.link.stats.rejected.items())),
+        }
+        return {k: _json_number(v) for k, v in out.items()}
+
+    # -- clocks ---------------------------------------------------------------------
+
+    async def _run_lockstep(self) -> None:
+        opts = self.options
+        try:
+            await asyncio.wait_for(self._heard_companion.wait(), opts.connect_timeout)
+        except asyncio.TimeoutError:
+            raise _NoCompanion(
+                f"no MAVLink peer heard within {opts.connect_timeout:g} s; lockstep needs one"
+            ) from None
+        # Let the companion finish its start-up requests (home, fence, streams) first:
+        # a position it cannot place yet (no origin) would cost step 0.
+        await asyncio.sleep(opts.settle_time)
+        period = opts.decision_period
+        radar_period = self.scenario.radar.period_s
+        n_steps = math.floor(self.scenario.duration_s / period + _EPS)
+        next_radar = 0.0
+        for k in range(n_steps):
+            t = round(k * period, 9)
+            # Radar measurements due by t, then zones, streams, and the position last.
+            while next_radar <= t + _EPS:
+                if next_radar < t - _EPS:
+                    next_radar = t
+                self.endpoint.publish_radar(self.world.radar_measurement())
+                next_radar = round(next_radar + radar_period, 9)
+            self.endpoint.publish_zones(self.world.reported_zones())
+            self.endpoint.poll_streams(skip=frozenset({mav.MSG_ID_GLOBAL_POSITION_INT}))
+            self._awaited_stamp = round(t * 1000.0)
+            self._stamp_arrived.clear()
+            self.endpoint.publish_position()
+            self.world.record_waypoint()
+            try:
+                await asyncio.wait_for(self._stamp_arrived.wait(), opts.decision_timeout)
+            except asyncio.TimeoutError:
+                self.decisions_missed += 1
+                log.info("step %d (t=%.3f s): no decision within %g s", k, t,
+                         opts.decision_timeout)
+            self._awaited_stamp = None
+            self._advance_to(round(t + period, 9))
+            await asyncio.sleep(0)
+
+    async def _run_realtime(self) -> None:
+        opts = self.options
+        loop = asyncio.get_running_loop()
+        dt = 1.0 / opts.physics_rate_hz
+        duration = self.scenario.duration_s
+        radar_period = self.scenario.radar.period_s
+        next_radar = next_waypoint = 0.0
+        wall0 = loop.time()
+        while True:
+            sim_target = min(duration, (loop.time() - wall0) * opts.speedup)
+            chunks = 0
+            while True:
+                now = self.world.time
+                if now >= next_waypoint - _EPS:
+                    self.endpoint.publish_zones(self.world.reported_zones())
+                    self.world.record_waypoint()
+                    next_waypoint = round(next_waypoint + opts.decision_period, 9)
+                if now >= next_radar - _EPS:
+                    self.endpoint.publish_radar(self.world.radar_measurement())
+                    next_radar = round(next_radar + radar_period, 9)
+                self.endpoint.poll_streams()
+                if now >= sim_target - _EPS or now >= duration - _EPS:
+                    break
+                self._advance_to(min(round(now + dt, 9), duration))
+                chunks += 1
+                if chunks % 200 == 0:
+                    await asyncio.sleep(0)  # let the receiver run at high speedups
+            if self.world.time >= duration - _EPS:
+                return
+            await asyncio.sleep(min(0.01, dt / opts.speedup))
+
+    def _advance_to(self, t_end: float) -> None:
+        self.airframe.advance_to(t_end)
+
+    def _record_truth(self) -> None:
+        pos = self.world.target.position
+        self.truth.record(self.world.time, float(pos[0]), float(pos[1]))
+
+    # -- tasks ----------------------------------------------------------------------
+
+    async def _receive_loop(self) -> None:
+        while True:
+            try:
+                msg = await self.link.recv()
+            except GuidanceError as exc:
+                log.warning("link closed: %s", exc)
+                return
+            self._heard_companion.set()
+            if msg.name == "SET_ATTITUDE_TARGET":
+                self._on_attitude_target(msg)
+            else:
+                self.endpoint.handle(msg)
+                self.reports.observe(msg)
+
+    def _on_attitude_target(self, msg: Message) -> None:
+        if msg.get("target_system", 0) not in (0, self.link.system_id):
+            return
+        try:
+            stamp = int(msg["time_boot_ms"])
+        except (KeyError, TypeError, ValueError):
+            self.modes.rejected["malformed_set_attitude_target"] += 1
+            return
+        if stamp < self._newest_stamp:
+            self.modes.rejected["attitude_stale"] += 1
+            return
+        fresh = stamp > self._newest_stamp
+        self._newest_stamp = stamp
+        self.endpoint.last_attitude_target = None
+        self.endpoint.handle(msg)
+        accepted = self.endpoint.last_attitude_target is msg
+        if self.options.lockstep:
+            if stamp == self._awaited_stamp and not self._stamp_arrived.is_set():
+                self.decisions_applied += int(accepted)
+                self._stamp_arrived.set()
+        elif fresh and accepted:
+            self.decisions_applied += 1
+            self.airframe.apply_setpoint()
+
+    async def _heartbeat_loop(self) -> None:
+        while True:
+            try:
+                self.endpoint.send_heartbeat()
+            except GuidanceError as exc:
+                log.debug("heartbeat not sent: %s", exc)
+            await asyncio.sleep(HEARTBEAT_PERIOD_S)
+
+
+class _NoCompanion(GuidanceError):
+    """Lockstep could not start: nobody to step with."""
+
+
+def _json_number(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_summary(summary: dict[str, Any], path: str | os.PathLike[str]) -> None:
+    """Write the summary as JSON (atomically: temp file then rename)."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.tmp")
+    tmp.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    os.replace(tmp, target)
+
+
+async def run_sim(
+    scenario: Scenario | str | os.PathLike[str],
+    seed: int,
+    url: str,
+    *,
+    lockstep: bool = False,
+    speedup: float = 1.0,
+    summary_path: str | os.PathLike[str] | None = None,
+    signing: Any = None,
+    tlog_path: str | os.PathLike[str] | None = None,
+    system_id: int = 1,
+    decision_period: float = 1.0,
+    decision_timeout: float = 5.0,
+    connect_timeout: float = 60.0,
+    settle_time: float = 1.0,
+    physics_rate_hz: float = 50.0,
+    roll_time_constant: float = 0.0,
+) -> dict[str, Any]:
+    """Open ``url`` as the autopilot (``system_id``/1), fly ``scenario`` to its end.
+
+    ``signing`` is a :class:`companion.link.mavlink.SigningConfig` or None. Returns the
+    run summary (also written to ``summary_path`` if given).
+    """
+    from companion.link.mavlink import open_link
+
+    scn = scenario if isinstance(scenario, Scenario) else load_scenario(os.fspath(scenario))
+    options = RunOptions(
+        lockstep=lockstep,
+        speedup=speedup,
+        decision_period=decision_period,
+        decision_timeout=decision_timeout,
+        connect_timeout=connect_timeout,
+        settle_time=settle_time,
+        physics_rate_hz=physics_rate_hz,
+        roll_time_constant=roll_time_constant,
+        summary_path=summary_path,
+    )
+    link = await open_link(url, system_id, mav.MAV_COMP_ID_AUTOPILOT1, signing=signing,
+                           tlog_path=tlog_path)
+    try:
+        runner = SimRunner(scn, seed, link, options)
+        log.info("sim-autopilot: %s seed %d on %s (%s)", scn.name, seed, url,
+                 "lockstep" if lockstep else f"real time x{speedup:g}")
+        return await runner.run()
+    finally:
+        await link.close()
+
+
+# ----------------------------------------------------------------------------------
+# Command line (wired into ``sim-autopilot`` by sim_autopilot/cli.py)
+# ----------------------------------------------------------------------------------
+
+
+def add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the flags of ``sim-autopilot --mavlink URL ...`` (design section 6)."""
+    parser.add_argument("--mavlink", default=DEFAULT_URL, metavar="URL",
+                        help=f"link URL as pymavlink spells it (default {DEFAULT_URL})")
+    parser.add_argument("--scenario", default="reference", metavar="FILE",
+                        help="scenario YAML or bundled name (default: reference)")
+    parser.add_argument("--seed", type=int, default=0, metavar="N")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="hold simulated time for each decision (design section 4)")
+    parser.add_argument("--speedup", type=float, default=1.0, metavar="X",
+                        help="real-time mode: simulated seconds per wall second")
+    parser.add_argument("--summary", metavar="PATH", help="write the run summary JSON here")
+    parser.add_argument("--signing-key", metavar="FILE",
+                        help="MAVLink 2 signing key file (64 hex digits or a passphrase)")
+    parser.add_argument("--require-signing", action="store_true",
+                        help="reject unsigned or wrongly signed messages")
+    parser.add_argument("--tlog", metavar="PATH", help="log all traffic as a MAVProxy .tlog")
+    parser.add_argument("--system-id", type=int, default=1, metavar="ID")
+    parser.add_argument("--decision-period", type=float, default=1.0, metavar="S")
+    parser.add_argument("--decision-timeout", type=float, default=5.0, metavar="S",
+                        help="lockstep: wall seconds to wait for a decision (default 5)")
+    parser.add_argument("--connect-timeout", type=float, default=60.0, metavar="S",
+                        help="lockstep: wall seconds to wait for the companion (default 60)")
+    parser.add_argument("--settle-time", type=float, default=1.0, metavar="S",
+                        help="lockstep: wall seconds between first contact and step 0")
+    parser.add_argument("--roll-time-constant", type=float, default=0.0, metavar="S",
+                        help="first-order roll lag of the airframe (default 0 = none)")
+    parser.add_argument("--physics-rate", type=float, default=50.0, metavar="HZ")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run from parsed arguments; exit code 0 ok, 2 bad input, 1 runtime failure."""
+    from companion.link.mavlink import SigningConfig
+
+    try:
+        scenario = load_scenario(args.scenario)
+        signing = None
+        if args.signing_key:
+            signing = SigningConfig.from_key_file(args.signing_key, args.require_signing)
+        elif args.require_signing:
+            raise ConfigError("needs --signing-key", key="--require-signing")
+        if not 1 <= args.system_id <= 255:
+            raise ConfigError("must be 1..255", key="--system-id")
+        if not (args.speedup > 0 and math.isfinite(args.speedup)):
+            raise ConfigError("must be a positive number", key="--speedup")
+        coro = run_sim(
+            scenario, args.seed, args.mavlink,
+            lockstep=args.lockstep, speedup=args.speedup, summary_path=args.summary,
+            signing=signing, tlog_path=args.tlog, system_id=args.system_id,
+            decision_period=args.decision_period, decision_timeout=args.decision_timeout,
+            connect_timeout=args.connect_timeout, settle_time=args.settle_time,
+            physics_rate_hz=args.physics_rate,
+            roll_time_constant=args.roll_time_constant,
+        )
+    except ConfigError as exc:
+        log.error("sim-autopilot: %s", exc)
+        return 2
+    try:
+        summary = asyncio.run(coro)
+    except ConfigError as exc:  # e.g. a bad --mavlink URL, found when opening
+        log.error("sim-autopilot: %s", exc)
+        return 2
+    except (GuidanceError, OSError) as exc:
+        log.error("sim-autopilot: %s", exc)
+        return 1
+    except KeyboardInterrupt:
+        return 1
+    log.info("sim-autopilot: done: %d decisions applied, %d missed",
+             summary["decisions_applied"], summary["decisions_missed"])
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sim_autopilot.runner``: the run command without the CLI wrapper."""
+    parser = argparse.ArgumentParser(prog="sim-autopilot", description=__doc__.splitlines()[0])
+    add_run_arguments(parser)
+    parser.add_argument("-v", "--verbose", action="store_true")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    return run_from_args(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+class _RecordingAirframe(GuidedAirframe):
+    """The airframe, recording the target truth after every segment for the runner."""
+
+    def __init__(self, world: World, modes: GuidedModeMachine, runner: SimRunner) -> None:
+        super().__init__(world, modes)
+        self._runner = runner
+
+    def on_segment(self) -> None:
+        self._runner._record_truth()

@@ -1,0 +1,218 @@
+"""Transports: UDP peer locking, udpout filtering, TCP, tlogs, URL errors (127.0.0.1 only)."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import socket
+from collections.abc import AsyncIterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from companion.errors import ConfigError, LinkError
+from companion.link.base import Link, Message
+from companion.link.mavlink import Codec, MavlinkLink, SigningConfig, open_link, read_tlog
+
+HB: dict[str, Any] = {"type": 1, "autopilot": 3, "base_mode": 129, "custom_mode": 15,
+                      "system_status": 4, "mavlink_version": 3}
+KEY = bytes(range(1, 33))
+TIMEOUT = 5.0
+
+
+async def recv(link: Link, timeout: float = TIMEOUT) -> Message:
+    return await asyncio.wait_for(link.recv(), timeout)
+
+
+def port_of(link: Link) -> int:
+    assert isinstance(link, MavlinkLink)
+    return int(link.local_address[1])  # type: ignore[attr-defined]
+
+
+@pytest.fixture
+async def closing() -> AsyncIterator[list[Link]]:
+    links: list[Link] = []
+    yield links
+    for link in links:
+        await link.close()
+
+
+def stranger_socket() -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.setblocking(False)
+    return sock
+
+
+async def nothing_arrives(sock: socket.socket, wait: float = 0.3) -> bool:
+    await asyncio.sleep(wait)
+    try:
+        sock.recv(2048)
+    except BlockingIOError:
+        return True
+    return False
+
+
+async def test_udpin_udpout_exchange(closing: list[Link]) -> None:
+    server = await open_link("udpin:127.0.0.1:0", 255, 190)
+    closing.append(server)
+    client = await open_link(f"udpout:127.0.0.1:{port_of(server)}", 1, 1)
+    closing.append(client)
+    client.send("HEARTBEAT", **HB)
+    msg = await recv(server)
+    assert msg.name == "HEARTBEAT" and msg.src_system == 1 and msg["custom_mode"] == 15
+    server.send("PARAM_REQUEST_LIST", target_system=1, target_component=1)
+    reply = await recv(client)
+    assert reply.name == "PARAM_REQUEST_LIST" and reply.src_component == 190
+    assert server.stats.received == 1 and client.stats.sent == 1
+
+
+async def test_udpin_locks_onto_first_peer_and_ignores_stranger(closing: list[Link]) -> None:
+    server = await open_link("udpin:127.0.0.1:0", 255, 190)
+    closing.append(server)
+    port = port_of(server)
+    client = await open_link(f"udpout:127.0.0.1:{port}", 1, 1)
+    closing.append(client)
+    client.send("HEARTBEAT", **HB)
+    await recv(server)
+
+    stranger = stranger_socket()
+    try:
+        stranger.sendto(Codec(66, 1).encode("HEARTBEAT", HB), ("127.0.0.1", port))
+        await asyncio.sleep(0.2)
+        assert server.stats.rejected["foreign_peer"] == 1
+        server.send("HEARTBEAT", **HB)  # must go to the locked peer, not the stranger
+        assert (await recv(client)).src_system == 255
+        assert await nothing_arrives(stranger)
+        assert server.stats.received == 1
+    finally:
+        stranger.close()
+
+
+async def test_signed_udpin_locks_only_on_a_signed_peer(closing: list[Link]) -> None:
+    signing = SigningConfig(KEY, require=True)
+    server = await open_link("udpin:127.0.0.1:0", 255, 190, signing=signing)
+    closing.append(server)
+    port = port_of(server)
+    stranger = stranger_socket()
+    try:
+        stranger.sendto(Codec(66, 1).encode("HEARTBEAT", HB), ("127.0.0.1", port))
+        await asyncio.sleep(0.2)
+        assert server.stats.rejected["unsigned"] == 1
+        client = await open_link(f"udpout:127.0.0.1:{port}", 1, 1, signing=signing)
+        closing.append(client)
+        client.send("HEARTBEAT", **HB)
+        assert (await recv(server)).signed
+        server.send("HEARTBEAT", **HB)
+        assert (await recv(client)).signed
+        assert await nothing_arrives(stranger)
+    finally:
+        stranger.close()
+
+
+async def test_udpout_accepts_only_its_peer(closing: list[Link]) -> None:
+    target = stranger_socket()  # plays the remote end
+    try:
+        client = await open_link(f"udpout:127.0.0.1:{target.getsockname()[1]}", 1, 1)
+        closing.append(client)
+        client.send("HEARTBEAT", **HB)
+        await asyncio.sleep(0.1)
+        _, client_addr = target.recvfrom(2048)
+        other = stranger_socket()
+        try:
+            other.sendto(Codec(66, 1).encode("HEARTBEAT", HB), client_addr)
+            target.sendto(Codec(2, 1).encode("HEARTBEAT", HB), client_addr)
+            msg = await recv(client)
+            assert msg.src_system == 2
+            assert client.stats.rejected["foreign_peer"] == 1
+        finally:
+            other.close()
+    finally:
+        target.close()
+
+
+async def test_send_before_any_peer_is_dropped(closing: list[Link]) -> None:
+    server = await open_link("udpin:127.0.0.1:0", 255, 190)
+    closing.append(server)
+    server.send("HEARTBEAT", **HB)  # nobody to send to: dropped, never blocks
+    assert server.stats.sent == 0
+    assert isinstance(server, MavlinkLink) and server.unsent == 1
+
+
+async def test_tlog_written_and_readable(tmp_path: Path, closing: list[Link]) -> None:
+    tlog = tmp_path / "logs" / "flight.tlog"
+    server = await open_link("udpin:127.0.0.1:0", 255, 190, tlog_path=tlog)
+    closing.append(server)
+    client = await open_link(f"udpout:127.0.0.1:{port_of(server)}", 1, 1)
+    closing.append(client)
+    client.send("HEARTBEAT", **HB)
+    await recv(server)
+    server.send("STATUSTEXT", severity=6, text="hello")
+    await recv(client)
+    records = list(read_tlog(tlog))  # flushed after each write: readable while open
+    assert [m.name for _, m in records] == ["HEARTBEAT", "STATUSTEXT"]
+    assert records[0][0] <= records[1][0]
+    assert records[1][1]["text"] == "hello"
+
+    from pymavlink import mavutil  # only tests may import pymavlink besides the adapter
+
+    mlog = mavutil.mavlink_connection(str(tlog))
+    first = mlog.recv_match(type="HEARTBEAT", blocking=False)
+    assert first is not None and first.custom_mode == 15
+    assert abs(first._timestamp - records[0][0]) < 1e-3
+
+
+async def test_unwritable_tlog_warns_once_and_link_works(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture, closing: list[Link]
+) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with caplog.at_level(logging.WARNING):
+        server = await open_link("udpin:127.0.0.1:0", 255, 190, tlog_path=blocker / "a.tlog")
+    closing.append(server)
+    client = await open_link(f"udpout:127.0.0.1:{port_of(server)}", 1, 1)
+    closing.append(client)
+    client.send("HEARTBEAT", **HB)
+    assert (await recv(server)).name == "HEARTBEAT"
+    assert sum("tlog" in r.getMessage() for r in caplog.records) == 1
+
+
+async def test_tcpin_and_tcp_stream(closing: list[Link]) -> None:
+    server = await open_link("tcpin:127.0.0.1:0", 255, 190)
+    closing.append(server)
+    client = await open_link(f"tcp:127.0.0.1:{port_of(server)}", 1, 1)
+    closing.append(client)
+    for i in range(20):
+        client.send("NAMED_VALUE_FLOAT", time_boot_ms=i, name="dec_time", value=0.01 * i)
+    got = [await recv(server) for _ in range(20)]
+    assert [m["time_boot_ms"] for m in got] == list(range(20))
+    assert got[3]["name"] == "dec_time"
+    await asyncio.sleep(0.05)
+    server.send("HEARTBEAT", **HB)
+    assert (await recv(client)).src_system == 255
+
+
+async def test_recv_after_close_raises(closing: list[Link]) -> None:
+    link = await open_link("udpin:127.0.0.1:0", 255, 190)
+    await link.close()
+    with pytest.raises(LinkError):
+        await recv(link)
+    with pytest.raises(LinkError):
+        link.send("HEARTBEAT", **HB)
+
+
+@pytest.mark.parametrize(
+    "url", ["", "udpin:127.0.0.1", "udpout:127.0.0.1:0", "tcp:host:notaport",
+            "bogus:1.2.3.4:5", "udpin:127.0.0.1:70000", "/dev/ttyS0,fast"],
+)
+async def test_bad_url_is_config_error(url: str) -> None:
+    with pytest.raises(ConfigError):
+        await open_link(url, 1, 1)
+
+
+async def test_unopenable_transports_are_link_errors() -> None:
+    with pytest.raises(LinkError):
+        await open_link("serial:/dev/does-not-exist-fisher:57600", 1, 1)
+    with pytest.raises(LinkError):
+        await open_link("udpin:203.0.113.1:0", 1, 1)  # not an address of this machine

@@ -1,0 +1,141 @@
+"""MAVProxy, a real ground station, connects to sim-autopilot over UDP on 127.0.0.1.
+
+Runs both as processes: the sim (``python -m sim_autopilot.runner``) sends to
+MAVProxy's ``udpin`` port; MAVProxy must see the vehicle armed in GUIDED, read a
+position near the scenario origin, a parameter and the fence.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import IO
+
+import pytest
+import yaml
+
+from sim_autopilot.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def mavproxy_path() -> str | None:
+    found = shutil.which("mavproxy.py")
+    if found:
+        return found
+    beside = Path(sys.executable).parent / "mavproxy.py"
+    return str(beside) if beside.exists() else None
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+class Output:
+    """Collects a process's stdout in a thread so waits can be bounded."""
+
+    def __init__(self, proc: subprocess.Popen[str]) -> None:
+        self.text = ""
+        self._lines: queue.Queue[str] = queue.Queue()
+        assert proc.stdout is not None
+        threading.Thread(target=self._pump, args=(proc.stdout,), daemon=True).start()
+
+    def _pump(self, stream: IO[str]) -> None:
+        for char in iter(lambda: stream.read(1), ""):
+            self._lines.put(char)
+
+    def wait_for(self, pattern: str, timeout: float) -> re.Match[str] | None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            match = re.search(pattern, self.text)
+            if match:
+                return match
+            try:
+                self.text += self._lines.get(timeout=0.1)
+                while not self._lines.empty():
+                    self.text += self._lines.get_nowait()
+            except queue.Empty:
+                pass
+        return re.search(pattern, self.text)
+
+
+def stop(proc: subprocess.Popen[str]) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
+@pytest.mark.sitl
+@pytest.mark.timeout(90)
+def test_mavproxy_sees_guided_and_position(tmp_path: Path) -> None:
+    mavproxy = mavproxy_path()
+    if mavproxy is None:
+        pytest.skip("mavproxy.py is not installed (pip install MAVProxy)")
+    scenario = load_scenario("reference")
+    data = scenario.model_dump()
+    data["duration_s"] = 14.0
+    scn_file = tmp_path / "short.yaml"
+    scn_file.write_text(yaml.safe_dump(data))
+    port = free_udp_port()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(REPO), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    summary = tmp_path / "summary.json"
+
+    gcs = subprocess.Popen(
+        [sys.executable, mavproxy, f"--master=udpin:127.0.0.1:{port}", "--no-state",
+         "--default-modules=param,fence,mode,cmdlong"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True, cwd=tmp_path, env=env,
+    )
+    out = Output(gcs)
+    sim = None
+    try:
+        assert out.wait_for(r"Waiting for heartbeat", 30), out.text
+        sim = subprocess.Popen(
+            [sys.executable, "-m", "sim_autopilot.runner", "--mavlink",
+             f"udpout:127.0.0.1:{port}", "--scenario", str(scn_file), "--seed", "4",
+             "--summary", str(summary)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=env,
+        )
+        assert out.wait_for(r"Mode GUIDED", 20), out.text
+        assert "ARMED" in out.text
+        assert gcs.stdin is not None
+        gcs.stdin.write("status GLOBAL_POSITION_INT\n")
+        gcs.stdin.flush()
+        match = out.wait_for(r"GLOBAL_POSITION_INT \{[^}]*lat : (-?\d+), lon : (-?\d+)", 10)
+        assert match, out.text
+        north, east, _ = scenario.origin.frame.to_ned(int(match[1]) * 1e-7, int(match[2]) * 1e-7)
+        assert abs(north) < 1000 and abs(east) < 1000, (north, east)
+
+        gcs.stdin.write("fence list\n")
+        gcs.stdin.flush()
+        assert out.wait_for(r"5004 0 [-\d.]+ [-\d.]+ [-\d.]+ p1=80", 15), out.text
+        assert out.wait_for(r"Received \d+ parameters", 15), out.text
+        gcs.stdin.write("param show ROLL_LIMIT_DEG\n")
+        gcs.stdin.flush()
+        assert out.wait_for(r"ROLL_LIMIT_DEG\s+35", 15), out.text
+
+        _, err = sim.communicate(timeout=40)
+        assert sim.returncode == 0, err
+        result = json.loads(summary.read_text())
+        assert result["sim_time_s"] == pytest.approx(14.0)
+        assert result["policy"] is None and result["decisions_applied"] == 0
+    finally:
+        if sim is not None:
+            stop(sim)
+        stop(gcs)
