@@ -1,13 +1,24 @@
 """Target belief b(s^t) ~ N(mu, P) from range/bearing radar measurements (paper II.A).
 
-:class:`ExtendedKalmanTracker` wraps filterpy's ``ExtendedKalmanFilter``: constant-
-velocity prediction (2)-(3), range/bearing update (4)-(6) with the bearing residual
-wrapped to (-pi, pi] and a per-measurement R. An EKF rather than a UKF: at the
-ranges flown the polar model is only mildly nonlinear (bearing std << 1 rad), the
-Jacobian is exact and cheap, and filterpy's update is Joseph-form (P stays SPD,
-symmetrised after every step). The filter initialises from the first measurement
-(polar -> Cartesian, covariance through the Jacobian) and coasts (predict only)
-when measurements stop; an estimate older than ``stale_after`` is flagged stale.
+:class:`RadarTargetTracker` runs filterpy's Kalman filter on the constant-velocity
+model (2)-(3) with one of two updates for the range/bearing measurement (4)-(6),
+each with a per-measurement R (std proportional to range, or the std the radar
+reports):
+
+- ``converted`` (default): the measurement is converted to a position, debiased,
+  with its covariance through the Jacobian of the conversion *at the measurement*,
+  and fused linearly. Nothing is linearised about the prediction, so the update
+  stays sound when the prediction error is comparable to the range — the usual
+  situation for a UAV shadowing a target that turns under it, where the EKF's
+  Jacobian is evaluated in the wrong place, its gain collapses P, and the track
+  diverges (hundreds of metres on ``corridor.yaml``, see docs/algorithm.md).
+- ``ekf``: filterpy's ``ExtendedKalmanFilter`` update on the polar model with the
+  bearing residual wrapped to (-pi, pi]; kept for comparison and far ranges.
+
+Both updates are Joseph-form (filterpy) and P is symmetrised after every step. The
+filter initialises from the first measurement (polar -> Cartesian, covariance
+through the Jacobian) and coasts (predict only) when measurements stop; an
+estimate older than ``stale_after`` is flagged stale.
 """
 
 from __future__ import annotations
@@ -44,6 +55,21 @@ class TrackerConfig:
     stale_after: float = 5.0  # s without a measurement -> the track is stale
     min_std_range: float = 0.05  # m, floor on the range std (r -> 0)
     min_std_bearing: float = 1e-4  # rad, floor on the bearing std
+    method: str = "converted"  # "converted" (linear KF on converted measurements) or "ekf"
+
+
+def polar_to_position(r: float, b: float, r_cov: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Debiased (n, e) offset of a range/bearing measurement and its covariance.
+
+    ``r_cov`` is diag(var_r, var_b). The mean of ``cos(b + w)`` for ``w ~ N(0, var_b)``
+    is ``cos(b) exp(-var_b/2)``; dividing by that factor removes the conversion bias.
+    The covariance is the first-order one, ``J R J^T``, at the debiased point.
+    """
+    lam = math.exp(0.5 * float(r_cov[1, 1]))
+    c, s = math.cos(b), math.sin(b)
+    rr = r * lam
+    jac = np.array([[c, -rr * s], [s, rr * c]])
+    return rr * np.array([c, s]), jac @ r_cov @ jac.T
 
 
 def _residual(z: FloatArray, hx: FloatArray) -> FloatArray:
@@ -52,7 +78,7 @@ def _residual(z: FloatArray, hx: FloatArray) -> FloatArray:
     return y
 
 
-class ExtendedKalmanTracker:
+class RadarTargetTracker:
     """Gaussian belief of the target state (n, e, vn, ve), updated from radar."""
 
     def __init__(self, config: TrackerConfig | None = None) -> None:
@@ -105,6 +131,20 @@ class ExtendedKalmanTracker:
             return True
         kf = self._kf
         self._predict_to(m.time)
+        if self.config.method == "ekf":
+            self._update_ekf(kf, m, uav, r_cov)
+        else:
+            self._update_converted(kf, m, uav, r_cov)
+        kf.P = 0.5 * (kf.P + kf.P.T)
+        self._last_measurement_time = m.time
+        self.updates += 1
+        return True
+
+    @staticmethod
+    def _update_ekf(
+        kf: ExtendedKalmanFilter, m: RadarMeasurement, uav: FloatArray, r_cov: FloatArray
+    ) -> None:
+        """EKF update with the polar model (5), bearing residual wrapped."""
 
         def hx(x: FloatArray) -> FloatArray:
             return polar_measurement(x[:2, 0] - uav).reshape(2, 1)
@@ -116,18 +156,29 @@ class ExtendedKalmanTracker:
 
         z = np.array([[m.range], [wrap_pi(m.bearing)]])
         kf.update(z, jac, hx, R=r_cov, residual=_residual)
-        kf.P = 0.5 * (kf.P + kf.P.T)
-        self._last_measurement_time = m.time
-        self.updates += 1
-        return True
+
+    @staticmethod
+    def _update_converted(
+        kf: ExtendedKalmanFilter, m: RadarMeasurement, uav: FloatArray, r_cov: FloatArray
+    ) -> None:
+        """Linear update on the measurement converted to a position (polar -> NED).
+
+        The conversion is evaluated at the measurement itself, so no linearisation
+        point can be wrong: the EKF's Jacobian at the predicted position fails when
+        the prediction error is comparable to the range (the UAV over a turning
+        target), and then diverges. The conversion is debiased (the mean of
+        ``cos`` of a Gaussian bearing error is ``exp(-sigma^2/2)``).
+        """
+        pos, cov = polar_to_position(m.range, m.bearing, r_cov)
+        h = np.zeros((2, 4))
+        h[0, 0] = h[1, 1] = 1.0
+        kf.update((uav + pos).reshape(2, 1), lambda _x: h, lambda x: h @ x, R=cov)
 
     def _initialise(self, m: RadarMeasurement, uav: FloatArray, r_cov: FloatArray) -> None:
-        c, s = math.cos(m.bearing), math.sin(m.bearing)
-        pos = uav + m.range * np.array([c, s])
-        # d(n, e)/d(r, b) for n = r cos b, e = r sin b.
-        jac = np.array([[c, -m.range * s], [s, m.range * c]])
+        pos, cov = polar_to_position(m.range, m.bearing, r_cov)
+        pos = uav + pos
         p = np.zeros((4, 4))
-        p[:2, :2] = jac @ r_cov @ jac.T + np.eye(2) * 1e-6
+        p[:2, :2] = cov + np.eye(2) * 1e-6
         p[2:, 2:] = np.eye(2) * self.config.init_speed_std**2
         kf = ExtendedKalmanFilter(dim_x=4, dim_z=2)
         kf.x = np.array([[pos[0]], [pos[1]], [0.0], [0.0]])

@@ -9,7 +9,7 @@ import pytest
 from scipy.stats import chi2
 
 from companion.errors import EstimationError
-from companion.estimation import ExtendedKalmanTracker, TrackerConfig
+from companion.estimation import RadarTargetTracker, TrackerConfig
 from companion.types import RadarMeasurement
 
 
@@ -47,20 +47,24 @@ def _truth_q(dt, q):
 
 def test_estimate_before_any_measurement_raises():
     with pytest.raises(EstimationError):
-        ExtendedKalmanTracker().estimate(0.0)
+        RadarTargetTracker().estimate(0.0)
 
 
 def test_initialisation_polar_to_cartesian():
     cfg = TrackerConfig(sigma_r=0.01, sigma_phi=1e-4, init_speed_std=7.0)
-    trk = ExtendedKalmanTracker(cfg)
+    trk = RadarTargetTracker(cfg)
     uav = np.array([100.0, -50.0])
     r, b = 500.0, 0.6
     assert trk.update(_meas(3.0, r, b), uav)
     assert trk.initialised
     est = trk.estimate(3.0)
-    np.testing.assert_allclose(est.position, [100.0 + r * math.cos(b), -50.0 + r * math.sin(b)])
+    # Debiased conversion: E[cos(b + w)] = cos(b) exp(-var_b / 2) for w ~ N(0, var_b).
+    lam = math.exp(0.5 * (1e-4 * r) ** 2)
+    np.testing.assert_allclose(
+        est.position, [100.0 + lam * r * math.cos(b), -50.0 + lam * r * math.sin(b)]
+    )
     np.testing.assert_allclose(est.velocity, [0.0, 0.0])
-    jac = _jac_cart(r, b)
+    jac = _jac_cart(lam * r, b)
     rcov = np.diag([(0.01 * r) ** 2, (1e-4 * r) ** 2])
     np.testing.assert_allclose(est.cov[:2, :2], jac @ rcov @ jac.T, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(est.cov[2:, 2:], np.eye(2) * 49.0)
@@ -97,8 +101,8 @@ def _ekf_update(x, p, z, uav, rcov):
 )
 def test_update_matches_independent_ekf_with_the_right_noise(rs, bs, expected_r_std,
                                                               expected_b_std):
-    cfg = TrackerConfig(sigma_r=0.02, sigma_phi=2e-4, accel_noise=0.4)
-    trk = ExtendedKalmanTracker(cfg)
+    cfg = TrackerConfig(sigma_r=0.02, sigma_phi=2e-4, accel_noise=0.4, method="ekf")
+    trk = RadarTargetTracker(cfg)
     uav0 = np.array([0.0, 0.0])
     trk.update(_meas(0.0, 400.0, 0.5), uav0)
     prior = trk.estimate(1.0)  # predicted belief at the next measurement time
@@ -119,7 +123,7 @@ def test_update_matches_independent_ekf_with_the_right_noise(rs, bs, expected_r_
 
 def test_noise_floors_apply_for_tiny_stds():
     cfg = TrackerConfig(min_std_range=0.5, min_std_bearing=1e-3)
-    trk = ExtendedKalmanTracker(cfg)
+    trk = RadarTargetTracker(cfg)
     trk.update(_meas(0.0, 10.0, 0.2), np.zeros(2))  # 6) gives 0.1 m, 1e-3 rad
     est = trk.estimate(0.0)
     jac = _jac_cart(10.0, 0.2)
@@ -129,7 +133,7 @@ def test_noise_floors_apply_for_tiny_stds():
 
 def test_prediction_is_constant_velocity_with_white_acceleration_q():
     cfg = TrackerConfig(accel_noise=0.7)
-    trk = ExtendedKalmanTracker(cfg)
+    trk = RadarTargetTracker(cfg)
     trk.update(_meas(0.0, 300.0, 0.0), np.zeros(2))
     trk.update(_meas(1.0, 300.0, 0.0), np.zeros(2))
     e1 = trk.estimate(1.0)
@@ -141,7 +145,7 @@ def test_prediction_is_constant_velocity_with_white_acceleration_q():
 
 
 def test_coasting_grows_covariance_and_does_not_move_the_filter():
-    trk = ExtendedKalmanTracker()
+    trk = RadarTargetTracker()
     for k in range(10):
         trk.update(_meas(float(k), 300.0 + k, 0.1), np.array([5.0 * k, 0.0]))
     now = trk.estimate(9.0)
@@ -158,7 +162,7 @@ def test_coasting_grows_covariance_and_does_not_move_the_filter():
 
 
 def test_out_of_order_and_invalid_measurements_are_rejected():
-    trk = ExtendedKalmanTracker()
+    trk = RadarTargetTracker()
     assert trk.update(_meas(5.0, 300.0, 0.1), np.zeros(2))
     before = trk.estimate(5.0)
     assert not trk.update(_meas(4.0, 310.0, 0.1), np.zeros(2))
@@ -172,7 +176,7 @@ def test_out_of_order_and_invalid_measurements_are_rejected():
 
 def test_stale_flag():
     cfg = TrackerConfig(stale_after=5.0)
-    trk = ExtendedKalmanTracker(cfg)
+    trk = RadarTargetTracker(cfg)
     trk.update(_meas(10.0, 300.0, 0.1), np.zeros(2))
     assert not trk.estimate(14.9).stale
     assert not trk.estimate(15.0).stale
@@ -183,7 +187,7 @@ def test_stale_flag():
 
 
 def test_reset_forgets_track():
-    trk = ExtendedKalmanTracker()
+    trk = RadarTargetTracker()
     trk.update(_meas(10.0, 300.0, 0.1), np.zeros(2))
     trk.reset()
     assert not trk.initialised
@@ -191,7 +195,7 @@ def test_reset_forgets_track():
         trk.estimate(10.0)
     assert trk.update(_meas(1.0, 200.0, -0.3), np.zeros(2))  # earlier clock is fine now
     np.testing.assert_allclose(trk.estimate(1.0).position,
-                               [200.0 * math.cos(-0.3), 200.0 * math.sin(-0.3)])
+                               [200.0 * math.cos(-0.3), 200.0 * math.sin(-0.3)], rtol=1e-3)
 
 
 def test_bearing_wraparound_due_south():
@@ -199,7 +203,7 @@ def test_bearing_wraparound_due_south():
     2 pi jump would throw the estimate hundreds of metres east/west."""
     rng = np.random.default_rng(5)
     cfg = TrackerConfig(sigma_r=0.01, sigma_phi=1e-4, accel_noise=0.05)
-    trk = ExtendedKalmanTracker(cfg)
+    trk = RadarTargetTracker(cfg)
     target = np.array([-300.0, 0.0])
     signs_seen = set()
     for k in range(40):
@@ -221,7 +225,7 @@ def test_bearing_wraparound_due_south():
 
 
 def test_bearing_alternating_plus_minus_pi_noise_free():
-    trk = ExtendedKalmanTracker(TrackerConfig(accel_noise=0.05))
+    trk = RadarTargetTracker(TrackerConfig(accel_noise=0.05))
     for k in range(20):
         b = math.pi - 1e-3 if k % 2 == 0 else -math.pi + 1e-3
         trk.update(_meas(float(k), 400.0, b), np.zeros(2))
@@ -232,7 +236,7 @@ def test_bearing_alternating_plus_minus_pi_noise_free():
 
 def test_covariance_spd_after_many_updates():
     rng = np.random.default_rng(9)
-    trk = ExtendedKalmanTracker(TrackerConfig(accel_noise=0.2))
+    trk = RadarTargetTracker(TrackerConfig(accel_noise=0.2))
     tgt = np.array([0.0, 0.0, 3.0, -2.0])
     for k in range(500):
         t = 0.5 * k
@@ -263,7 +267,7 @@ def test_nees_consistency_monte_carlo():
     lq = np.linalg.cholesky(_truth_q(dt, q))
     nees = np.zeros((n_runs, n_steps + 1))
     for run in range(n_runs):
-        trk = ExtendedKalmanTracker(cfg)
+        trk = RadarTargetTracker(cfg)
         x = np.array([0.0, 0.0, *rng.normal(0.0, v_std, 2)])  # prior-consistent velocity
         phase = rng.uniform(0, 2 * math.pi)
         for k in range(n_steps + 1):
@@ -285,3 +289,58 @@ def test_nees_consistency_monte_carlo():
     assert lo < avg < hi, (lo, avg, hi)
     # most individual steps are within the bounds too (95 % expected)
     assert np.mean((per_step > lo) & (per_step < hi)) > 0.8
+
+
+def test_converted_update_matches_independent_linear_kalman_update():
+    """The default update: the measurement as a debiased position, fused linearly."""
+    cfg = TrackerConfig(sigma_r=0.02, sigma_phi=2e-4, accel_noise=0.4)
+    trk = RadarTargetTracker(cfg)
+    trk.update(_meas(0.0, 400.0, 0.5), np.zeros(2))
+    prior = trk.estimate(1.0)
+    uav = np.array([30.0, 10.0])
+    r, b = 380.0, 0.55
+    assert trk.update(_meas(1.0, r, b), uav)
+    var_r, var_b = (0.02 * r) ** 2, (2e-4 * r) ** 2
+    lam = math.exp(0.5 * var_b)
+    z = uav + lam * r * np.array([math.cos(b), math.sin(b)])
+    jac = _jac_cart(lam * r, b)
+    rc = jac @ np.diag([var_r, var_b]) @ jac.T
+    hmat = np.hstack([np.eye(2), np.zeros((2, 2))])
+    s = hmat @ prior.cov @ hmat.T + rc
+    k = prior.cov @ hmat.T @ np.linalg.inv(s)
+    x = prior.mean + k @ (z - hmat @ prior.mean)
+    ikh = np.eye(4) - k @ hmat
+    p = ikh @ prior.cov @ ikh.T + k @ rc @ k.T
+    post = trk.estimate(1.0)
+    np.testing.assert_allclose(post.mean, x, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(post.cov, p, rtol=1e-7, atol=1e-9)
+
+
+def test_converted_update_survives_a_target_turning_under_the_uav():
+    """The EKF linearises about the prediction; with the UAV a few metres from a target
+    that turns, the prediction error is comparable to the range and the EKF's update
+    goes wrong, while the converted update stays within centimetres."""
+    errors = {}
+    for method in ("converted", "ekf"):
+        trk = RadarTargetTracker(TrackerConfig(accel_noise=0.5, method=method))
+        rng = np.random.default_rng(3)
+        worst = 0.0
+        for k in range(40):
+            t = float(k)
+            # Target drives east at 15 m/s, then turns north-east at t = 20 s.
+            if t <= 20:
+                tgt = np.array([0.0, 15.0 * t])
+            else:
+                d = 15.0 * (t - 20) / math.sqrt(2)
+                tgt = np.array([d, 300.0 + d])
+            uav = tgt + np.array([2.0, -1.5])  # shadowing, 2.5 m away
+            rel = tgt - uav
+            rng_true = math.hypot(*rel)
+            r = rng_true + rng.standard_normal() * 0.01 * rng_true
+            b = math.atan2(rel[1], rel[0]) + rng.standard_normal() * 1e-4 * rng_true
+            trk.update(_meas(t, r, b), uav)
+            if k > 5:
+                worst = max(worst, float(np.hypot(*(trk.estimate(t).position - tgt))))
+        errors[method] = worst
+    assert errors["converted"] < 0.5
+    assert errors["ekf"] > 5 * errors["converted"]

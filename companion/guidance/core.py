@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from companion.errors import ConfigError
-from companion.estimation import ExtendedKalmanTracker, TrackerConfig
+from companion.estimation import RadarTargetTracker, TrackerConfig
 from companion.guidance.policies import (
     POLICIES,
     ConstrainedParams,
@@ -80,7 +80,7 @@ class GuidanceCore:
 
     def __init__(self, config: GuidanceConfig) -> None:
         self.config = config
-        self.tracker = ExtendedKalmanTracker(
+        self.tracker = RadarTargetTracker(
             replace(config.tracker, sigma_r=config.radar.sigma_r, sigma_phi=config.radar.sigma_phi)
         )
         self.policy = make_policy(config)
