@@ -3,7 +3,17 @@ companion service.
 
 The pinned public API: the data types, the guidance core and its configuration,
 the policies, and the exception root. Everything else is internal.
+
+Importing the package caps BLAS at one thread unless the environment says otherwise:
+the optimisers make thousands of tiny BLAS calls per second, and a multi-threaded
+BLAS spinning up its pool for each made decisions 5-50x slower on a loaded 2-core
+companion computer (measured with benchmarks/decision_time.py).
 """
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 from companion.errors import ConfigError, GuidanceError, LinkError
 from companion.guidance import (
@@ -24,6 +34,13 @@ from companion.types import (
 
 __version__ = "0.1.0"
 
+
+def limit_blas_threads() -> None:
+    """Cap BLAS thread pools at one thread in a process where numpy is already loaded."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
 __all__ = [
     "POLICIES",
     "ConfigError",
@@ -39,5 +56,6 @@ __all__ = [
     "VehicleLimits",
     "Zone",
     "__version__",
+    "limit_blas_threads",
     "make_policy",
 ]

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from companion import limit_blas_threads
 from companion.guidance import GuidanceConfig
 from sim_autopilot.inprocess import RunResult, guidance_config_for, run_one
 from sim_autopilot.scenario import Scenario
@@ -41,6 +42,7 @@ class Task:
 
 
 def _execute(task: Task) -> RunResult:
+    limit_blas_threads()  # a worker may have loaded numpy before the package's cap
     return run_one(task.scenario, task.policy, task.seed, task.config, run=task.run)
 
 
