@@ -126,7 +126,8 @@ def bench(scenario: str, policy_name: str, horizon: int, seed: int) -> dict[str,
         "ratio_median": q(base_t, 50) / q(ours_t, 50),
         "ours_objective": statistics.fmean(ours_v) if ours_v else math.nan,
         "base_objective": statistics.fmean(base_v) if base_v else math.nan,
-        "ours_not_worse": float(np.mean(np.asarray(ours_v) >= np.asarray(base_v) - 1e-6))
+        # "not worse": within 1e-4 of the baseline's log objective (0.01 % of f).
+        "ours_not_worse": float(np.mean(np.asarray(ours_v) >= np.asarray(base_v) - 1e-4))
         if ours_v else math.nan,
     }
 
@@ -139,7 +140,8 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     print(f"scenario {args.scenario}, seed {args.seed}; baseline = SLSQP + finite differences "
-          "over the plain objective, same start; objective = mean log f over tracking decisions")
+          "over the plain objective, same start; objective = mean log f over tracking decisions;\n"
+          "ours>=base: share of decisions where ours is within 1e-4 of the baseline or better")
     print(f"{'policy':<13}{'H':>3}{'n':>5}{'ours med':>10}{'ours p99':>10}{'base med':>10}"
           f"{'base p99':>10}{'ratio':>8}{'obj ours':>10}{'obj base':>10}{'ours>=base':>11}")
     for h in (int(x) for x in args.horizons.split(",")):

@@ -15,10 +15,17 @@ from typing import Any
 import numpy as np
 
 from companion.frames import LocalFrame
+from companion.link import constants as mc
 from companion.maths.angles import wrap_pi
 from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
 
 MAX_ABS_NED_M = 200_000.0  # farther than this from the origin is not a plausible zone
+#: Ids of zones that do not come from NO_FLY_ZONE (whose ids are uint16) stay apart.
+ADSB_ZONE_BASE = 1 << 24
+FENCE_ZONE_BASE = 1 << 26
+ADSB_FLAGS_VALID_COORDS = 1
+ADSB_FLAGS_VALID_HEADING = 4
+ADSB_FLAGS_VALID_VELOCITY = 8
 
 
 def _finite(*values: float) -> bool:
@@ -113,6 +120,56 @@ def zone_from_fields(fields: Mapping[str, Any], frame: LocalFrame) -> tuple[Zone
         time=fields["time_usec"] * 1e-6,
     )
     return zone, bool(int(fields.get("flags", 1)) & 1)
+
+
+def adsb_zone(fields: Mapping[str, Any], frame: LocalFrame, now: float,
+              r_nofly: float, r_danger: float) -> Zone:
+    """ADSB_VEHICLE -> a moving circular zone around the traffic (``now``: autopilot s).
+
+    The zone's time is ``now - tslc`` (time since last contact); velocity from
+    ``hor_velocity`` (cm/s) along ``heading`` (cdeg) when both are flagged valid.
+    """
+    flags = int(fields["flags"])
+    if not flags & ADSB_FLAGS_VALID_COORDS:
+        raise ValueError("adsb_no_coords")
+    lat = int(fields["lat"]) * 1e-7
+    lon = int(fields["lon"]) * 1e-7
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise ValueError("adsb_bad_position")
+    vn = ve = 0.0
+    if flags & ADSB_FLAGS_VALID_VELOCITY and flags & ADSB_FLAGS_VALID_HEADING:
+        speed = int(fields["hor_velocity"]) * 0.01
+        hdg = math.radians(int(fields["heading"]) * 0.01)
+        if speed > 500.0:
+            raise ValueError("adsb_bad_velocity")
+        vn, ve = speed * math.cos(hdg), speed * math.sin(hdg)
+    n, e, _ = frame.to_ned(lat, lon)
+    if abs(n) > MAX_ABS_NED_M or abs(e) > MAX_ABS_NED_M:
+        raise ValueError("adsb_too_far")
+    icao = int(fields["ICAO_address"]) & 0xFFFFFF
+    seen = now - float(fields.get("tslc", 0))
+    return Zone(ADSB_ZONE_BASE + icao, n, e, r_nofly, r_danger, vn, ve, time=seen)
+
+
+def fence_zone(fields: Mapping[str, Any], frame: LocalFrame, buffer_m: float) -> Zone | None:
+    """A fence MISSION_ITEM_INT -> a static zone, or None when it is not an exclusion circle.
+
+    ``MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION``: param1 = radius (m), x/y = lat/lon degE7;
+    the no-fly radius is the fence radius, the danger radius adds ``buffer_m``.
+    """
+    if int(fields["command"]) != mc.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION:
+        return None
+    radius = float(fields["param1"])
+    if not (math.isfinite(radius) and 0.0 < radius <= 50_000.0):
+        raise ValueError("fence_bad_radius")
+    lat = int(fields["x"]) * 1e-7
+    lon = int(fields["y"]) * 1e-7
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise ValueError("fence_bad_position")
+    n, e, _ = frame.to_ned(lat, lon)
+    if abs(n) > MAX_ABS_NED_M or abs(e) > MAX_ABS_NED_M:
+        raise ValueError("fence_too_far")
+    return Zone(FENCE_ZONE_BASE + int(fields["seq"]), n, e, radius, radius + buffer_m)
 
 
 def bank_quaternion(bank: float) -> list[float]:

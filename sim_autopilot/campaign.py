@@ -161,6 +161,17 @@ def table_markdown(summary: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _finite_or_null(obj: Any) -> Any:
+    """JSON has no NaN or infinity: such values (no estimate, no obstacle) become null."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite_or_null(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_finite_or_null(v) for v in obj]
+    return obj
+
+
 def write_runs_csv(path: Path, results: Sequence[RunResult]) -> None:
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
@@ -204,7 +215,8 @@ def run_campaign(
     wall = time.perf_counter() - t0
     cfg = guidance_config_for(scenario, policies[0], config)
     summary = summarise(scenario, results, runs, seed, cfg)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "summary.json").write_text(json.dumps(_finite_or_null(summary), indent=2,
+                                                 allow_nan=False) + "\n")
     (out / "table.md").write_text(table_markdown(summary))
     write_runs_csv(out / "runs.csv", results)
     if plots:

@@ -66,6 +66,8 @@ def run_campaign_cli(argv: Sequence[str]) -> int:
         raise ConfigError("--runs and --workers must be >= 1", key="arguments")
     if args.executor == "dask" and not args.scheduler:
         raise ConfigError("--executor dask needs --scheduler ADDRESS", key="--scheduler")
+    if args.out.exists() and not args.out.is_dir():
+        raise ConfigError("exists and is not a directory", source=str(args.out), key="--out")
     scenario = load_scenario(args.scenario)
     config = None
     if args.config:

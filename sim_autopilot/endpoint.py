@@ -198,8 +198,10 @@ class SimEndpoint:
         *,
         params: ParamTable | None = None,
         intervals: dict[int, float] | None = None,
+        fence: bool = False,
     ) -> None:
         self.link = link
+        self.fence = fence
         self.world = world
         self.modes = modes
         self.system_id = link.system_id
@@ -472,8 +474,14 @@ class SimEndpoint:
 
     def fence_items(self) -> list[dict[str, Any]]:
         """MISSION_ITEM_INT fields (less targets and seq) of the fence: one exclusion
-        circle of radius r_nofly (the semi-major axis for an ellipse) per static zone."""
-        items = []
+        circle of radius r_nofly (the semi-major axis for an ellipse) per static zone.
+
+        Empty unless the endpoint serves a fence (``--fence``): a fenced zone is known
+        to the companion from the start, before its obstacle sensor reports it, which
+        is a different experiment from the paper's (and from the campaign's)."""
+        items: list[dict[str, Any]] = []
+        if not self.fence:
+            return items
         for zone in self.world.zones:
             if zone.vel_north != 0.0 or zone.vel_east != 0.0:
                 continue

@@ -67,6 +67,7 @@ class RunOptions:
     settle_time: float = 1.0
     physics_rate_hz: float = 50.0
     roll_time_constant: float = 0.0
+    fence: bool = False
     summary_path: str | os.PathLike[str] | None = None
 
     def __post_init__(self) -> None:
@@ -154,6 +155,17 @@ class CompanionReports:
         metrics.distance_errors.append(math.hypot(north - truth[0], east - truth[1]))
 
 
+
+class _RecordingAirframe(GuidedAirframe):
+    """The airframe, recording the target truth after every segment for the runner."""
+
+    def __init__(self, world: World, modes: GuidedModeMachine, runner: SimRunner) -> None:
+        super().__init__(world, modes)
+        self._runner = runner
+
+    def on_segment(self) -> None:
+        self._runner._record_truth()
+
 class SimRunner:
     """One run of the simulated autopilot over ``link`` (see the module docstring)."""
 
@@ -168,7 +180,7 @@ class SimRunner:
                            self.options.roll_time_constant)
         self.modes = mode_machine_for(self.world, scenario.uav.speed)
         self.airframe = _RecordingAirframe(self.world, self.modes, self)
-        self.endpoint = SimEndpoint(link, self.world, self.modes)
+        self.endpoint = SimEndpoint(link, self.world, self.modes, fence=self.options.fence)
         self.truth = TruthHistory()
         self.reports = CompanionReports(self.world, self.truth)
         self.decisions_applied = 0
@@ -387,6 +399,7 @@ async def run_sim(
     settle_time: float = 1.0,
     physics_rate_hz: float = 50.0,
     roll_time_constant: float = 0.0,
+    fence: bool = False,
 ) -> dict[str, Any]:
     """Open ``url`` as the autopilot (``system_id``/1), fly ``scenario`` to its end.
 
@@ -405,6 +418,7 @@ async def run_sim(
         settle_time=settle_time,
         physics_rate_hz=physics_rate_hz,
         roll_time_constant=roll_time_constant,
+        fence=fence,
         summary_path=summary_path,
     )
     link = await open_link(url, system_id, mav.MAV_COMP_ID_AUTOPILOT1, signing=signing,
@@ -450,6 +464,8 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="lockstep: wall seconds between first contact and step 0")
     parser.add_argument("--roll-time-constant", type=float, default=0.0, metavar="S",
                         help="first-order roll lag of the airframe (default 0 = none)")
+    parser.add_argument("--fence", action="store_true",
+                        help="serve the static obstacles as fence exclusion circles")
     parser.add_argument("--physics-rate", type=float, default=50.0, metavar="HZ")
 
 
@@ -475,7 +491,7 @@ def run_from_args(args: argparse.Namespace) -> int:
             decision_period=args.decision_period, decision_timeout=args.decision_timeout,
             connect_timeout=args.connect_timeout, settle_time=args.settle_time,
             physics_rate_hz=args.physics_rate,
-            roll_time_constant=args.roll_time_constant,
+            roll_time_constant=args.roll_time_constant, fence=args.fence,
         )
     except ConfigError as exc:
         log.error("sim-autopilot: %s", exc)
@@ -509,13 +525,3 @@ def main(argv: list[str] | None = None) -> int:
 if __name__ == "__main__":
     sys.exit(main())
 
-
-class _RecordingAirframe(GuidedAirframe):
-    """The airframe, recording the target truth after every segment for the runner."""
-
-    def __init__(self, world: World, modes: GuidedModeMachine, runner: SimRunner) -> None:
-        super().__init__(world, modes)
-        self._runner = runner
-
-    def on_segment(self) -> None:
-        self._runner._record_truth()

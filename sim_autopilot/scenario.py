@@ -19,7 +19,7 @@ from companion.errors import ConfigError
 from companion.frames import LocalFrame
 from companion.types import VehicleLimits, Zone
 
-_STRICT = ConfigDict(extra="forbid", frozen=True)
+_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Origin(BaseModel):
@@ -160,6 +160,8 @@ def _resolve(spec: str | Path) -> tuple[str, str]:
             return str(p), p.read_text()
         except OSError as exc:
             raise ConfigError(f"cannot read: {exc.strerror}", source=str(p)) from None
+        except UnicodeDecodeError:
+            raise ConfigError("not UTF-8 text", source=str(p)) from None
     name = str(spec)
     res = resources.files("sim_autopilot") / "scenarios" / f"{name}.yaml"
     if res.is_file():

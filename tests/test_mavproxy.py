@@ -109,7 +109,7 @@ def test_mavproxy_sees_guided_and_position(tmp_path: Path) -> None:
         sim = subprocess.Popen(
             [sys.executable, "-m", "sim_autopilot.runner", "--mavlink",
              f"udpout:127.0.0.1:{port}", "--scenario", str(scn_file), "--seed", "4",
-             "--summary", str(summary)],
+             "--summary", str(summary), "--fence"],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=env,
         )
         assert out.wait_for(r"Mode GUIDED", 20), out.text

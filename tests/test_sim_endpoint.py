@@ -45,7 +45,7 @@ class Rig:
         bus = VirtualBus((SYS, mav.MAV_COMP_ID_AUTOPILOT1), GCS)
         self.sim: Link = bus.a
         self.gcs: Link = bus.b
-        self.ep = SimEndpoint(self.sim, self.world, self.modes)
+        self.ep = SimEndpoint(self.sim, self.world, self.modes, fence=True)
 
     def tell(self, name: str, **fields: Any) -> None:
         """Deliver a message from the GCS straight to the endpoint."""

@@ -62,7 +62,8 @@ class GuidanceConfig:
             raise ConfigError(f"unknown policy {self.policy!r} (one of {', '.join(POLICIES)})",
                               key="policy")
         if not (self.decision_period > 0 and 1 <= self.horizon <= 50):
-            raise ConfigError("need decision_period > 0 and 1 <= horizon <= 50")
+            raise ConfigError("need decision_period > 0 and 1 <= horizon <= 50",
+                              key="horizon" if self.decision_period > 0 else "decision_period")
 
 
 def make_policy(config: GuidanceConfig) -> Policy:

@@ -349,6 +349,14 @@ class Codec:
         self._stream_ts: dict[tuple[int, int, int], int] = {}
         self._buffer = bytearray()
 
+    def set_system_id(self, system_id: int) -> None:
+        """Send as ``system_id`` from now on (a companion adopts its vehicle's id)."""
+        if not 0 <= system_id <= 255:
+            raise ConfigError("MAVLink system ids must be 0..255")
+        self.system_id = system_id
+        self._packer.srcSystem = system_id
+        self._plain.srcSystem = system_id
+
     # -- names ----------------------------------------------------------------------
 
     def message_names(self) -> frozenset[str]:
@@ -741,6 +749,11 @@ class MavlinkLink(Link):
             self._queue.put_nowait(item)  # every later recv() fails too
             raise LinkError("MAVLink link closed")
         return item
+
+    def set_system_id(self, system_id: int) -> None:
+        """Speak as ``system_id`` from now on (the vehicle's id, learned from its heartbeat)."""
+        self.codec.set_system_id(system_id)
+        self.system_id = system_id
 
     def send(self, name: str, /, **fields: Any) -> None:
         if self._closed:
