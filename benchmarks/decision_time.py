@@ -22,6 +22,7 @@ from dataclasses import replace
 import numpy as np
 from scipy.optimize import minimize
 
+from companion import limit_blas_threads
 from companion.guidance import GuidanceCore, make_policy
 from companion.guidance.policies import PenaltyPolicy, Policy
 from companion.guidance.problem import DecisionProblem
@@ -139,6 +140,7 @@ def main() -> int:
     ap.add_argument("--policies", default="none,penalty,hierarchical,constrained")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
+    limit_blas_threads()  # numpy was imported before the package could cap BLAS threads
     print(f"scenario {args.scenario}, seed {args.seed}; baseline = SLSQP + finite differences "
           "over the plain objective, same start; objective = mean log f over tracking decisions;\n"
           "ours>=base: share of decisions where ours is within 1e-4 of the baseline or better")

@@ -55,6 +55,20 @@ def candidate_starts(problem: DecisionProblem, warm: FloatArray | None) -> list[
     return starts
 
 
+def _pick_starts(
+    problem: DecisionProblem,
+    warm: FloatArray | None,
+    value: Callable[[FloatArray], float],
+    count: int,
+) -> list[FloatArray]:
+    """The starts to refine: the warm start (the receding-horizon plan) always, then
+    the best-scoring primitives, ``count`` in all, best first."""
+    starts = candidate_starts(problem, warm)
+    ranked = sorted(starts[1:] if warm is not None else starts, key=lambda z: -value(z))
+    picked = ([starts[0]] if warm is not None else []) + ranked
+    return sorted(picked[: max(1, count)], key=lambda z: -value(z))
+
+
 def _bounds_arrays(problem: DecisionProblem) -> tuple[FloatArray, FloatArray]:
     b = np.array(problem.bounds)
     return b[:, 0], b[:, 1]
@@ -80,26 +94,36 @@ class Policy(ABC):
         fun_and_grad: Callable[[FloatArray], tuple[float, FloatArray]],
         value: Callable[[FloatArray], float],
     ) -> tuple[FloatArray, float]:
-        """Bounded L-BFGS-B from the best few starts; returns (z, value)."""
-        starts = candidate_starts(problem, warm)
-        scored = sorted(starts, key=lambda z: -value(z))[: self.starts]
+        """Bounded SLSQP with the analytic gradient from the best few starts.
+
+        SLSQP's dense BFGS model converges in far fewer iterations than L-BFGS-B on
+        these 2H-variable problems (measured: to within 1e-4 of the baseline's
+        objective 83 % of the time vs 23 % at the same cost, benchmarks/decision_time.py).
+        The search runs on controls scaled to [-1, 1] by their limits: acceleration
+        (m/s^2) and bank (rad) differ in scale and sensitivity by an order of magnitude.
+        Returns (z, value).
+        """
+        scored = _pick_starts(problem, warm, value, self.starts)
         best_z, best_v = scored[0], value(scored[0])
-        bounds = problem.bounds
+        scale = _bounds_arrays(problem)[1]
+
+        def scaled(u: FloatArray) -> tuple[float, FloatArray]:
+            v, g = fun_and_grad(u * scale)
+            return -v, -g * scale
+
         for z0 in scored:
             res = minimize(
-                lambda z: _neg(fun_and_grad(z)),
-                z0,
+                scaled,
+                z0 / scale,
                 jac=True,
-                method="L-BFGS-B",
-                bounds=bounds,
-                options={"maxiter": self.max_iter},
+                method="SLSQP",
+                bounds=[(-1.0, 1.0)] * len(scale),
+                options={"maxiter": self.max_iter, "ftol": 1e-9},
             )
             v = -float(res.fun)
             if np.all(np.isfinite(res.x)) and v > best_v:
-                best_z, best_v = res.x, v
+                best_z, best_v = res.x * scale, v
         return np.asarray(best_z, dtype=float), best_v
-
-
 
 
 def _neg(vg: tuple[float, FloatArray]) -> tuple[float, FloatArray]:
