@@ -161,6 +161,25 @@ def _generate_into(target: Path, xml_text: bytes, includes: Mapping[str, Path]) 
     log.debug("mavgen output:\n%s", chatter.getvalue())
     if not ok or not (target / f"{_DIALECT_BASENAME}.py").is_file():
         raise DialectError(f"mavgen failed on guidance.xml:\n{chatter.getvalue()}")
+    _compile_bytecode(target / f"{_DIALECT_BASENAME}.py")
+
+
+def _compile_bytecode(module_file: Path) -> None:
+    """Write the module's .pyc next to it, whatever PYTHONDONTWRITEBYTECODE says.
+
+    The generated module is ~2 MB of source: compiling it at every import costs
+    ~110 MB of peak memory (the AST) and a second of CPU; loading the .pyc, ~6 MB.
+    Best effort: a read-only cache just imports from source.
+    """
+    import py_compile
+
+    cfile = importlib.util.cache_from_source(str(module_file))
+    if Path(cfile).is_file():
+        return
+    try:
+        py_compile.compile(str(module_file), cfile=cfile, doraise=True)
+    except (OSError, py_compile.PyCompileError) as exc:
+        log.debug("could not write bytecode for %s: %s", module_file, exc)
 
 
 def _ensure_generated(
@@ -193,6 +212,7 @@ def _ensure_generated(
 
 
 def _import_generated(module_file: Path, key: str) -> ModuleType:
+    _compile_bytecode(module_file)  # caches generated before bytecode was written
     name = f"_fisher_guidance_dialect_{key}"
     spec = importlib.util.spec_from_file_location(name, module_file)
     if spec is None or spec.loader is None:
