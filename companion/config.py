@@ -115,10 +115,10 @@ class PenaltySection(BaseModel):
     """Tuning of the penalty policy (15)-(16)."""
 
     model_config = _STRICT
-    alpha: float = Field(default=4.0, ge=0)
+    alpha: float = Field(default=16.0, ge=0)
     c1: float = Field(default=1.0, ge=0)
     c2: float = Field(default=4.0, ge=0)
-    scale: float = Field(default=150.0, gt=0)
+    scale: float = Field(default=100.0, gt=0)
 
 
 class ConstrainedSection(BaseModel):

@@ -39,10 +39,10 @@ guidance:
   starts: 2                  # optimiser starts per decision (warm start + primitives)
   max_iter: 30               # optimiser iterations per start
   penalty:                   # penalty policy (15)-(16)
-    alpha: 4.0               # weight of the obstacle penalty against log f_tracking
+    alpha: 16.0              # weight of the obstacle penalty against log f_tracking
     c1: 1.0                  # penalty while the velocity is in the collision cone near a zone
     c2: 4.0                  # penalty inside a danger zone
-    scale: 150.0             # m, distance scale of the penalty
+    scale: 100.0             # m, distance scale of the penalty
   constrained:               # constrained policy
     margin_m: 15.0           # m added to every danger radius in the constraints
 

@@ -153,10 +153,10 @@ class PenaltyParams:
     0 otherwise. ``alpha`` weighs it against log f_tracking.
     """
 
-    alpha: float = 4.0
+    alpha: float = 16.0
     c1: float = 1.0
     c2: float = 4.0
-    scale: float = 150.0
+    scale: float = 100.0
 
 
 class PenaltyPolicy(Policy):
