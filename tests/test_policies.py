@@ -5,6 +5,7 @@ repeated uav_step; distances with plain hypot / the ellipse equation."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -29,6 +30,9 @@ from companion.types import Control, RadarMeasurement, TargetEstimate, UAVState,
 LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 H = 5
 DT = 1.0
+
+# The geometries below are built for a 150 m penalty length scale.
+TEST_PENALTY = PenaltyParams(alpha=4.0, c1=1.0, c2=4.0, scale=150.0)
 
 
 def make_problem(uav: UAVState, tgt_pos, zones, tgt_vel=(0.0, 0.0), t=0.0,
@@ -273,7 +277,7 @@ def _penalty(pol: PenaltyPolicy, pb: DecisionProblem, z: np.ndarray) -> float:
 
 
 def test_penalty_value_and_growth_as_waypoints_approach():
-    prm = PenaltyParams()
+    prm = TEST_PENALTY
     zone = Zone(1, 0.0, 0.0, 50.0, 100.0)
     pol = PenaltyPolicy(prm)
     z0 = np.zeros(2 * H)
@@ -288,7 +292,7 @@ def test_penalty_value_and_growth_as_waypoints_approach():
 
 
 def test_penalty_inside_zone_is_c2_plus_depth():
-    prm = PenaltyParams()
+    prm = TEST_PENALTY
     zone = Zone(1, 0.0, 0.0, 50.0, 100.0)
     pb = make_problem(UAVState(-200.0, 0.0, 20.0, 0.0), (0.0, 600.0), [zone])
     pen = _penalty(PenaltyPolicy(prm), pb, np.zeros(2 * H))
@@ -300,9 +304,9 @@ def test_penalty_weights_alpha():
     zone = Zone(1, 0.0, 0.0, 50.0, 100.0)
     pb = make_problem(UAVState(-300.0, 0.0, 20.0, 0.0), (0.0, 600.0), [zone])
     z0 = np.zeros(2 * H)
-    f1 = PenaltyPolicy(PenaltyParams(alpha=1.0)).objective(pb, z0)[0]
-    f3 = PenaltyPolicy(PenaltyParams(alpha=3.0)).objective(pb, z0)[0]
-    ref = _straight_penalty_reference(-300.0, PenaltyParams(), 100.0)
+    f1 = PenaltyPolicy(replace(TEST_PENALTY, alpha=1.0)).objective(pb, z0)[0]
+    f3 = PenaltyPolicy(replace(TEST_PENALTY, alpha=3.0)).objective(pb, z0)[0]
+    ref = _straight_penalty_reference(-300.0, TEST_PENALTY, 100.0)
     assert ref > 1.0
     assert pb.tracking_value(z0) - f1 == pytest.approx(ref, abs=1e-9)
     assert pb.tracking_value(z0) - f3 == pytest.approx(3.0 * ref, abs=1e-9)
@@ -310,7 +314,7 @@ def test_penalty_weights_alpha():
 
 def test_penalty_zero_outside_the_cone():
     zone = Zone(1, 0.0, 0.0, 50.0, 100.0)
-    pol = PenaltyPolicy()
+    pol = PenaltyPolicy(TEST_PENALTY)
     z0 = np.zeros(2 * H)
     # flying east, 140 m north of the centre: close (gap 40 m < scale) but not in cone
     for uav in (UAVState(140.0, -300.0, 20.0, math.pi / 2),
@@ -324,7 +328,7 @@ def test_penalty_zero_outside_the_cone():
 
 def test_penalty_objective_gradient_vs_finite_differences():
     zone = Zone(1, 0.0, 0.0, 50.0, 100.0)
-    pol = PenaltyPolicy()
+    pol = PenaltyPolicy(TEST_PENALTY)
     pb = make_problem(UAVState(-330.0, 5.0, 20.0, 0.0), (0.0, 600.0), [zone])
     z = np.concatenate([np.full(H, 0.5), np.full(H, 0.01)])
     assert _penalty(pol, pb, z) > 0
@@ -340,11 +344,11 @@ def test_penalty_objective_gradient_vs_finite_differences():
 
 def test_penalty_policy_modes_and_limits():
     pb = make_problem(NORTH, (600.0, 0.0), [ZONE_AHEAD])
-    d = PenaltyPolicy().decide(pb)
+    d = PenaltyPolicy(TEST_PENALTY).decide(pb)
     assert d.mode == AVOID and d.threats == (1,)
     assert_within_limits(d)
     pb = make_problem(NORTH, (600.0, 300.0), [ZONE_ABEAM])
-    d = PenaltyPolicy().decide(pb)
+    d = PenaltyPolicy(TEST_PENALTY).decide(pb)
     assert d.mode == TRACK
     assert_within_limits(d)
 
@@ -379,7 +383,7 @@ def test_constrained_ellipse_waypoints_outside_grown_ellipse():
 
 
 def test_constrained_moving_zone_all_waypoints_clear():
-    # 250 - 90 = 160 m to the grown boundary: within the 180 m reach 
+    # 250 - 90 = 160 m to the grown boundary: within the 180 m reach
     zone = Zone(1, 0.0, 250.0, 40.0, 80.0, vel_north=0.0, vel_east=-10.0)
     margin = 10.0
     pb = make_problem(UAVState(0.0, 0.0, 20.0, math.pi / 2), (0.0, 700.0), [zone])
@@ -495,7 +499,7 @@ def _closest_approach_hits(uav_pos, vel_rel, centre, radius) -> bool:
 
 
 def test_penalty_matches_independent_reference_on_random_circle_problems():
-    prm = PenaltyParams()
+    prm = TEST_PENALTY
     pol = PenaltyPolicy(prm)
     rng = np.random.default_rng(77)
     nonzero = 0
