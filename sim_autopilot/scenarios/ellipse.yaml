@@ -1,0 +1,28 @@
+# Ours, beyond the shared reference set: the paper's "dynamic ellipsoidal obstacle".
+# An elliptical restricted area drifts south-east across the target's road; its long
+# axis lies 30 degrees east of north.
+name: ellipse
+description: A drifting elliptical no-fly zone crosses the road of a target driving east.
+duration_s: 150
+origin: {lat_deg: 47.397742, lon_deg: 8.545594, alt_m: 488.0}
+uav:
+  north: -200
+  east: -100
+  speed: 20
+  heading_deg: 90
+  altitude_m: 120
+  limits: {speed_min: 12, speed_max: 30, accel_max: 3, bank_max_deg: 35}
+target:
+  north: 0
+  east: 0
+  vel_north: 0
+  vel_east: 15
+  accel_noise_std: 0.05
+radar: {sigma_r: 0.01, sigma_phi: 0.0001, period_s: 1.0}
+obstacle_detection_range_m: 500
+obstacles:
+  - {north: 250, east: 1150, r_nofly: 110, r_danger: 180, vel_north: -3, vel_east: 1,
+     minor_ratio: 0.5, orientation_deg: 30}
+randomize:
+  uav_position_std_m: 50
+  obstacle_position_std_m: 50
