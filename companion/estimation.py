@@ -65,7 +65,9 @@ def polar_to_position(r: float, b: float, r_cov: FloatArray) -> tuple[FloatArray
     is ``cos(b) exp(-var_b/2)``; dividing by that factor removes the conversion bias.
     The covariance is the first-order one, ``J R J^T``, at the debiased point.
     """
-    lam = math.exp(0.5 * float(r_cov[1, 1]))
+    # Bearing variance capped at 1 rad^2: beyond it the bearing says nothing and the
+    # debiasing factor would overflow.
+    lam = math.exp(0.5 * min(float(r_cov[1, 1]), 1.0))
     c, s = math.cos(b), math.sin(b)
     rr = r * lam
     jac = np.array([[c, -rr * s], [s, rr * c]])

@@ -47,9 +47,12 @@ from companion.frames import LocalFrame
 from companion.guidance import GuidanceCore
 from companion.link import constants as mc
 from companion.link.base import Link, Message
+from companion.maths.angles import wrap_pi
+from companion.maths.models import clamp_control
 from companion.telemetry import (
+    MAX_BEARING_STD_RAD,
     adsb_zone,
-    airspeed_for_groundspeed,
+    airspeed_setpoint,
     attitude_target_fields,
     change_speed_params,
     fence_zone,
@@ -93,10 +96,34 @@ CLOCK_RESET_MS = 2000
 #: How far (s) a radar measurement may be ahead of the UAV state it is fused with;
 #: the state is carried forward in a straight line over the gap.
 MAX_STATE_GAP_S = 0.5
+#: Past that gap, a measurement between two states at most this far apart (s) is
+#: fused with the state interpolated along the turn joining them (a lost position).
+MAX_STATE_BRACKET_S = 3.0
+#: Positions in a row, each > CLOCK_RESET_MS behind the newest and rising, that
+#: confirm a restarted autopilot clock; fewer are late packets, dropped.
+CLOCK_RESET_CONFIRM = 3
 _MAX_PENDING_RADAR = 1000
 OVERRUN_LOG_PERIOD_S = 10.0
 _MAX_EARLY = 500  # messages kept while waiting for the autopilot's first heartbeat
 _STATUSTEXT_LEN = 50
+#: Distinct reject reasons kept by name; further novel ones are counted as "other".
+MAX_REJECT_REASONS = 256
+#: Link rejections that suggest injection (vs. line noise); warned about periodically.
+_SUSPECT_LINK_REJECTS = ("unsigned", "bad_signature", "replay", "foreign_peer")
+LINK_REJECT_LOG_PERIOD_S = 10.0
+#: Reported zones (NO_FLY_ZONE, ADS-B) kept at once: bounds memory and decision time
+#: under a flood of ids; the zone refreshed longest ago makes room for a new one.
+MAX_LIVE_ZONES = 256
+#: Messages taken only from the autopilot component (HEARTBEAT and GLOBAL_POSITION_INT
+#: check it in their handlers); radar, NO_FLY_ZONE and ADS-B come from any component
+#: of the vehicle's system but the companion's own.
+_AUTOPILOT_ONLY = frozenset({"HOME_POSITION", "WIND", "MISSION_COUNT", "MISSION_ITEM_INT",
+                             "COMMAND_ACK"})
+#: Messages addressed to a component: ignored (counted) unless addressed to us.
+_ADDRESSED = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "COMMAND_ACK"})
+#: Commands the companion sends: an ACK of any other is not an answer to us.
+_OUR_COMMANDS = frozenset({mc.MAV_CMD_SET_MESSAGE_INTERVAL, mc.MAV_CMD_REQUEST_MESSAGE,
+                           mc.MAV_CMD_GUIDED_CHANGE_SPEED})
 
 
 class DecisionSink(Protocol):
@@ -115,10 +142,13 @@ class ServiceStats:
     resends: int = 0
     radar_fused: int = 0
     link_losses: int = 0
+    clock_resets: int = 0  # autopilot clock restarts (reboots) handled
     faults: int = 0
     rejected: Counter[str] = field(default_factory=Counter)
 
     def reject(self, reason: str) -> None:
+        if reason not in self.rejected and len(self.rejected) >= MAX_REJECT_REASONS:
+            reason = "other"  # a flood of novel reasons must not grow the counter forever
         self.rejected[reason] += 1
         log.debug("rejected input: %s", reason)
 
@@ -165,6 +195,18 @@ class StateHistory:
                 return s
         return None
 
+    def between(self, t_us: int, max_span_s: float) -> UAVState | None:
+        """The state at ``t_us`` on the constant-rate turn joining the samples either
+        side of it (at most ``max_span_s`` apart), or None without such a pair."""
+        after = None
+        for s in reversed(self._items):
+            if s.t_ms * 1000 <= t_us:
+                if after is None or (after.t_ms - s.t_ms) * 1e-3 > max_span_s:
+                    return None
+                return _along_turn(s, after, t_us)
+            after = s
+        return None
+
     def clear(self) -> None:
         self._items.clear()
 
@@ -177,8 +219,15 @@ class ZoneBook:
         self._live: dict[tuple[str, int], tuple[Zone, float]] = {}
         self._static: tuple[Zone, ...] = ()
 
-    def put(self, source: str, key: int, zone: Zone, seen: float) -> None:
+    def put(self, source: str, key: int, zone: Zone, seen: float) -> bool:
+        """Keep ``zone``; False when the book was full (``MAX_LIVE_ZONES``, a flood of
+        ids) and the zone refreshed longest ago made room for it."""
+        known = self._live.pop((source, key), None) is not None  # re-inserted: newest last
+        room = known or len(self._live) < MAX_LIVE_ZONES
+        if not room:
+            del self._live[next(iter(self._live))]  # dict order = refresh order
         self._live[(source, key)] = (zone, seen)
+        return room
 
     def drop(self, source: str, key: int) -> None:
         self._live.pop((source, key), None)
@@ -456,10 +505,6 @@ class ModeAnnouncer:
         return True
 
 
-def _clamp(x: float, lo: float, hi: float) -> float:
-    return lo if not math.isfinite(x) else min(max(x, lo), hi)
-
-
 def _adopt_system_id(link: Link, system_id: int) -> None:
     """Speak as the vehicle's system id from now on (learned from its HEARTBEAT)."""
     setter = getattr(link, "set_system_id", None)
@@ -504,6 +549,7 @@ class VehicleView:
         self.fence = FenceDownloader(outbox.to_autopilot)
         self.wind = (0.0, 0.0)
         self._pending: list[tuple[int, RadarMeasurement]] = []
+        self._restart: list[StateSample] = []  # positions that may be a restarted clock
         self._early: deque[Message] = deque()
         self._clock = clock
         self._on_vehicle = on_vehicle
@@ -543,12 +589,28 @@ class VehicleView:
                 self.stats.reject("before_autopilot_overflow")
             self._early.append(msg)
             return
+        mav = self.config.mavlink
         if self.vehicle_id is None:
             self.stats.reject("no_vehicle_yet")
         elif msg.src_system != self.vehicle_id:
             self.stats.reject("foreign_system")
+        elif msg.src_component == mav.component_id:
+            self.stats.reject("own_identity")  # an echo of our own traffic, or a spoof
+        elif msg.name in _AUTOPILOT_ONLY and msg.src_component != mav.autopilot_component:
+            self.stats.reject(f"{msg.name.lower()}_not_from_autopilot")
+        elif msg.name in _ADDRESSED and not self._for_us(msg):
+            self.stats.reject("not_for_us")
         else:
             self._guarded(handler, msg)
+
+    def _for_us(self, msg: Message) -> bool:
+        """Whether an addressed message targets us (0 = broadcast, as MAVLink routes)."""
+        try:
+            sysid = int(msg.get("target_system", 0) or 0)
+            comp = int(msg.get("target_component", 0) or 0)
+        except (TypeError, ValueError):
+            return False
+        return sysid in (0, self.vehicle_id) and comp in (0, self.config.mavlink.component_id)
 
     def _guarded(self, handler: Callable[[Message], None], msg: Message) -> None:
         try:
@@ -581,6 +643,9 @@ class VehicleView:
                         and int(msg["type"]) not in not_autopilots)
         if self.vehicle_id is not None and msg.src_system != self.vehicle_id:
             self.stats.reject("foreign_system")
+            return
+        if msg.src_system == 0:  # the broadcast id: no vehicle sends as system 0
+            self.stats.reject("bad_system_id")
             return
         if not is_autopilot:
             return  # another component of the vehicle (a camera, the radar, a relay)
@@ -626,22 +691,47 @@ class VehicleView:
             raise ValueError("position_not_finite")
         t_ms = int(msg["time_boot_ms"])
         last = self.history.latest
-        if last is not None and t_ms <= last.t_ms:
-            if t_ms >= last.t_ms - CLOCK_RESET_MS:
-                self.stats.reject("position_out_of_order")
-                return
-            log.warning("autopilot clock went back (%d -> %d ms): reboot? track reset",
+        sample = StateSample(t_ms, state, alt)
+        if last is None or t_ms > last.t_ms:
+            self._restart.clear()  # the clock goes on: what went back were late packets
+        elif t_ms >= last.t_ms - CLOCK_RESET_MS:
+            self.stats.reject("position_out_of_order")  # a repeat, or reordered
+            return
+        elif not self._restart_confirmed(sample):
+            self.stats.reject("position_clock_back")  # late, or a restart not yet confirmed
+            return
+        else:
+            log.warning("autopilot clock restarted (%d -> %d ms): reboot? track reset",
                         last.t_ms, t_ms)
+            restarted, self._restart = self._restart, []
             self.history.clear()
-            self._pending.clear()
+            # Radar already stamped on the new clock is kept; the old clock's is not.
+            cut_us = (last.t_ms - CLOCK_RESET_MS) * 1000
+            self._pending = [p for p in self._pending if p[0] < cut_us]
             self.zones.clear_live()
             self._on_clock_reset()
-        sample = StateSample(t_ms, state, alt)
+            for s in restarted[:-1]:
+                self.history.add(s)
         self.history.add(sample)
         self._on_state(sample)
 
+    def _restart_confirmed(self, sample: StateSample) -> bool:
+        """Collect positions far behind the clock; True once CLOCK_RESET_CONFIRM of them
+        rise in a row (a restarted clock), each within CLOCK_RESET_MS of the previous.
+        One late or duplicated packet never resets the track."""
+        seq = self._restart
+        if seq and sample.t_ms == seq[-1].t_ms:
+            return False
+        if seq and not 0 < sample.t_ms - seq[-1].t_ms <= CLOCK_RESET_MS:
+            seq.clear()
+        seq.append(sample)
+        return len(seq) >= CLOCK_RESET_CONFIRM
+
     def _on_radar(self, msg: Message) -> None:
         meas = radar_from_fields(msg.fields)
+        radar = self.config.radar
+        if (meas.bearing_std or radar.sigma_phi * meas.range) > MAX_BEARING_STD_RAD:
+            raise ValueError("radar_too_uncertain")  # the model's bearing std at this range
         if len(self._pending) >= _MAX_PENDING_RADAR:
             self._pending.pop(0)
             self.stats.reject("radar_overflow")
@@ -654,7 +744,8 @@ class VehicleView:
             return
         zone, active = zone_from_fields(msg.fields, frame)
         if active:
-            self.zones.put("nfz", zone.zone_id, zone, self.autopilot_now())
+            if not self.zones.put("nfz", zone.zone_id, zone, self.autopilot_now()):
+                self.stats.reject("zone_overflow")
         else:
             self.zones.drop("nfz", zone.zone_id)
 
@@ -669,7 +760,8 @@ class VehicleView:
         now = self.autopilot_now()
         zone = adsb_zone(msg.fields, frame, now, obs.adsb_protection_radius_m,
                          obs.adsb_danger_radius_m)
-        self.zones.put("adsb", zone.zone_id, zone, now)
+        if not self.zones.put("adsb", zone.zone_id, zone, now):
+            self.stats.reject("zone_overflow")
 
     def _on_wind(self, msg: Message) -> None:
         direction, speed = float(msg["direction"]), float(msg["speed"])
@@ -707,14 +799,18 @@ class VehicleView:
 
     def _on_command_ack(self, msg: Message) -> None:
         result = int(msg["result"])
+        cmd = int(msg["command"])
+        if cmd not in _OUR_COMMANDS:
+            self.stats.reject("command_ack_not_ours")
+            return
         if result not in (mc.MAV_RESULT_ACCEPTED, mc.MAV_RESULT_IN_PROGRESS):
-            cmd = int(msg["command"])
             key = f"command_{cmd}_result_{result}"
-            if not self.stats.rejected[key]:
+            seen = self.stats.rejected
+            if key not in seen and len(seen) < MAX_REJECT_REASONS:
                 # A stream the autopilot cannot produce (WIND on a non-ArduPilot) is benign.
                 level = logging.INFO if cmd == mc.MAV_CMD_SET_MESSAGE_INTERVAL else logging.WARNING
                 log.log(level, "autopilot refused command %d (result %d)", cmd, result)
-            self.stats.rejected[key] += 1
+            self.stats.reject(key)
 
 
 # ----------------------------------------------------------------------------------
@@ -745,25 +841,48 @@ class DecisionCycle:
         self._sinks = tuple(sinks)
         self._clock = clock
         self._fault: str | None = None
+        self._last_fused_us: int | None = None  # time of the last radar measurement fused
 
     def reset(self) -> None:
         """Forget the track and the setpoint (the autopilot clock restarted)."""
         self.core.reset()
         self.setpoint = None
+        self._last_fused_us = None
 
     def fuse_until(self, t_us: int) -> None:
-        """Fuse every pending radar measurement up to ``t_us``, in time order."""
+        """Fuse every pending radar measurement up to ``t_us``, in time order.
+
+        A measurement stamped like the last one fused is a duplicate (the link repeated
+        it) and is dropped. Each is paired with the UAV state at its time: the state
+        latest at/before it carried forward (gap <= MAX_STATE_GAP_S), else the state on
+        the turn joining the states either side (a position was lost).
+        """
         for m_us, meas in self.view.take_radar(t_us):
+            if m_us == self._last_fused_us:
+                self.stats.reject("radar_duplicate")
+                continue
             sample = self.view.history.at_or_before(m_us)
             if sample is None:
                 self.stats.reject("radar_before_history")
                 continue
             gap = (m_us - sample.t_ms * 1000) * 1e-6
-            if gap > MAX_STATE_GAP_S:
+            uav = (_carry(sample.state, gap) if gap <= MAX_STATE_GAP_S
+                   else self.view.history.between(m_us, MAX_STATE_BRACKET_S))
+            if uav is None:
                 self.stats.reject("radar_no_recent_state")
                 continue
-            if self.core.on_radar(meas, _carry(sample.state, gap)):
+            try:
+                fused = self.core.on_radar(meas, uav)
+            except Exception:  # a filter failure costs the measurement, never the loop
+                first = not self.stats.rejected["radar_filter_error"]
+                log.log(logging.ERROR if first else logging.DEBUG,
+                        "radar measurement at t=%.3f s could not be fused", meas.time,
+                        exc_info=True)
+                self.stats.reject("radar_filter_error")
+                continue
+            if fused:
                 self.stats.radar_fused += 1
+                self._last_fused_us = m_us
             else:
                 self.stats.reject("radar_rejected_by_filter")
 
@@ -810,11 +929,11 @@ class DecisionCycle:
         t = sample.t_ms * 1e-3
         uav = sample.state
         lim = self.core.config.limits
-        accel = _clamp(decision.control.accel, -lim.accel_max, lim.accel_max)
-        bank = _clamp(decision.control.bank, -lim.bank_max, lim.bank_max)
-        period = self.config.guidance.decision_period_s
-        v_target = _clamp(uav.speed + accel * period, lim.speed_min, lim.speed_max)
-        airspeed = airspeed_for_groundspeed(v_target, uav.course, *self.view.wind)
+        # Within the limits, and a non-finite control becomes 0 (wings level, hold speed).
+        control = clamp_control(decision.control, lim)
+        accel, bank = control.accel, control.bank
+        airspeed = airspeed_setpoint(uav, accel, lim, self.config.guidance.decision_period_s,
+                                     self.view.wind)
         command = self.view.watch.may_command
         estimate = self.core.estimate(t)
         self.announcer.update(*self._mode(decision, command, lost, estimate is None))
@@ -880,6 +999,8 @@ class CompanionService:
         self._next_ms = 0
         self._reset_pending = False
         self._overrun_logged = -math.inf
+        self._suspect_logged = 0
+        self._suspect_log_at = -math.inf
         self._trigger: asyncio.Queue[StateSample] = asyncio.Queue(maxsize=1)
         self._stop = asyncio.Event()
         self.outbox = Outbox(link, self._target)
@@ -931,9 +1052,10 @@ class CompanionService:
             for t in (*tasks, stopper):
                 t.cancel()
             await asyncio.gather(*tasks, stopper, return_exceptions=True)
-            log.info("companion stopped: %d decisions (%d commanded, %d skipped), rejected %s",
-                     self.stats.decisions, self.stats.commands, self.stats.decisions_skipped,
-                     dict(self.stats.rejected))
+            log.info("companion stopped: %d decisions (%d commanded, %d skipped), rejected %s, "
+                     "link rejected %s", self.stats.decisions, self.stats.commands,
+                     self.stats.decisions_skipped, dict(self.stats.rejected),
+                     dict(self.link.stats.rejected))
 
     # -- wiring ---------------------------------------------------------------------
 
@@ -950,6 +1072,10 @@ class CompanionService:
             log.warning("autopilot link restored")
             self.outbox.statustext("link restored", mc.MAV_SEVERITY_NOTICE)
         self._announce_policy()
+        self._request_streams()
+
+    def _request_streams(self) -> None:
+        """Ask for the streams (and HOME_POSITION while the origin is unknown)."""
         interval_us = 1e6 / self.config.mavlink.stream_rate_hz
         for msg_id in STREAM_IDS.values():
             self.outbox.command_long(mc.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
@@ -973,10 +1099,17 @@ class CompanionService:
         self._trigger.put_nowait(sample)
 
     def _on_clock_reset(self) -> None:
+        """The autopilot clock restarted (a reboot): decisions restart on its new clock,
+        the track is reset before the next one, and the streams are asked for again (a
+        rebooted autopilot forgets SET_MESSAGE_INTERVAL)."""
         self._next_ms = 0
         self._reset_pending = True
+        self.stats.clock_resets += 1
         while not self._trigger.empty():
             self._trigger.get_nowait()
+        self.outbox.statustext("FAULT autopilot clock restarted: track reset",
+                               mc.MAV_SEVERITY_WARNING)
+        self._request_streams()
 
     # -- tasks ----------------------------------------------------------------------
 
@@ -1006,7 +1139,20 @@ class CompanionService:
                             self.view.watch.timeout_s)
                 self.cycle.announcer.update(IDLE, "autopilot link lost")
             self.view.fence.tick(now)
+            self._report_link_rejects(now)
             await asyncio.sleep(0.2)
+
+    def _report_link_rejects(self, now: float) -> None:
+        """Warn (at most every LINK_REJECT_LOG_PERIOD_S) while frames failing signing or
+        arriving from a stranger's address are being dropped: someone may be injecting."""
+        rej = self.link.stats.rejected
+        count = sum(rej[r] for r in _SUSPECT_LINK_REJECTS)
+        if count > self._suspect_logged and now - self._suspect_log_at >= LINK_REJECT_LOG_PERIOD_S:
+            log.warning("link rejected %s so far (unsigned, wrongly signed, replayed or "
+                        "foreign-address MAVLink input)",
+                        {r: rej[r] for r in _SUSPECT_LINK_REJECTS if rej[r]})
+            self._suspect_logged = count
+            self._suspect_log_at = now
 
     async def _resender(self) -> None:
         period = 1.0 / self.config.setpoints.bank_resend_hz
@@ -1024,6 +1170,29 @@ class CompanionService:
                 self.stats.resends += 1
             else:
                 await asyncio.sleep(due - now)
+
+
+def _along_turn(s0: StateSample, s1: StateSample, t_us: int) -> UAVState:
+    """The UAV at ``t_us`` between ``s0`` and ``s1``: a constant-rate turn at the mean
+    speed from ``s0``, its end mismatch with ``s1`` spread linearly (exact at both ends)."""
+    span = (s1.t_ms - s0.t_ms) * 1e-3
+    tau = t_us * 1e-6 - s0.t_ms * 1e-3
+    w = tau / span
+    a, b = s0.state, s1.state
+    rate = wrap_pi(b.course - a.course) / span
+    v = 0.5 * (a.speed + b.speed)
+
+    def arc(t: float) -> tuple[float, float]:
+        if abs(rate) < 1e-9:
+            return (a.north + v * t * math.cos(a.course), a.east + v * t * math.sin(a.course))
+        c1 = a.course + rate * t
+        return (a.north + v / rate * (math.sin(c1) - math.sin(a.course)),
+                a.east + v / rate * (math.cos(a.course) - math.cos(c1)))
+
+    n, e = arc(tau)
+    n_end, e_end = arc(span)
+    return UAVState(n + w * (b.north - n_end), e + w * (b.east - e_end),
+                    a.speed + w * (b.speed - a.speed), wrap_pi(a.course + rate * tau))
 
 
 def _carry(state: UAVState, dt: float) -> UAVState:

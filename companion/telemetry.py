@@ -17,9 +17,14 @@ import numpy as np
 from companion.frames import LocalFrame
 from companion.link import constants as mc
 from companion.maths.angles import wrap_pi
-from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
+from companion.maths.models import clamp
+from companion.types import RadarMeasurement, TargetEstimate, UAVState, VehicleLimits, Zone
 
 MAX_ABS_NED_M = 200_000.0  # farther than this from the origin is not a plausible zone
+#: A radar std beyond these carries no information (and a bearing variance of a few
+#: hundred rad^2 overflows the converted-measurement debiasing, exp(var/2)).
+MAX_RANGE_STD_M = 100_000.0
+MAX_BEARING_STD_RAD = 1.0
 #: Ids of zones that do not come from NO_FLY_ZONE (whose ids are uint16) stay apart.
 ADSB_ZONE_BASE = 1 << 24
 FENCE_ZONE_BASE = 1 << 26
@@ -59,7 +64,12 @@ def uav_state_from_global_position(
 
 
 def radar_from_fields(fields: Mapping[str, Any], time_offset_s: float = 0.0) -> RadarMeasurement:
-    """RADAR_TARGET_MEASUREMENT -> measurement; rejects invalid flags and bad numbers."""
+    """RADAR_TARGET_MEASUREMENT -> measurement; rejects invalid flags and bad numbers.
+
+    Accepted: range in [0, 1e6] m, bearing in (-pi, pi] (float32 rounding of pi
+    allowed), stds in [0, ``MAX_RANGE_STD_M``] m and [0, ``MAX_BEARING_STD_RAD``] rad
+    (0 = unknown: the configured radar model applies).
+    """
     if not int(fields.get("flags", 0)) & 1:
         raise ValueError("radar_invalid_flag")
     r = float(fields["range"])
@@ -72,7 +82,7 @@ def radar_from_fields(fields: Mapping[str, Any], time_offset_s: float = 0.0) -> 
         raise ValueError("radar_bad_range")
     if not (-math.pi < b <= math.pi + 1e-6):
         raise ValueError("radar_bad_bearing")
-    if rs < 0.0 or bs < 0.0:
+    if not (0.0 <= rs <= MAX_RANGE_STD_M and 0.0 <= bs <= MAX_BEARING_STD_RAD):
         raise ValueError("radar_bad_std")
     return RadarMeasurement(
         time=fields["time_usec"] * 1e-6 - time_offset_s,
@@ -191,6 +201,21 @@ def airspeed_for_groundspeed(
     gn = ground_speed * math.cos(course) - wind_north
     ge = ground_speed * math.sin(course) - wind_east
     return math.hypot(gn, ge)
+
+
+def airspeed_setpoint(
+    uav: UAVState, accel: float, limits: VehicleLimits, period: float,
+    wind: tuple[float, float] = (0.0, 0.0),
+) -> float:
+    """param2 of GUIDED_CHANGE_SPEED for a decision's acceleration ``accel``.
+
+    The ground speed ``clamp(v + a T)`` of model (1), converted to airspeed with the
+    wind estimate (n, e), and kept within the speed limits: ArduPlane refuses
+    airspeeds outside AIRSPEED_MIN..MAX, and a wild wind report must not produce one.
+    """
+    v_target = clamp(uav.speed + accel * period, limits.speed_min, limits.speed_max)
+    airspeed = airspeed_for_groundspeed(v_target, uav.course, *wind)
+    return clamp(airspeed, limits.speed_min, limits.speed_max)
 
 
 def wind_vector(direction_deg: float, speed: float) -> tuple[float, float]:

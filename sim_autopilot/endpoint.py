@@ -315,8 +315,9 @@ class SimEndpoint:
             return
         try:
             handler(self, msg)
-        except (KeyError, TypeError, ValueError) as exc:
-            # A malformed message (e.g. a field missing on an in-process bus): drop it.
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            # A malformed message (a field missing on an in-process bus, an infinite
+            # parameter where an int is meant): drop it, never the receive loop.
             log.warning("ignoring malformed %s: %s", msg.name, exc)
             self.modes.rejected[f"malformed_{msg.name.lower()}"] += 1
 

@@ -18,9 +18,9 @@ import numpy as np
 
 from companion.guidance import GuidanceConfig, GuidanceCore
 from companion.link.constants import MAV_CMD_GUIDED_CHANGE_SPEED
-from companion.maths.models import clamp
+from companion.maths.models import clamp_control
 from companion.telemetry import (
-    airspeed_for_groundspeed,
+    airspeed_setpoint,
     attitude_target_fields,
     change_speed_params,
     follow_target_fields,
@@ -124,13 +124,12 @@ def run_one(
         world.metrics.decision_times.append(decision.solve_time)
         res.modes.append(decision.mode)
         # Setpoints as the companion sends them, handled by the sim's GUIDED mode.
-        target_speed = clamp(uav.speed + decision.control.accel * period,
-                             lim.speed_min, lim.speed_max)
+        control = clamp_control(decision.control, lim)
         params = change_speed_params(
-            airspeed_for_groundspeed(target_speed, uav.course), decision.control.accel
+            airspeed_setpoint(uav, control.accel, lim, period), control.accel
         )
         modes.command(MAV_CMD_GUIDED_CHANGE_SPEED, params, t)
-        modes.set_attitude_target(attitude_target_fields(decision.control.bank, ms), t)
+        modes.set_attitude_target(attitude_target_fields(control.bank, ms), t)
         airframe.advance_to(round(t + period, 9))
     m = world.metrics
     res.metrics = m.per_run()

@@ -69,6 +69,7 @@ class RunOptions:
     roll_time_constant: float = 0.0
     fence: bool = False
     summary_path: str | os.PathLike[str] | None = None
+    wait_for_peer: bool = False  # real time: start the clock once the companion is heard
 
     def __post_init__(self) -> None:
         if not (self.speedup > 0 and self.decision_period > 0 and self.decision_timeout > 0):
@@ -237,17 +238,22 @@ class SimRunner:
 
     # -- clocks ---------------------------------------------------------------------
 
-    async def _run_lockstep(self) -> None:
+    async def _await_companion(self, needs: str) -> None:
+        """Wait for the first MAVLink peer, then the settle time."""
         opts = self.options
         try:
             await asyncio.wait_for(self._heard_companion.wait(), opts.connect_timeout)
         except asyncio.TimeoutError:
             raise _NoCompanion(
-                f"no MAVLink peer heard within {opts.connect_timeout:g} s; lockstep needs one"
+                f"no MAVLink peer heard within {opts.connect_timeout:g} s; {needs} needs one"
             ) from None
         # Let the companion finish its start-up requests (home, fence, streams) first:
         # a position it cannot place yet (no origin) would cost step 0.
         await asyncio.sleep(opts.settle_time)
+
+    async def _run_lockstep(self) -> None:
+        opts = self.options
+        await self._await_companion("lockstep")
         period = opts.decision_period
         radar_period = self.scenario.radar.period_s
         n_steps = math.floor(self.scenario.duration_s / period + _EPS)
@@ -278,6 +284,8 @@ class SimRunner:
 
     async def _run_realtime(self) -> None:
         opts = self.options
+        if opts.wait_for_peer:  # a start independent of how fast the companion boots
+            await self._await_companion("--wait-for-peer")
         loop = asyncio.get_running_loop()
         dt = 1.0 / opts.physics_rate_hz
         duration = self.scenario.duration_s
@@ -400,6 +408,7 @@ async def run_sim(
     physics_rate_hz: float = 50.0,
     roll_time_constant: float = 0.0,
     fence: bool = False,
+    wait_for_peer: bool = False,
 ) -> dict[str, Any]:
     """Open ``url`` as the autopilot (``system_id``/1), fly ``scenario`` to its end.
 
@@ -420,6 +429,7 @@ async def run_sim(
         roll_time_constant=roll_time_constant,
         fence=fence,
         summary_path=summary_path,
+        wait_for_peer=wait_for_peer,
     )
     link = await open_link(url, system_id, mav.MAV_COMP_ID_AUTOPILOT1, signing=signing,
                            tlog_path=tlog_path)
@@ -458,8 +468,12 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--decision-period", type=float, default=1.0, metavar="S")
     parser.add_argument("--decision-timeout", type=float, default=5.0, metavar="S",
                         help="lockstep: wall seconds to wait for a decision (default 5)")
+    parser.add_argument("--wait-for-peer", action="store_true",
+                        help="real time: start the clock only once a MAVLink peer is heard "
+                             "(then --settle-time), as lockstep does")
     parser.add_argument("--connect-timeout", type=float, default=60.0, metavar="S",
-                        help="lockstep: wall seconds to wait for the companion (default 60)")
+                        help="lockstep / --wait-for-peer: wall seconds to wait for the "
+                             "companion (default 60)")
     parser.add_argument("--settle-time", type=float, default=1.0, metavar="S",
                         help="lockstep: wall seconds between first contact and step 0")
     parser.add_argument("--roll-time-constant", type=float, default=0.0, metavar="S",
@@ -492,6 +506,7 @@ def run_from_args(args: argparse.Namespace) -> int:
             connect_timeout=args.connect_timeout, settle_time=args.settle_time,
             physics_rate_hz=args.physics_rate,
             roll_time_constant=args.roll_time_constant, fence=args.fence,
+            wait_for_peer=args.wait_for_peer,
         )
     except ConfigError as exc:
         log.error("sim-autopilot: %s", exc)

@@ -838,13 +838,27 @@ class UdpLink(MavlinkLink):
     the peer locked onto; datagrams from any other address are dropped unread and
     counted as ``foreign_peer``. With signing required only a validly signed frame can
     lock the peer.
+
+    A ``udpin`` link re-locks when its peer has been silent (no accepted frame) for
+    more than ``relock_after_s``: the next datagram from another address that decodes
+    to at least one accepted frame (validly signed, when signing is required) becomes
+    the peer. That is how a restarted peer, which comes back from a new source port,
+    is served again; a live peer cannot be taken over.
     """
 
-    def __init__(self, url: str, codec: Codec, tlog: TlogWriter | None, *, listening: bool) -> None:
+    #: Silence (s) after which a udpin link accepts a new peer: three missed 1 Hz
+    #: heartbeats, the companion's own link-loss criterion.
+    RELOCK_AFTER_S = 3.0
+
+    def __init__(self, url: str, codec: Codec, tlog: TlogWriter | None, *, listening: bool,
+                 relock_after_s: float | None = None) -> None:
         super().__init__(codec, tlog)
         self.url = url
         self.listening = listening
         self.peer: tuple[str, int] | None = None
+        self.relock_after_s = self.RELOCK_AFTER_S if relock_after_s is None else relock_after_s
+        self.relocks = 0
+        self._peer_heard = -float("inf")  # time.monotonic() of the peer's last accepted frame
         self._transport: asyncio.DatagramTransport | None = None
 
     @property
@@ -878,10 +892,23 @@ class UdpLink(MavlinkLink):
         self._transport = transport
 
     def _on_datagram(self, data: bytes, addr: tuple[str, int]) -> None:
+        now = time.monotonic()
         if self.peer is not None and addr != self.peer:
-            self.stats.reject("foreign_peer")
+            silent = now - self._peer_heard
+            if not self.listening or silent <= self.relock_after_s:
+                self.stats.reject("foreign_peer")
+                return
+            if not self._accept(data, stream=False):
+                return  # the codec counted why; a peer is only taken on a valid frame
+            log.warning("%s: peer %s:%d silent for %.1f s; re-locked onto %s:%d",
+                        self.url, *self.peer, silent, *addr)
+            self.peer = addr
+            self.relocks += 1
+            self._peer_heard = now
             return
         accepted = self._accept(data, stream=False)
+        if accepted:
+            self._peer_heard = now
         if self.peer is None and accepted:
             self.peer = addr
             log.info("%s: locked onto peer %s:%d", self.url, *addr)
