@@ -79,6 +79,10 @@ class Policy(ABC):
 
     name: str = ""
 
+    #: Further starts are refined only if they begin within this much of the first
+    #: start's refined log objective (a factor e^2 of information).
+    skip_margin: float = 2.0
+
     def __init__(self, *, starts: int = 2, max_iter: int = 30) -> None:
         self.starts = starts
         self.max_iter = max_iter
@@ -111,7 +115,9 @@ class Policy(ABC):
             v, g = fun_and_grad(u * scale)
             return -v, -g * scale
 
-        for z0 in scored:
+        for k, z0 in enumerate(scored):
+            if k > 0 and value(z0) < best_v - self.skip_margin:
+                continue  # a start this far below the refined optimum rarely overtakes it
             res = minimize(
                 scaled,
                 z0 / scale,

@@ -87,15 +87,16 @@ def information(
     for i in range(2, h + 2):
         x = target[i][0] - px[i]
         y = target[i][1] - py[i]
-        sq = x * x + y * y + eps2
-        s2 = sq * sq
-        s3 = s2 * sq
-        g11 += kr * x * x / s2 + kp * y * y / s3
-        g12 += kr * x * y / s2 - kp * x * y / s3
-        g22 += kr * y * y / s2 + kp * x * x / s3
+        inv = 1.0 / (x * x + y * y + eps2)
+        a2 = kr * inv * inv  # kr / s^2
+        a3 = kp * inv * inv * inv  # kp / s^3
+        xx, xy, yy = x * x, x * y, y * y
+        g11 += a2 * xx + a3 * yy
+        g12 += (a2 - a3) * xy
+        g22 += a2 * yy + a3 * xx
         total += g11 * g22 - g12 * g12
         cum.append((g11, g12, g22))
-        parts.append((x, y, s2, s3, s3 * sq))
+        parts.append((x, y, inv, a2, a3))
     if total < 1e-300:
         total = 1e-300
     value = math.log(total)
@@ -103,6 +104,29 @@ def information(
     pyb = [0.0] * (h + 2)
     if not want_grad:
         return value, pxb, pyb
+    b11 = b12 = b22 = 0.0
+    inv_total = 1.0 / total
+    for k in range(h - 1, -1, -1):
+        c11, c12, c22 = cum[k]
+        b11 += c22
+        b12 += -2.0 * c12
+        b22 += c11
+        x, y, inv, a2, a3 = parts[k]
+        # d/dx and d/dy of the increments (9)-(11); with s = x^2 + y^2 + eps^2,
+        # d(kr/s^2)/dx = -4 x kr/s^3 and d(kp/s^3)/dx = -6 x kp/s^4.
+        b2 = 4.0 * a2 * inv  # 4 kr / s^3
+        b3 = 6.0 * a3 * inv  # 6 kp / s^4
+        xx, xy, yy = x * x, x * y, y * y
+        d11x = 2.0 * a2 * x - b2 * xx * x - b3 * x * yy
+        d11y = -b2 * xx * y + 2.0 * a3 * y - b3 * yy * y
+        d12x = (a2 - a3) * y - (b2 - b3) * xx * y
+        d12y = (a2 - a3) * x - (b2 - b3) * x * yy
+        d22x = -b2 * x * yy + 2.0 * a3 * x - b3 * xx * x
+        d22y = 2.0 * a2 * y - b2 * yy * y - b3 * xx * y
+        # rel = target - p  =>  dJ/dp = -dJ/drel
+        pxb[k + 2] = -(b11 * d11x + b12 * d12x + b22 * d22x) * inv_total
+        pyb[k + 2] = -(b11 * d11y + b12 * d12y + b22 * d22y) * inv_total
+    return value, pxb, pyb
     b11 = b12 = b22 = 0.0
     for k in range(h - 1, -1, -1):
         c11, c12, c22 = cum[k]
