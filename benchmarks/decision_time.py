@@ -24,7 +24,12 @@ from scipy.optimize import minimize
 
 from companion import limit_blas_threads
 from companion.guidance import GuidanceCore, make_policy
-from companion.guidance.policies import PenaltyPolicy, Policy
+from companion.guidance.policies import (
+    ConstrainedPolicy,
+    HierarchicalPolicy,
+    PenaltyPolicy,
+    Policy,
+)
 from companion.guidance.problem import DecisionProblem
 from companion.maths.fisher import det_components, fim_increment
 from companion.maths.models import uav_step
@@ -52,16 +57,45 @@ def plain_tracking(problem: DecisionProblem, z: FloatArray) -> float:
     return math.log(max(total, 1e-300))
 
 
-def baseline_solve(problem: DecisionProblem, z0: FloatArray, penalty: PenaltyPolicy | None
+def baseline_solve(problem: DecisionProblem, z0: FloatArray, policy: Policy
                    ) -> tuple[FloatArray, float]:
-    """SLSQP, finite-difference gradients, plain objective (penalised if ``penalty``)."""
+    """SLSQP, finite-difference gradients, the plain objective of ``policy``'s problem:
+    penalised for ``penalty``, with the same danger-zone constraints (their Jacobian
+    by finite differences too) for ``constrained``."""
+    penalty = policy if isinstance(policy, PenaltyPolicy) else None
+
     def f(z: FloatArray) -> float:
         v = plain_tracking(problem, z)
         if penalty is not None:
             v -= penalty.params.alpha * penalty.penalty(problem, problem.path(z))[0]
         return -v
 
-    res = minimize(f, z0, method="SLSQP", bounds=problem.bounds, options={"maxiter": 100})
+    if isinstance(policy, HierarchicalPolicy) and problem.threats():
+        # (17)-(19): maximise the distance of p_2 from the threat over u_0 alone.
+        threat = problem.threats()[0][1]
+        h = problem.horizon
+
+        def dist(u: FloatArray) -> float:
+            z = np.zeros(2 * h)
+            z[0], z[h] = u
+            p2 = problem.rollout(z, jacobian=False).positions[2]
+            return -float(np.hypot(*(p2 - threat.centres[2])))
+
+        lim = problem.limits
+        res = minimize(dist, np.array([z0[0], z0[h]]), method="SLSQP",
+                       bounds=[(-lim.accel_max, lim.accel_max), (-lim.bank_max, lim.bank_max)])
+        z = np.zeros(2 * h)
+        z[0], z[h] = res.x
+        return z, -float(res.fun)
+
+    constraints = []
+    if isinstance(policy, ConstrainedPolicy):
+        zones = policy._relevant(problem)
+        if zones:
+            constraints.append({"type": "ineq",
+                                "fun": lambda z: policy.constraints(problem, zones, z)[0]})
+    res = minimize(f, z0, method="SLSQP", bounds=problem.bounds, constraints=constraints,
+                   options={"maxiter": 100})
     return res.x, -float(res.fun)
 
 
@@ -94,6 +128,11 @@ def record(scenario_name: str, policy: str, seed: int, horizon: int
     return seen
 
 
+def feasible(policy: ConstrainedPolicy, problem: DecisionProblem, z: FloatArray) -> bool:
+    zones = policy._relevant(problem)
+    return not zones or float(policy.constraints(problem, zones, z)[0].min()) >= -1e-4
+
+
 def objective_of(policy: Policy, problem: DecisionProblem, z: FloatArray) -> float:
     if isinstance(policy, PenaltyPolicy):
         return policy.objective(problem, z)[0]
@@ -106,17 +145,19 @@ def bench(scenario: str, policy_name: str, horizon: int, seed: int) -> dict[str,
     cfg = replace(guidance_config_for(sc, policy_name), horizon=horizon)
     policy = make_policy(cfg)
     ours_t, base_t, ours_v, base_v = [], [], [], []
+    base_infeasible = 0
     for problem, warm in problems:
         t0 = time.perf_counter()
         d = policy.decide(problem, warm)
         ours_t.append(time.perf_counter() - t0)
         z_ours = np.concatenate([d.plan[0], d.plan[1]])
         z0 = warm if warm is not None else np.zeros(2 * horizon)
-        pen = policy if isinstance(policy, PenaltyPolicy) else None
         t0 = time.perf_counter()
-        z_base, _ = baseline_solve(problem, z0, pen)
+        z_base, _ = baseline_solve(problem, z0, policy)
         base_t.append(time.perf_counter() - t0)
-        if d.mode != "AVOID" or isinstance(policy, PenaltyPolicy):
+        if isinstance(policy, ConstrainedPolicy) and not feasible(policy, problem, z_base):
+            base_infeasible += 1  # no objective to compare: it broke a constraint
+        elif d.mode != "AVOID" or isinstance(policy, PenaltyPolicy | ConstrainedPolicy):
             ours_v.append(objective_of(policy, problem, z_ours))
             base_v.append(objective_of(policy, problem, z_base))
     q = lambda xs, p: float(np.percentile(xs, p))  # noqa: E731
@@ -130,6 +171,7 @@ def bench(scenario: str, policy_name: str, horizon: int, seed: int) -> dict[str,
         # "not worse": within 1e-4 of the baseline's log objective (0.01 % of f).
         "ours_not_worse": float(np.mean(np.asarray(ours_v) >= np.asarray(base_v) - 1e-4))
         if ours_v else math.nan,
+        "base_infeasible": base_infeasible,
     }
 
 
@@ -142,17 +184,20 @@ def main() -> int:
     args = ap.parse_args()
     limit_blas_threads()  # numpy was imported before the package could cap BLAS threads
     print(f"scenario {args.scenario}, seed {args.seed}; baseline = SLSQP + finite differences "
-          "over the plain objective, same start; objective = mean log f over tracking decisions;\n"
+          "over the plain objective, same start;\n"
+          "objective = mean log f (f_H for penalty) over the decisions compared;\n"
+          "hierarchical's avoid cycles are (19) over u_0, solved the same way, not compared;\n"
           "ours>=base: share of decisions where ours is within 1e-4 of the baseline or better")
     print(f"{'policy':<13}{'H':>3}{'n':>5}{'ours med':>10}{'ours p99':>10}{'base med':>10}"
-          f"{'base p99':>10}{'ratio':>8}{'obj ours':>10}{'obj base':>10}{'ours>=base':>11}")
+          f"{'base p99':>10}{'ratio':>8}{'obj ours':>10}{'obj base':>10}{'ours>=base':>11}"
+          f"{'base infeasible':>16}")
     for h in (int(x) for x in args.horizons.split(",")):
         for p in args.policies.split(","):
             r = bench(args.scenario, p, h, args.seed)
             print(f"{p:<13}{h:>3}{r['n']:>5}{r['ours_median_ms']:>9.2f}m{r['ours_p99_ms']:>9.2f}m"
                   f"{r['base_median_ms']:>9.2f}m{r['base_p99_ms']:>9.2f}m{r['ratio_median']:>7.1f}x"
                   f"{r['ours_objective']:>10.3f}{r['base_objective']:>10.3f}"
-                  f"{r['ours_not_worse']:>10.0%}")
+                  f"{r['ours_not_worse']:>10.0%}{r['base_infeasible']:>16d}")
             sys.stdout.flush()
     return 0
 

@@ -54,7 +54,9 @@ def plot_trajectories(path: Path, scenario: Scenario, runs: Sequence[RunResult],
     draw_zones(ax, first.zones, list(np.linspace(0, duration, 4)))
     for r in runs:
         w = np.asarray(r.waypoints)
-        ax.plot(w[:, 1], w[:, 0], ".-", ms=2, lw=0.8, color=COLOURS.get(r.policy),
+        blind = r.policy == "none"  # dashed and on top: the other paths hide it otherwise
+        ax.plot(w[:, 1], w[:, 0], "--" if blind else ".-", ms=2, lw=1.0 if blind else 0.8,
+                color=COLOURS.get(r.policy), zorder=3 if blind else 2,
                 label=f"{r.policy} (danger {r.metrics['danger_waypoints']}, "
                       f"no-fly {r.metrics['nofly_waypoints']})")
         ax.plot(w[0, 1], w[0, 0], "o", color=COLOURS.get(r.policy))
