@@ -87,6 +87,11 @@ class Policy(ABC):
         self.starts = starts
         self.max_iter = max_iter
 
+    def iterations(self, problem: DecisionProblem) -> int:
+        """SLSQP's iteration cap: ``max_iter`` (tuned at H = 5), growing with the 2H
+        variables of a longer horizon (6 per step), whichever is larger."""
+        return max(self.max_iter, 6 * problem.horizon)
+
     @abstractmethod
     def decide(self, problem: DecisionProblem, warm: FloatArray | None = None) -> Decision:
         """The decision for ``problem``; ``warm`` is the previous plan shifted (packed z)."""
@@ -124,7 +129,7 @@ class Policy(ABC):
                 jac=True,
                 method="SLSQP",
                 bounds=[(-1.0, 1.0)] * len(scale),
-                options={"maxiter": self.max_iter, "ftol": 1e-9},
+                options={"maxiter": self.iterations(problem), "ftol": 1e-9},
             )
             v = -float(res.fun)
             if np.all(np.isfinite(res.x)) and v > best_v:
@@ -378,7 +383,7 @@ class ConstrainedPolicy(Policy):
                 method="SLSQP",
                 bounds=problem.bounds,
                 constraints=[cons],
-                options={"maxiter": self.max_iter * 2, "ftol": 1e-6},
+                options={"maxiter": 2 * self.iterations(problem), "ftol": 1e-6},
             )
             x = np.clip(res.x, *_bounds_arrays(problem))
             if not np.all(np.isfinite(x)):
