@@ -15,14 +15,14 @@ import os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-from companion.errors import ConfigError, GuidanceError, LinkError
-from companion.guidance import (
+from companion.errors import ConfigError, GuidanceError, LinkError  # noqa: E402
+from companion.guidance import (  # noqa: E402 - after the BLAS cap
     POLICIES,
     GuidanceConfig,
     GuidanceCore,
     make_policy,
 )
-from companion.types import (
+from companion.types import (  # noqa: E402 - after the BLAS cap
     Control,
     Decision,
     RadarMeasurement,

@@ -245,7 +245,9 @@ def follow_target_fields(
     }
 
 
-def follow_target_position(fields: Mapping[str, Any], frame: LocalFrame) -> tuple[float, float, float]:
+def follow_target_position(
+    fields: Mapping[str, Any], frame: LocalFrame
+) -> tuple[float, float, float]:
     """(time_s, north, east) of a FOLLOW_TARGET estimate."""
     n, e, _ = frame.to_ned(fields["lat"] * 1e-7, fields["lon"] * 1e-7)
     return fields["timestamp"] * 1e-3, n, e

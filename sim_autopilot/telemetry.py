@@ -51,7 +51,9 @@ def attitude(state: UAVState, bank: float, time_boot_ms: int) -> dict[str, Any]:
     }
 
 
-def vfr_hud(state: UAVState, airspeed: float, altitude_m: float, throttle: int = 50) -> dict[str, Any]:
+def vfr_hud(
+    state: UAVState, airspeed: float, altitude_m: float, throttle: int = 50
+) -> dict[str, Any]:
     return {
         "airspeed": f32(airspeed),
         "groundspeed": f32(state.speed),

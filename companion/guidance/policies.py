@@ -179,7 +179,9 @@ class PenaltyPolicy(Policy):
         super().__init__(**kw)
         self.params = params or PenaltyParams()
 
-    def penalty(self, problem: DecisionProblem, path: Path) -> tuple[float, list[float], list[float]]:
+    def penalty(
+        self, problem: DecisionProblem, path: Path
+    ) -> tuple[float, list[float], list[float]]:
         """sum_i f_obstacle(p_i) over waypoints 2..H+1 and zones, and its position adjoints.
 
         The distance to an ellipse's boundary is the first-order (Sampson)
@@ -235,8 +237,8 @@ class PenaltyPolicy(Policy):
         f, txb, tyb = problem.information(path)
         pen, pxb, pyb = self.penalty(problem, path)
         alpha = self.params.alpha
-        xb = [t - alpha * p for t, p in zip(txb, pxb)]
-        yb = [t - alpha * p for t, p in zip(tyb, pyb)]
+        xb = [t - alpha * p for t, p in zip(txb, pxb, strict=True)]
+        yb = [t - alpha * p for t, p in zip(tyb, pyb, strict=True)]
         return f - alpha * pen, np.asarray(backward(path, xb, yb))
 
     def decide(self, problem: DecisionProblem, warm: FloatArray | None = None) -> Decision:

@@ -94,7 +94,9 @@ class DecisionProblem:
         return forward(u.north, u.east, u.speed, u.course, z.tolist(), self.dt,
                        self.limits.speed_min, self.limits.speed_max)
 
-    def information(self, path: Path, want_grad: bool = True) -> tuple[float, list[float], list[float]]:
+    def information(
+        self, path: Path, want_grad: bool = True
+    ) -> tuple[float, list[float], list[float]]:
         """log f_tracking (12) on ``path`` and the adjoints of its positions."""
         r = self.radar
         return information(path, self._targets, r.sigma_r, r.sigma_phi, r.r_floor, want_grad)
