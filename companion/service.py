@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import logging
 import math
 import signal
@@ -102,6 +103,16 @@ MAX_STATE_BRACKET_S = 3.0
 #: Positions in a row, each > CLOCK_RESET_MS behind the newest and rising, that
 #: confirm a restarted autopilot clock; fewer are late packets, dropped.
 CLOCK_RESET_CONFIRM = 3
+#: A decision waits for the radar measurement due at its instant (one the radar's
+#: cadence says is stamped at or before it) for at most this fraction of T of autopilot
+#: time (seen in the positions still arriving), or RADAR_WAIT_WALL_S of wall time.
+RADAR_WAIT_FRACTION = 0.2
+RADAR_WAIT_WALL_S = 0.25
+#: MAV_CMD_GUIDED_CHANGE_SPEED not acknowledged is sent again with every
+#: SPEED_RETRY_EVERY-th re-send of the bank setpoint, at most SPEED_RETRIES times (the
+#: MAVLink command protocol's retry; the command is idempotent).
+SPEED_RETRY_EVERY = 2
+SPEED_RETRIES = 3
 _MAX_PENDING_RADAR = 1000
 OVERRUN_LOG_PERIOD_S = 10.0
 _MAX_EARLY = 500  # messages kept while waiting for the autopilot's first heartbeat
@@ -143,6 +154,8 @@ class ServiceStats:
     radar_fused: int = 0
     link_losses: int = 0
     clock_resets: int = 0  # autopilot clock restarts (reboots) handled
+    radar_waits_expired: int = 0  # decisions that waited for a due measurement in vain
+    speed_retries: int = 0  # speed commands sent again for want of a COMMAND_ACK
     faults: int = 0
     rejected: Counter[str] = field(default_factory=Counter)
 
@@ -209,6 +222,46 @@ class StateHistory:
 
     def clear(self) -> None:
         self._items.clear()
+
+
+class RadarCadence:
+    """When the next radar measurement is due, from the stamps seen so far.
+
+    The period is the shortest interval between the last few distinct stamps (a lost
+    measurement only lengthens an interval). A measurement is *due* at instant ``t``
+    when one to three periods have passed since the newest stamp: the radar is
+    running but its report for this instant has not arrived (late on the link, or
+    lost). After more misses than that the radar is taken as silent: nothing is due.
+    """
+
+    def __init__(self, keep: int = 8, max_missing: int = 3) -> None:
+        self._stamps: deque[int] = deque(maxlen=keep)
+        self._max_missing = max_missing
+
+    def seen(self, t_us: int) -> None:
+        if not self._stamps or t_us > self._stamps[-1]:
+            self._stamps.append(t_us)
+
+    def clear(self) -> None:
+        self._stamps.clear()
+
+    @property
+    def newest(self) -> int | None:
+        return self._stamps[-1] if self._stamps else None
+
+    def due(self, t_us: int) -> int | None:
+        """The stamp expected at or before ``t_us`` and not seen yet, or None."""
+        s = self._stamps
+        if len(s) < 3:
+            return None
+        period = min(b - a for a, b in itertools.pairwise(s))
+        if period <= 0:
+            return None
+        tol = period // 10
+        n = (t_us - s[-1] + tol) // period
+        if not 1 <= n <= self._max_missing:
+            return None
+        return s[-1] + n * period - tol
 
 
 class ZoneBook:
@@ -485,6 +538,10 @@ class Setpoint:
     fields: dict[str, Any]
     decided_at: float  # monotonic s
     sent_at: float
+    speed: tuple[float, float] | None = None  # (airspeed, ramp) of the decision's command
+    speed_acks: int = 0  # VehicleView.speed_acks when it was sent
+    speed_retries: int = 0
+    resends: int = 0
 
 
 class ModeAnnouncer:
@@ -550,6 +607,9 @@ class VehicleView:
         self.wind = (0.0, 0.0)
         self._pending: list[tuple[int, RadarMeasurement]] = []
         self._restart: list[StateSample] = []  # positions that may be a restarted clock
+        self.radar_cadence = RadarCadence()
+        self.speed_acks = 0  # COMMAND_ACKs of MAV_CMD_GUIDED_CHANGE_SPEED received
+        self._news = asyncio.Event()  # set on every radar measurement and position taken
         self._early: deque[Message] = deque()
         self._clock = clock
         self._on_vehicle = on_vehicle
@@ -625,6 +685,27 @@ class VehicleView:
         due = sorted((p for p in self._pending if p[0] <= t_us), key=lambda p: p[0])
         self._pending = [p for p in self._pending if p[0] > t_us]
         return due
+
+    async def await_radar(self, t_ms: int, period_ms: int) -> None:
+        """Before deciding at ``t_ms``: wait for a radar measurement that is due then
+        (:class:`RadarCadence`) but not here yet, for at most RADAR_WAIT_FRACTION of the
+        decision period of autopilot time or RADAR_WAIT_WALL_S of wall time. Reordering
+        on the link then costs a little latency instead of a measurement per decision."""
+        expected = self.radar_cadence.due(t_ms * 1000)
+        if expected is None:
+            return
+        until_ms = t_ms + RADAR_WAIT_FRACTION * period_ms
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + RADAR_WAIT_WALL_S
+        while (self.radar_cadence.newest or 0) < expected:
+            latest = self.history.latest
+            left = deadline - loop.time()
+            if left <= 0 or (latest is not None and latest.t_ms >= until_ms):
+                self.stats.radar_waits_expired += 1
+                return
+            self._news.clear()
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(self._news.wait(), left)
 
     def autopilot_now(self) -> float:
         """The latest autopilot time known (s), from the last accepted UAV state."""
@@ -708,11 +789,15 @@ class VehicleView:
             # Radar already stamped on the new clock is kept; the old clock's is not.
             cut_us = (last.t_ms - CLOCK_RESET_MS) * 1000
             self._pending = [p for p in self._pending if p[0] < cut_us]
+            self.radar_cadence.clear()
+            for m_us, _ in self._pending:
+                self.radar_cadence.seen(m_us)
             self.zones.clear_live()
             self._on_clock_reset()
             for s in restarted[:-1]:
                 self.history.add(s)
         self.history.add(sample)
+        self._news.set()
         self._on_state(sample)
 
     def _restart_confirmed(self, sample: StateSample) -> bool:
@@ -736,6 +821,8 @@ class VehicleView:
             self._pending.pop(0)
             self.stats.reject("radar_overflow")
         self._pending.append((int(msg["time_usec"]), meas))
+        self.radar_cadence.seen(int(msg["time_usec"]))
+        self._news.set()
 
     def _on_zone(self, msg: Message) -> None:
         frame = self.origin.frame
@@ -803,6 +890,8 @@ class VehicleView:
         if cmd not in _OUR_COMMANDS:
             self.stats.reject("command_ack_not_ours")
             return
+        if cmd == mc.MAV_CMD_GUIDED_CHANGE_SPEED:
+            self.speed_acks += 1  # any answer: retrying cannot change it
         if result not in (mc.MAV_RESULT_ACCEPTED, mc.MAV_RESULT_IN_PROGRESS):
             key = f"command_{cmd}_result_{result}"
             seen = self.stats.rejected
@@ -903,8 +992,10 @@ class DecisionCycle:
         notes: list[str] = []
         lost = self._track_lost(t)
         if lost:
-            decision = self._level()
-            notes.append("target lost: wings level")
+            # No target to steer by; obstacle avoidance goes on (the escape of (17)-(19)).
+            escape = self.core.avoid_only(t, sample.state, zones)
+            decision = escape if escape is not None else self._level()
+            notes.append("target lost: " + ("avoiding" if escape else "wings level"))
         else:
             try:
                 decision = await asyncio.to_thread(self.core.decide, t, sample.state, zones)
@@ -948,7 +1039,9 @@ class DecisionCycle:
             fields = attitude_target_fields(bank, sample.t_ms)
             self.outbox.attitude(fields)
             now = self._clock()
-            self.setpoint = Setpoint(fields, decided_at=now, sent_at=now)
+            self.setpoint = Setpoint(fields, decided_at=now, sent_at=now,
+                                     speed=(airspeed, abs(accel)),
+                                     speed_acks=self.view.speed_acks)
             self.stats.commands += 1
         else:
             self.setpoint = None
@@ -973,6 +1066,8 @@ class DecisionCycle:
         if not command:
             return IDLE, self.view.watch.why_not()
         if lost:
+            if decision.mode == "AVOID":
+                return "AVOID", "target lost"
             return IDLE, "target lost, wings level"
         if decision.mode == IDLE:
             return IDLE, "fault, wings level"
@@ -1123,6 +1218,7 @@ class CompanionService:
             if self._reset_pending:
                 self._reset_pending = False
                 self.cycle.reset()
+            await self.view.await_radar(sample.t_ms, self._period_ms)
             await self.cycle.run(sample)
 
     async def _heartbeat(self) -> None:
@@ -1165,6 +1261,13 @@ class CompanionService:
                 continue
             due = sp.sent_at + period
             if now >= due:
+                sp.resends += 1
+                if (sp.speed is not None and self.view.speed_acks == sp.speed_acks
+                        and sp.resends % SPEED_RETRY_EVERY == 0
+                        and sp.speed_retries < SPEED_RETRIES):
+                    self.outbox.change_speed(*sp.speed)  # unacknowledged: lost?
+                    sp.speed_retries += 1
+                    self.stats.speed_retries += 1
                 self.outbox.attitude(sp.fields)
                 sp.sent_at = now
                 self.stats.resends += 1

@@ -51,7 +51,10 @@ from sim_autopilot.world import World
 log = logging.getLogger(__name__)
 
 DEFAULT_URL = "udpout:127.0.0.1:14550"
-HEARTBEAT_PERIOD_S = 1.0  # wall clock
+#: 1 Hz. In real time on the simulated clock (as ArduPilot SITL: at --speedup X the
+#: vehicle heartbeats X times a wall second), never slower than 1 Hz of wall time; in
+#: lockstep, where simulated time is held while a decision is awaited, on the wall clock.
+HEARTBEAT_PERIOD_S = 1.0
 _EPS = 1e-9
 
 
@@ -363,12 +366,14 @@ class SimRunner:
             self.airframe.apply_setpoint()
 
     async def _heartbeat_loop(self) -> None:
+        opts = self.options
+        period = HEARTBEAT_PERIOD_S / (1.0 if opts.lockstep else max(1.0, opts.speedup))
         while True:
             try:
                 self.endpoint.send_heartbeat()
             except GuidanceError as exc:
                 log.debug("heartbeat not sent: %s", exc)
-            await asyncio.sleep(HEARTBEAT_PERIOD_S)
+            await asyncio.sleep(period)
 
 
 class _NoCompanion(GuidanceError):
@@ -475,7 +480,8 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="lockstep / --wait-for-peer: wall seconds to wait for the "
                              "companion (default 60)")
     parser.add_argument("--settle-time", type=float, default=1.0, metavar="S",
-                        help="lockstep: wall seconds between first contact and step 0")
+                        help="lockstep / --wait-for-peer: wall seconds between first "
+                             "contact and the start of the clock")
     parser.add_argument("--roll-time-constant", type=float, default=0.0, metavar="S",
                         help="first-order roll lag of the airframe (default 0 = none)")
     parser.add_argument("--fence", action="store_true",

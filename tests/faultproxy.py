@@ -12,11 +12,13 @@ Two layers, shared by ``tests/test_faults.py`` and ``benchmarks/fault_matrix.py`
   proxy. With ``record=True`` every datagram is kept (time, direction, session,
   message id, fate, bytes) for the tests to inspect.
 * :class:`Rig` — starts the sim autopilot and the companion as real processes with
-  the proxy between them, and the fault cases (:func:`run_case`) built on it, each
-  returning an :class:`Outcome` (the sim's run summary, the proxy record, the
-  companion's decision logs).
+  the proxy between them, and the fault cases built on it (``run_network``,
+  ``run_link_loss``, ``run_radar_silence``, ``run_companion_kill``,
+  ``run_clock_restart``), each returning an :class:`Outcome` (the sim's run summary,
+  the proxy's counters and record, the companion's decision logs).
 
-One MAVLink frame per datagram is assumed (both ends of this project send so).
+One MAVLink frame per datagram is assumed (both ends of this project send so). The
+record keeps each datagram as the proxy received it (before any rewrite).
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import yaml
 
@@ -439,11 +441,14 @@ class ClockRestart:
     (it would land beyond the sim's newest time) is left alone.
     """
 
-    DOWN_MS = {"GLOBAL_POSITION_INT": "time_boot_ms", "ATTITUDE": "time_boot_ms"}
-    DOWN_US = {"RADAR_TARGET_MEASUREMENT": "time_usec", "NO_FLY_ZONE": "time_usec",
-               "GPS_RAW_INT": "time_usec", "HOME_POSITION": "time_usec"}
-    UP_MS = {"SET_ATTITUDE_TARGET": "time_boot_ms", "FOLLOW_TARGET": "timestamp",
-             "NAMED_VALUE_FLOAT": "time_boot_ms"}
+    DOWN_MS: ClassVar[dict[str, str]] = {
+        "GLOBAL_POSITION_INT": "time_boot_ms", "ATTITUDE": "time_boot_ms"}
+    DOWN_US: ClassVar[dict[str, str]] = {
+        "RADAR_TARGET_MEASUREMENT": "time_usec", "NO_FLY_ZONE": "time_usec",
+        "GPS_RAW_INT": "time_usec", "HOME_POSITION": "time_usec"}
+    UP_MS: ClassVar[dict[str, str]] = {
+        "SET_ATTITUDE_TARGET": "time_boot_ms", "FOLLOW_TARGET": "timestamp",
+        "NAMED_VALUE_FLOAT": "time_boot_ms"}
 
     def __init__(self, at_s: float, restart_s: float = 0.1) -> None:
         self.at_ms = round(at_s * 1000)
@@ -542,6 +547,16 @@ class Clock:
         # not differ by how fast the companion process happened to boot.
         return ["--speedup", f"{self.speedup:g}", "--wait-for-peer"]
 
+    def companion_overrides(self) -> dict[str, Any]:
+        """Real time at speedup X: the companion's wall-clock timings divided by X
+        (link timeout 3 s, re-sends 10 Hz, hold 2.5 s of simulated time), so the run
+        is a 1x flight played X times faster, the decision's compute time apart."""
+        if self.lockstep:
+            return {}
+        x = self.speedup
+        return {"mavlink.link_timeout_s": 3.0 / x, "setpoints.max_hold_s": 2.5 / x,
+                "setpoints.bank_resend_hz": min(50.0, 10.0 * x)}
+
     def describe(self) -> str:
         return (f"lockstep (timeout {self.decision_timeout_s:g} s)" if self.lockstep
                 else f"real time x{self.speedup:g}")
@@ -570,7 +585,8 @@ class Rig:
                  duration_s: float | None = None, seed: int = 1, clock: Clock = Clock(),
                  policy: str = "hierarchical", companion: dict[str, Any] | None = None,
                  to_server: Faults | None = None, to_client: Faults | None = None,
-                 proxy_seed: int = 0, record: bool = True) -> None:
+                 proxy_seed: int = 0, record: bool = True,
+                 companion_args: Sequence[str] = ()) -> None:
         from companion.demo import scenario_overrides
 
         self.dir = workdir
@@ -582,18 +598,15 @@ class Rig:
         self.proxy = FaultProxy((LOCALHOST, self.sim_port), to_server=to_server,
                                 to_client=to_client, seed=proxy_seed, record=record)
         self.overrides = {**scenario_overrides(self.scenario), "guidance.policy": policy,
-                          **(companion or {})}
+                          **clock.companion_overrides(), **(companion or {})}
         self.config_path = self.dir / "field.yaml"
         self.config_path.write_text(yaml.safe_dump(nested(self.overrides)))
         self.summary_path = self.dir / "summary.json"
+        self.companion_args = list(companion_args)
         self.sim: asyncio.subprocess.Process | None = None
         self.companions: list[asyncio.subprocess.Process] = []
         self._logs: list[Any] = []
         self.t_start = 0.0
-
-    @property
-    def period_s(self) -> float:
-        return 1.0
 
     async def __aenter__(self) -> Rig:
         await self.proxy.start()
@@ -620,7 +633,8 @@ class Rig:
         n = len(self.companions)
         proc = await self._spawn(
             ["-m", "companion", "--mavlink", f"udpout:{LOCALHOST}:{self.proxy.port}",
-             "--config", str(self.config_path), "--log-dir", str(self.dir / f"logs{n}")],
+             "--config", str(self.config_path), "--log-dir", str(self.dir / f"logs{n}"),
+             *self.companion_args],
             f"companion{n}.log")
         self.companions.append(proc)
         return proc
@@ -776,139 +790,150 @@ def both(faults: Faults) -> dict[str, Faults]:
 
 #: The network faults of the issue: 30 % loss, duplicates, reordering, 200 ms jitter.
 NETWORK = Faults(loss=0.30, duplicate=0.10, reorder=0.10, jitter_s=0.200)
-#: Lockstep decision timeout under NETWORK. A healthy round trip is at most
-#: 0.2 s (downlink jitter) + the decision (< 0.1 s) + 0.2 s (uplink jitter), and the
-#: 10 Hz re-sends of the setpoint survive the loss of its first copies: 0.8 s leaves
-#: two re-sends of margin. The timeout does not change the flight (simulated time is
-#: held meanwhile), only the wall time spent on the ~30 % of steps whose position was
-#: lost, so it is not worth making longer.
+#: The clock the network faults are run on. Real time, because lockstep distorts
+#: them: simulated time is held while a decision is awaited, so a position lost costs
+#: a whole decision (a 10 Hz stream costs 0.1 s) and 200 ms of wall-clock jitter
+#: delays a radar report or a speed command by several decision periods. At speedup
+#: X the proxy's jitter and the companion's wall-clock timings are divided by X.
+NETWORK_CLOCK = Clock(lockstep=False, speedup=5.0)
+#: Lockstep decision timeout used when network faults are run in lockstep anyway: a
+#: healthy round trip is at most 0.2 s (downlink jitter) + the decision + 0.2 s
+#: (uplink), and the 10 Hz re-sends survive the loss of the first copies; 0.8 s leaves
+#: two re-sends of margin. It changes only the wall time of the ~30 % of steps whose
+#: position was lost (simulated time is held meanwhile).
 NETWORK_TIMEOUT_S = 0.8
 
 
+def _outcome(name: str, rig: Rig, summary: dict[str, Any] | None, t0: float) -> Outcome:
+    return Outcome(name, rig.clock, summary, summary is not None, time.monotonic() - t0,
+                   proxy={d: c.as_dict() for d, c in rig.proxy.counters.items()}, rig=rig)
+
+
+def _budget(rig: Rig) -> float:
+    """Wall seconds the sim may take (generously)."""
+    sim_s = rig.scenario.duration_s
+    c = rig.clock
+    return 60 + (sim_s * (c.decision_timeout_s + 0.5) if c.lockstep else sim_s / c.speedup)
+
+
 async def run_network(workdir: Path, faults: Faults | None, *, duration_s: float | None = None,
-                      seed: int = 1, proxy_seed: int = 0, clock: Clock | None = None,
+                      seed: int = 1, scenario: str = "reference", proxy_seed: int = 0,
+                      clock: Clock = NETWORK_CLOCK,
                       name: str = "network", policy: str = "hierarchical") -> Outcome:
     """A whole run with ``faults`` in both directions (None: a clean run).
 
-    In real time at speedup X the jitter (a time) is applied in simulated time, i.e.
-    ``jitter_s / X`` wall seconds, so the flight sees the delays a 1x flight would.
+    In real time at speedup X the jitter and the reorder hold (times) are applied in
+    simulated time, i.e. divided by X, as the companion's wall-clock timings are.
     """
-    clock = clock or Clock(lockstep=True, decision_timeout_s=NETWORK_TIMEOUT_S)
     dirs: dict[str, Faults] = {}
     if faults is not None:
         scale = 1.0 if clock.lockstep else 1.0 / clock.speedup
         dirs = both(replace(faults, jitter_s=faults.jitter_s * scale,
                             reorder_hold_s=faults.reorder_hold_s * scale))
     t0 = time.monotonic()
-    async with Rig(workdir, duration_s=duration_s, seed=seed, clock=clock, policy=policy,
-                   proxy_seed=proxy_seed, **dirs) as rig:
+    async with Rig(workdir, scenario=scenario, duration_s=duration_s, seed=seed, clock=clock,
+                   policy=policy, proxy_seed=proxy_seed, **dirs) as rig:
         await rig.start()
-        sim_s = rig.scenario.duration_s
-        budget = (sim_s * (clock.decision_timeout_s + 0.5) if clock.lockstep
-                  else sim_s / clock.speedup)
-        summary = await rig.wait_sim(timeout=60 + budget)
+        summary = await rig.wait_sim(timeout=_budget(rig))
         await rig.stop_companion()
-        return Outcome(name, clock, summary, True, time.monotonic() - t0,
-                       proxy={d: c.as_dict() for d, c in rig.proxy.counters.items()}, rig=rig)
+        return _outcome(name, rig, summary, t0)
 
 
-async def _await_packets(rig: Rig, pred: Callable[[], bool], timeout: float, what: str) -> None:
+async def _await(rig: Rig, pred: Callable[[], bool], timeout: float, what: str) -> None:
     deadline = time.monotonic() + timeout
     while not pred():
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out waiting for {what}\n" + rig.log_tail("sim.log"))
         if rig.sim is not None and rig.sim.returncode is not None:
             raise AssertionError(f"sim ended while waiting for {what}")
-        await asyncio.sleep(0.05)
+        await asyncio.sleep(0.02)
 
 
-def _commanding(rig: Rig, session: int | None = None) -> bool:
-    return bool(rig.proxy.where(TO_SERVER, SET_ATTITUDE_TARGET, session=session, delivered=True))
+def _sim_time_now(rig: Rig) -> float:
+    pkts = rig.proxy.where(TO_CLIENT, GLOBAL_POSITION_INT, delivered=None)
+    return int(_wire().decode(pkts[-1].data)["time_boot_ms"]) * 1e-3 if pkts else 0.0
 
 
-async def run_link_loss(workdir: Path, *, blackout_s: float = 5.0, speedup: float = 5.0,
-                        duration_s: float = 60.0, seed: int = 1) -> Outcome:
-    """Real time: both directions blacked out for ``blackout_s`` wall seconds once the
-    companion is commanding (about 10 s of sim time in)."""
-    clock = Clock(lockstep=False, speedup=speedup)
+async def _until_sim_time(rig: Rig, t_s: float) -> None:
+    await _await(rig, lambda: _sim_time_now(rig) >= t_s, 60, f"sim time {t_s:g} s")
+
+
+async def run_link_loss(workdir: Path, *, at_s: float = 15.0, blackout_s: float = 8.0,
+                        clock: Clock = NETWORK_CLOCK, duration_s: float | None = 60.0,
+                        seed: int = 1, scenario: str = "reference") -> Outcome:
+    """Real time: both directions black out at sim time ``at_s`` for ``blackout_s``
+    seconds of simulated time (no heartbeat for longer than the 3 s link timeout)."""
     t0 = time.monotonic()
-    async with Rig(workdir, duration_s=duration_s, seed=seed, clock=clock) as rig:
+    async with Rig(workdir, scenario=scenario, duration_s=duration_s, seed=seed,
+                   clock=clock) as rig:
         await rig.start()
-        await _await_packets(rig, lambda: _commanding(rig), 30, "the first setpoint")
-        clock_now = rig.sim_clock()
-        await _await_packets(rig, lambda: rig.sim_clock()(rig.proxy.now()) >= 10.0, 30,
-                             "sim time 10 s")
-        del clock_now
-        window = rig.proxy.block("both", blackout_s)
-        summary = await rig.wait_sim(timeout=duration_s / speedup + 60)
+        await _until_sim_time(rig, at_s)
+        wall = blackout_s / (1.0 if clock.lockstep else clock.speedup)
+        window = rig.proxy.block("both", wall)
+        summary = await rig.wait_sim(timeout=_budget(rig))
         await rig.stop_companion()
-        out = Outcome("link lost 5 s", clock, summary, True, time.monotonic() - t0,
-                      proxy={d: c.as_dict() for d, c in rig.proxy.counters.items()}, rig=rig)
+        out = _outcome(f"autopilot link lost {blackout_s:g} s", rig, summary, t0)
         out.checks["blackout"] = (window.start_s, window.end_s)
         return out
 
 
 async def run_radar_silence(workdir: Path, *, start_s: float = 15.0, end_s: float = 35.0,
-                            duration_s: float = 50.0, seed: int = 1,
-                            companion: dict[str, Any] | None = None) -> Outcome:
-    """Lockstep: every radar measurement stamped in [start_s, end_s) is dropped."""
-    clock = Clock(lockstep=True, decision_timeout_s=2.0)
+                            duration_s: float | None = 50.0, seed: int = 1,
+                            scenario: str = "reference", clock: Clock | None = None) -> Outcome:
+    """Every radar measurement stamped in [start_s, end_s) of sim time is dropped
+    (lockstep by default: the window is defined on the autopilot clock anyway)."""
+    clock = clock or Clock(lockstep=True, decision_timeout_s=2.0)
     t0 = time.monotonic()
     down = Faults(drop=radar_silence(start_s, end_s))
-    async with Rig(workdir, duration_s=duration_s, seed=seed, clock=clock, to_client=down,
-                   companion=companion) as rig:
+    async with Rig(workdir, scenario=scenario, duration_s=duration_s, seed=seed,
+                   clock=clock, to_client=down) as rig:
         await rig.start()
-        summary = await rig.wait_sim(timeout=90)
+        summary = await rig.wait_sim(timeout=_budget(rig))
         await rig.stop_companion()
-        out = Outcome(f"radar silent {end_s - start_s:g} s", clock, summary, True,
-                      time.monotonic() - t0,
-                      proxy={d: c.as_dict() for d, c in rig.proxy.counters.items()}, rig=rig)
+        out = _outcome(f"radar silent {end_s - start_s:g} s", rig, summary, t0)
         out.checks["silence"] = (start_s, end_s)
         return out
 
 
-async def run_companion_kill(workdir: Path, *, speedup: float = 5.0, duration_s: float = 60.0,
-                             kill_at_s: float = 15.0, dead_for_s: float = 6.0,
-                             seed: int = 1) -> Outcome:
-    """Real time: SIGKILL the companion at sim time ``kill_at_s``; start a new one (same
-    URL, so a new source port) ``dead_for_s`` sim seconds later."""
-    clock = Clock(lockstep=False, speedup=speedup)
+async def run_companion_kill(workdir: Path, *, kill_at_s: float = 15.0,
+                             dead_for_s: float = 6.0, clock: Clock = NETWORK_CLOCK,
+                             duration_s: float | None = 60.0, seed: int = 1,
+                             scenario: str = "reference") -> Outcome:
+    """Real time: SIGKILL the companion at sim time ``kill_at_s``; ``dead_for_s`` sim
+    seconds later start a new one with the same URL (so from a new source port)."""
     t0 = time.monotonic()
-    async with Rig(workdir, duration_s=duration_s, seed=seed, clock=clock) as rig:
+    async with Rig(workdir, scenario=scenario, duration_s=duration_s, seed=seed,
+                   clock=clock) as rig:
         await rig.start()
-        await _await_packets(rig, lambda: _commanding(rig), 30, "the first setpoint")
-        await _await_packets(rig, lambda: rig.sim_clock()(rig.proxy.now()) >= kill_at_s, 30,
-                             f"sim time {kill_at_s:g} s")
+        await _until_sim_time(rig, kill_at_s)
         rig.kill_companion()
         t_kill = rig.proxy.now()
         await rig.companions[0].wait()
-        await asyncio.sleep(dead_for_s / speedup)
+        await asyncio.sleep(dead_for_s / (1.0 if clock.lockstep else clock.speedup))
         await rig.start_companion()
         t_restart = rig.proxy.now()
-        summary = await rig.wait_sim(timeout=duration_s / speedup + 60)
+        summary = await rig.wait_sim(timeout=_budget(rig))
         await rig.stop_companion()
-        out = Outcome("companion SIGKILL + restart", clock, summary, True,
-                      time.monotonic() - t0,
-                      proxy={d: c.as_dict() for d, c in rig.proxy.counters.items()}, rig=rig)
+        out = _outcome("companion SIGKILL, restarted", rig, summary, t0)
         out.checks.update(t_kill=t_kill, t_restart=t_restart)
         return out
 
 
-async def run_clock_restart(workdir: Path, *, at_s: float = 20.0, duration_s: float = 50.0,
-                            seed: int = 1) -> Outcome:
-    """Lockstep: the autopilot's clock restarts near 0 at sim time ``at_s`` (a reboot as
-    the companion sees it; the proxy maps the companion's stamps back for the sim)."""
-    clock = Clock(lockstep=True, decision_timeout_s=1.0)
+async def run_clock_restart(workdir: Path, *, at_s: float = 20.0,
+                            duration_s: float | None = 50.0, seed: int = 1,
+                            scenario: str = "reference", clock: Clock | None = None) -> Outcome:
+    """The autopilot's clock restarts near 0 at sim time ``at_s`` (a reboot as the
+    companion sees it; the proxy maps the companion's stamps back for the sim)."""
+    clock = clock or Clock(lockstep=True, decision_timeout_s=1.0)
     restart = ClockRestart(at_s)
     t0 = time.monotonic()
-    async with Rig(workdir, duration_s=duration_s, seed=seed, clock=clock,
-                   to_client=Faults(rewrite=restart.down),
+    async with Rig(workdir, scenario=scenario, duration_s=duration_s, seed=seed,
+                   clock=clock, to_client=Faults(rewrite=restart.down),
                    to_server=Faults(rewrite=restart.up)) as rig:
         await rig.start()
-        summary = await rig.wait_sim(timeout=90)
+        summary = await rig.wait_sim(timeout=_budget(rig))
         await rig.stop_companion()
-        out = Outcome("autopilot clock restart", clock, summary, True, time.monotonic() - t0,
-                      proxy={d: c.as_dict() for d, c in rig.proxy.counters.items()}, rig=rig)
+        out = _outcome("autopilot clock restart", rig, summary, t0)
         out.checks.update(at_s=at_s, offset_ms=restart.offset_ms)
         return out
 

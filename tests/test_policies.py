@@ -544,3 +544,20 @@ def test_penalty_matches_independent_reference_on_random_circle_problems():
         assert got == pytest.approx(ref, abs=1e-8)
         nonzero += ref > 0
     assert nonzero > 15
+
+
+def test_avoid_only_escapes_a_threat_without_a_target_and_is_none_when_clear():
+    """With the target lost the service keeps the collision-cone escape: a zone dead
+    ahead gets the hierarchical escape; with the cone clear there is nothing to do."""
+    from companion.guidance import GuidanceConfig, GuidanceCore
+    from companion.types import UAVState, Zone
+
+    core = GuidanceCore(GuidanceConfig())
+    uav = UAVState(0.0, 0.0, 20.0, 0.0)  # flying north
+    ahead = Zone(7, 300.0, 0.0, 60.0, 120.0)
+    d = core.avoid_only(0.0, uav, [ahead])
+    assert d is not None and d.mode == "AVOID" and d.threats == (7,)
+    assert abs(d.control.bank) == pytest.approx(core.config.limits.bank_max)
+    beside = Zone(8, 0.0, 400.0, 60.0, 120.0)  # east of the UAV: not in the cone
+    assert core.avoid_only(0.0, uav, [beside]) is None
+    assert core.avoid_only(0.0, uav, []) is None

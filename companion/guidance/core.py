@@ -23,6 +23,7 @@ from companion.guidance.policies import (
     PenaltyParams,
     PenaltyPolicy,
     Policy,
+    escape_control,
 )
 from companion.guidance.problem import RadarModel, build_problem
 from companion.types import (
@@ -101,6 +102,23 @@ class GuidanceCore:
     def reset(self) -> None:
         self.tracker.reset()
         self._plan = None
+
+    def avoid_only(self, t: float, uav: UAVState, zones: Sequence[Zone]) -> Decision | None:
+        """The hierarchical escape (17)-(19) if a zone's collision cone holds the UAV's
+        velocity, else None: what is left of guidance once the target is lost."""
+        cfg = self.config
+        anchor = TargetEstimate(t, np.array([uav.north, uav.east, 0.0, 0.0]), np.eye(4))
+        problem = build_problem(
+            t, uav, anchor, zones, dt=cfg.decision_period, horizon=cfg.horizon,
+            limits=cfg.limits, radar=cfg.radar, sensor_range=cfg.sensor_range,
+        )
+        threats = problem.threats()
+        if not threats:
+            return None
+        z, dist = escape_control(problem, threats[0][1])
+        h = cfg.horizon
+        return Decision(Control(float(z[0]), float(z[h])), "AVOID", dist,
+                        np.vstack([z[:h], z[h:]]), tuple(zt.zone.zone_id for _, zt in threats))
 
     def decide(self, t: float, uav: UAVState, zones: Sequence[Zone]) -> Decision:
         """Choose ``u = (a, phi)`` at autopilot time ``t``.
