@@ -22,21 +22,11 @@ from typing import Any
 
 import yaml
 
+from companion.config import nested_overrides
 from companion.demo import free_udp_port, scenario_overrides
 from sim_autopilot.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def nested(overrides: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in overrides.items():
-        node = out
-        *parents, leaf = key.split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
-    return out
 
 
 def env() -> dict[str, str]:
@@ -63,7 +53,7 @@ def run_loop(work: Path, scenario_file: Path, policy: str, seed: int, *, lockste
     """Run sim + companion to the scenario's end; returns the summary and companion figures."""
     scenario = load_scenario(scenario_file)
     port = free_udp_port()
-    cfg = nested({**scenario_overrides(scenario), "guidance.policy": policy})
+    cfg = nested_overrides({**scenario_overrides(scenario), "guidance.policy": policy})
     cfg_file = work / f"field-{port}.yaml"
     cfg_file.write_text(yaml.safe_dump(cfg))
     summary = work / f"summary-{port}.json"

@@ -318,6 +318,15 @@ def _apply_override(data: dict[str, Any], dotted: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
+def nested_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Dotted-key overrides as the nested mapping a field-config YAML file holds
+    (for writing a config file for another process)."""
+    data: dict[str, Any] = {}
+    for key, value in overrides.items():
+        _apply_override(data, key, value)
+    return data
+
+
 def _loc_key(loc: tuple[int | str, ...]) -> str:
     return ".".join(str(x) for x in loc) or "(top)"
 

@@ -514,18 +514,6 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-def nested(overrides: dict[str, Any]) -> dict[str, Any]:
-    """Dotted keys -> the nested mapping a YAML file holds."""
-    out: dict[str, Any] = {}
-    for key, value in overrides.items():
-        node = out
-        *parents, leaf = key.split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
-    return out
-
-
 def child_env() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
@@ -600,7 +588,9 @@ class Rig:
         self.overrides = {**scenario_overrides(self.scenario), "guidance.policy": policy,
                           **clock.companion_overrides(), **(companion or {})}
         self.config_path = self.dir / "field.yaml"
-        self.config_path.write_text(yaml.safe_dump(nested(self.overrides)))
+        from companion.config import nested_overrides
+
+        self.config_path.write_text(yaml.safe_dump(nested_overrides(self.overrides)))
         self.summary_path = self.dir / "summary.json"
         self.companion_args = list(companion_args)
         self.sim: asyncio.subprocess.Process | None = None

@@ -33,7 +33,7 @@ from typing import Any
 import pytest
 import yaml
 
-from companion.config import load_config
+from companion.config import load_config, nested_overrides
 from companion.demo import free_udp_port, scenario_overrides
 from companion.link.mavlink import Codec, read_tlog
 from sim_autopilot.scenario import load_scenario
@@ -48,17 +48,6 @@ def _env() -> dict[str, str]:
     return e
 
 
-def _nested(overrides: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in overrides.items():
-        node = out
-        *parents, leaf = key.split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
-    return out
-
-
 class Loop:
     """The sim (udpin, lockstep) and, unless ``companion=False``, the companion process."""
 
@@ -69,7 +58,7 @@ class Loop:
         scn.write_text(yaml.safe_dump(scenario.model_dump()))
         self.overrides = {**scenario_overrides(scenario), "guidance.policy": "hierarchical"}
         self.field = tmp / "field.yaml"
-        self.field.write_text(yaml.safe_dump(_nested(self.overrides)))
+        self.field.write_text(yaml.safe_dump(nested_overrides(self.overrides)))
         self.tmp = tmp
         self.port = free_udp_port()
         self.summary = tmp / "summary.json"

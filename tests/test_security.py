@@ -38,7 +38,7 @@ from typing import Any
 import pytest
 import yaml
 
-from companion.config import load_config
+from companion.config import load_config, nested_overrides
 from companion.demo import free_udp_port, scenario_overrides
 from companion.link import constants as mc
 from companion.link.mavlink import Codec, SigningConfig, read_tlog
@@ -149,17 +149,6 @@ def _env() -> dict[str, str]:
     e = dict(os.environ)
     e["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), e.get("PYTHONPATH")) if p)
     return e
-
-
-def _nested(overrides: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in overrides.items():
-        node = out
-        *parents, leaf = key.split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
-    return out
 
 
 class _Endpoint(asyncio.DatagramProtocol):
@@ -304,7 +293,7 @@ def _setup(tmp: Path, signing: dict[str, Any] | None) -> tuple[Path, Path, dict[
     if signing:
         cfg.update({f"mavlink.signing.{k}": v for k, v in signing.items()})
     field = tmp / "field.yaml"
-    field.write_text(yaml.safe_dump(_nested(cfg)))
+    field.write_text(yaml.safe_dump(nested_overrides(cfg)))
     return scn, field, overrides
 
 

@@ -31,7 +31,7 @@ pytestmark = pytest.mark.sitl
 runner = pytest.importorskip("sim_autopilot.runner")
 scenario_mod = pytest.importorskip("sim_autopilot.scenario")
 
-from companion.config import load_config  # noqa: E402
+from companion.config import load_config, nested_overrides  # noqa: E402
 from companion.demo import free_udp_port, scenario_overrides  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,18 +43,6 @@ POLICY = "hierarchical"
 DIST_RTOL, DIST_ATOL = 1e-9, 1e-9
 COUNT_TOL = 0
 CLEARANCE_ATOL = 1e-6
-
-
-def nested(overrides: dict[str, Any]) -> dict[str, Any]:
-    """Dotted keys -> the nested mapping a YAML file holds."""
-    out: dict[str, Any] = {}
-    for key, value in overrides.items():
-        node = out
-        *parents, leaf = key.split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
-    return out
 
 
 def env() -> dict[str, str]:
@@ -73,7 +61,7 @@ class Loop:
         scenario = scenario_mod.load_scenario("reference")
         self.overrides = {**scenario_overrides(scenario), "guidance.policy": policy}
         cfg_path = tmp / "field.yaml"
-        cfg_path.write_text(yaml.safe_dump(nested(self.overrides)))
+        cfg_path.write_text(yaml.safe_dump(nested_overrides(self.overrides)))
         port = free_udp_port()
         clock = ["--lockstep"] if lockstep else ["--speedup", str(speedup)]
         self.sim_log = open(tmp / "sim.log", "wb")  # noqa: SIM115
