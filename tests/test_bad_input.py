@@ -27,7 +27,6 @@ and the key, and no traceback.
 from __future__ import annotations
 
 import asyncio
-import importlib.util
 import math
 import os
 import struct
@@ -36,10 +35,10 @@ import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import pytest
+from support import load_benchmark
 
 from companion.config import FieldConfig
 from companion.link import constants as mc
@@ -54,19 +53,7 @@ pytestmark = pytest.mark.timeout(60)
 WAIT = 5.0
 
 
-def _load_harness() -> ModuleType:
-    name = "fuzz_soak_harness"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / "fuzz_soak.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-fz = _load_harness()
+fz = load_benchmark("fuzz_soak")
 FRAME = fz.FRAME
 RADAR_COMP = mc.RADAR_COMPONENT_ID
 ZONE_COMP = mc.OBSTACLE_SENSOR_COMPONENT_ID

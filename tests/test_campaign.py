@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from support import short_scenario
 
 from companion.guidance import GuidanceConfig, RadarModel
 from sim_autopilot.campaign import (
@@ -25,19 +26,9 @@ from sim_autopilot.scenario import Scenario, load_scenario, parse_scenario
 
 # A 25 s scenario in which the UAV's natural track crosses a small zone (the
 # unconstrained policy enters it; the avoiding ones must not), with randomized starts.
-SHORT: dict[str, Any] = {
-    "name": "short",
-    "description": "25 s, a small zone on the UAV's way",
-    "duration_s": 25,
-    "origin": {"lat_deg": 47.397742, "lon_deg": 8.545594, "alt_m": 488.0},
-    "uav": {"north": -200, "east": -100, "speed": 20, "heading_deg": 90, "altitude_m": 120,
-            "limits": {"speed_min": 12, "speed_max": 30, "accel_max": 3, "bank_max_deg": 35}},
-    "target": {"north": 0, "east": 0, "vel_north": 0, "vel_east": 15, "accel_noise_std": 0.05},
-    "radar": {"sigma_r": 0.01, "sigma_phi": 0.0001, "period_s": 1.0},
-    "obstacle_detection_range_m": 500,
-    "obstacles": [{"north": 0, "east": 280, "r_nofly": 25, "r_danger": 60}],
-    "randomize": {"uav_position_std_m": 20, "obstacle_position_std_m": 15},
-}
+SHORT: dict[str, Any] = short_scenario(
+    "short", 25, description="25 s, a small zone on the UAV's way"
+)
 POLICIES = ["none", "hierarchical"]
 RUNS = 2
 SEED = 11

@@ -12,23 +12,13 @@ from typing import Any
 
 import pytest
 import yaml
+from support import short_scenario
 
 from sim_autopilot.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
 
-SHORT: dict[str, Any] = {
-    "name": "cli_short",
-    "duration_s": 8,
-    "origin": {"lat_deg": 47.397742, "lon_deg": 8.545594, "alt_m": 488.0},
-    "uav": {"north": -200, "east": -100, "speed": 20, "heading_deg": 90, "altitude_m": 120,
-            "limits": {"speed_min": 12, "speed_max": 30, "accel_max": 3, "bank_max_deg": 35}},
-    "target": {"north": 0, "east": 0, "vel_north": 0, "vel_east": 15, "accel_noise_std": 0.05},
-    "radar": {"sigma_r": 0.01, "sigma_phi": 0.0001, "period_s": 1.0},
-    "obstacle_detection_range_m": 500,
-    "obstacles": [{"north": 0, "east": 280, "r_nofly": 25, "r_danger": 60}],
-    "randomize": {"uav_position_std_m": 20, "obstacle_position_std_m": 15},
-}
+SHORT: dict[str, Any] = short_scenario("cli_short", 8)
 
 
 def write_scenario(tmp_path: Path, name: str = "short.yaml", **changes: Any) -> Path:

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from support import short_scenario
 
 from sim_autopilot.campaign import run_campaign, run_tasks, tasks_for
 from sim_autopilot.scenario import Scenario, parse_scenario
@@ -16,18 +17,7 @@ pytest.importorskip("dask")
 
 REPO = Path(__file__).resolve().parents[1]
 
-SCENARIO: dict[str, Any] = {
-    "name": "dask_short",
-    "duration_s": 15,
-    "origin": {"lat_deg": 47.397742, "lon_deg": 8.545594, "alt_m": 488.0},
-    "uav": {"north": -200, "east": -100, "speed": 20, "heading_deg": 90, "altitude_m": 120,
-            "limits": {"speed_min": 12, "speed_max": 30, "accel_max": 3, "bank_max_deg": 35}},
-    "target": {"north": 0, "east": 0, "vel_north": 0, "vel_east": 15, "accel_noise_std": 0.05},
-    "radar": {"sigma_r": 0.01, "sigma_phi": 0.0001, "period_s": 1.0},
-    "obstacle_detection_range_m": 500,
-    "obstacles": [{"north": -10, "east": 190, "r_nofly": 25, "r_danger": 60}],
-    "randomize": {"uav_position_std_m": 20, "obstacle_position_std_m": 15},
-}
+SCENARIO: dict[str, Any] = short_scenario("dask_short", 15, obstacle=(-10, 190))
 POLICIES = ["none", "hierarchical"]
 COMPARED = ("mean_distance_error_m", "danger_waypoints", "nofly_waypoints",
             "min_nofly_clearance_m")

@@ -14,16 +14,14 @@ whose ``--seconds N`` run is the longer soak.
 from __future__ import annotations
 
 import asyncio
-import importlib.util
 import math
 import random
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from support import load_benchmark
 
 from companion.link import constants as mc
 from companion.link.mavlink import Codec, SigningConfig
@@ -33,19 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.timeout(120)
 
 
-def _load_harness() -> ModuleType:
-    name = "fuzz_soak_harness"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / "fuzz_soak.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-fz = _load_harness()
+fz = load_benchmark("fuzz_soak")
 VEHICLE = fz.Vehicle()
 BASE: list[bytes] = fz.corpus(VEHICLE)
 #: What the codec may say about a frame it refuses (documented in Codec's docstring).

@@ -24,7 +24,6 @@ from __future__ import annotations
 import ast
 import asyncio
 import contextlib
-import importlib.util
 import math
 import os
 import re
@@ -32,11 +31,11 @@ import signal
 import sys
 from collections.abc import AsyncIterator
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import pytest
 import yaml
+from support import load_benchmark
 
 from companion.config import load_config, nested_overrides
 from companion.demo import free_udp_port, scenario_overrides
@@ -54,19 +53,7 @@ STEPS = 25  # scenario seconds: a shortened reference run
 pytestmark = pytest.mark.timeout(90)
 
 
-def _load_harness() -> ModuleType:
-    name = "fuzz_soak_harness"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / "fuzz_soak.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-fz = _load_harness()
+fz = load_benchmark("fuzz_soak")
 
 
 # -- in-process: what the companion does with unsigned / wrong / replayed input ------------
