@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-from dataclasses import replace
 
 import numpy as np
 
@@ -39,7 +38,7 @@ def main() -> int:
                                     for s in (args.alphas, args.scales, args.c2s))))
     tasks = []
     for alpha, scale, c2 in grid:
-        cfg = replace(base, penalty=PenaltyParams(alpha=alpha, c1=1.0, c2=c2, scale=scale))
+        cfg = base.with_params(PenaltyParams(alpha=alpha, c1=1.0, c2=c2, scale=scale))
         tasks += [Task(scenario, "penalty", i, args.seed + i, cfg) for i in range(args.runs)]
     results = run_tasks(tasks, workers=args.workers)
     print(f"penalty sweep on {scenario.name}: {args.runs} runs from seed {args.seed} per setting")

@@ -1,32 +1,37 @@
 """The companion's field configuration: a YAML file, validated, with command-line overrides.
 
-Every setting has a documented default (``docs/field-config.md``), so an empty file
-or no file at all is a valid configuration. Models are strict (unknown keys are
-errors) and frozen. Any problem raises :class:`~companion.errors.ConfigError` whose
-one-line message names the file (or ``command line``) and the dotted key.
+Every setting is declared once, in the :func:`~companion.types.section` class of the
+code that uses it (default, bounds, description): the radar model and the tracker in
+:mod:`companion.estimation`, the vehicle limits in :mod:`companion.types`, the
+guidance settings in :mod:`companion.guidance.settings` and each policy's own
+parameters in its module; the service's own settings below. :class:`FieldConfig`
+assembles them, and the settings table of ``docs/field-config.md`` is generated from
+them (``python -m companion.config --markdown``), so an empty file or no file at all
+is a valid configuration. Models are strict (unknown keys are errors) and frozen.
+Any problem raises :class:`~companion.errors.ConfigError` whose one-line message
+names the file (or ``command line``) and the dotted key.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping
+import argparse
+import dataclasses
+import json
+import sys
+from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
+from pydantic.fields import FieldInfo
+from pydantic_core import PydanticUndefined
 
 from companion.errors import ConfigError
-from companion.estimation import TrackerConfig
+from companion.estimation import RadarModel, TrackerConfig
 from companion.frames import LocalFrame
-from companion.guidance import (
-    POLICIES,
-    ConstrainedParams,
-    GuidanceConfig,
-    PenaltyParams,
-    RadarModel,
-)
-from companion.types import VehicleLimits
+from companion.guidance import GuidanceConfig, GuidanceSection
+from companion.types import VehicleSection, section
 
 __all__ = [
     "COMMAND_LINE",
@@ -42,22 +47,29 @@ __all__ = [
     "TrackerSection",
     "VehicleSection",
     "load_config",
+    "nested_overrides",
+    "settings_markdown",
 ]
 
 #: The ``source`` named by errors in values given as command-line overrides.
 COMMAND_LINE = "command line"
 
-_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+#: The ``radar`` and ``tracker`` sections are the estimator's own settings classes.
+RadarSection = RadarModel
+TrackerSection = TrackerConfig
+
 _LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
-_TRACKER_METHODS = ("converted", "ekf")
 
 
-class SigningSection(BaseModel):
+@section
+class SigningSection:
     """MAVLink 2 signing: the key file (64 hex digits or a passphrase) and whether to require it."""
 
-    model_config = _STRICT
-    key_file: str | None = None
-    require: bool = False
+    key_file: str | None = Field(default=None, description="MAVLink 2 signing key file: one "
+                                 "line, 64 hex digits (the key) or a passphrase (SHA-256 "
+                                 "hashed, as MAVProxy's `signing setup`). Keep it `chmod 600`.")
+    require: bool = Field(default=False, description="Reject unsigned and wrongly signed input "
+                          "(counted). Needs `key_file`.")
 
     @field_validator("require")
     @classmethod
@@ -67,131 +79,63 @@ class SigningSection(BaseModel):
         return v
 
 
-class MavlinkSection(BaseModel):
+@section
+class MavlinkSection:
     """Link to the autopilot and the companion's MAVLink identity."""
 
-    model_config = _STRICT
-    url: str | None = None
-    system_id: int | None = Field(default=None, ge=1, le=255)
-    component_id: int = Field(default=191, ge=1, le=255)
-    autopilot_component: int = Field(default=1, ge=1, le=255)
+    url: str | None = Field(default=None, description="Link to the autopilot as pymavlink "
+                            "spells it: `udpin:0.0.0.0:14550`, `udpout:HOST:PORT`, "
+                            "`tcp:HOST:PORT`, `tcpin:HOST:PORT`, a serial device "
+                            "`/dev/ttyAMA0,921600`. Required (here or `--mavlink`).")
+    system_id: int | None = Field(default=None, ge=1, le=255, description="The vehicle's "
+                                  "system id; the companion speaks as the same system. `null`: "
+                                  "learned from the first autopilot HEARTBEAT (the link is "
+                                  "opened as system 1 until then). Set it on a network with "
+                                  "more than one vehicle: otherwise the first autopilot heard "
+                                  "wins.")
+    component_id: int = Field(default=191, ge=1, le=255, description="The companion's "
+                              "component id (`MAV_COMP_ID_ONBOARD_COMPUTER`).")
+    autopilot_component: int = Field(default=1, ge=1, le=255, description="The autopilot's "
+                                     "component id. HEARTBEAT, GLOBAL_POSITION_INT, "
+                                     "HOME_POSITION, WIND, the fence download and COMMAND_ACK "
+                                     "are taken only from it; RADAR_TARGET_MEASUREMENT, "
+                                     "NO_FLY_ZONE and ADSB_VEHICLE from any component of the "
+                                     "vehicle's system except the companion's own "
+                                     "`component_id`.")
     signing: SigningSection = Field(default_factory=SigningSection)
-    stream_rate_hz: float = Field(default=10.0, gt=0, le=50)
-    link_timeout_s: float = Field(default=3.0, gt=0, le=60)
-    home_wait_s: float = Field(default=2.0, ge=0, le=60)
+    stream_rate_hz: float = Field(default=10.0, gt=0, le=50, description="Rate requested with "
+                                  "`MAV_CMD_SET_MESSAGE_INTERVAL` for GLOBAL_POSITION_INT, "
+                                  "ATTITUDE, VFR_HUD and WIND (HEARTBEAT at 1 Hz), on every "
+                                  "(re)connection.")
+    link_timeout_s: float = Field(default=3.0, gt=0, le=60, description="No autopilot HEARTBEAT "
+                                  "for this long (wall clock): the link is lost, nothing is "
+                                  "commanded until a heartbeat arrives again.")
+    home_wait_s: float = Field(default=2.0, ge=0, le=60, description="Without `origin`: how long "
+                               "to wait for HOME_POSITION (requested on connection) before "
+                               "taking the first position as the local origin.")
 
 
-class VehicleSection(BaseModel):
-    """Bounds of the kinematic model (1); every control is clamped to them before sending."""
-
-    model_config = _STRICT
-    speed_min: float = Field(default=12.0, gt=0)
-    speed_max: float = Field(default=30.0, gt=0, validate_default=True)
-    accel_max: float = Field(default=3.0, gt=0)
-    bank_max_deg: float = Field(default=35.0, gt=0, lt=90)
-
-    @field_validator("speed_max")
-    @classmethod
-    def _ordered(cls, v: float, info: ValidationInfo) -> float:
-        lo = info.data.get("speed_min")
-        if lo is not None and v < lo:
-            raise ValueError("speed_max must not be below speed_min")
-        return v
-
-    def limits(self) -> VehicleLimits:
-        return VehicleLimits(self.speed_min, self.speed_max, self.accel_max,
-                             math.radians(self.bank_max_deg))
-
-
-class RadarSection(BaseModel):
-    """Radar model (6): standard deviations proportional to range."""
-
-    model_config = _STRICT
-    sigma_r: float = Field(default=0.01, gt=0)
-    sigma_phi: float = Field(default=0.0001, gt=0)
-
-
-class PenaltySection(BaseModel):
-    """Tuning of the penalty policy (15)-(16)."""
-
-    model_config = _STRICT
-    alpha: float = Field(default=16.0, ge=0)
-    c1: float = Field(default=1.0, ge=0)
-    c2: float = Field(default=4.0, ge=0)
-    scale: float = Field(default=100.0, gt=0)
-
-
-class ConstrainedSection(BaseModel):
-    """Tuning of the constrained policy: metres added to every danger boundary."""
-
-    model_config = _STRICT
-    margin_m: float = Field(default=15.0, ge=0)
-
-
-class GuidanceSection(BaseModel):
-    """The decision problem: policy, period T, horizon H, obstacle sensor range r^D."""
-
-    model_config = _STRICT
-    policy: str = "hierarchical"
-    decision_period_s: float = Field(default=1.0, ge=0.05, le=60)
-    horizon: int = Field(default=5, ge=1, le=50)
-    sensor_range_m: float = Field(default=500.0, gt=0)
-    starts: int = Field(default=2, ge=1, le=10)
-    max_iter: int = Field(default=30, ge=1, le=1000)
-    penalty: PenaltySection = Field(default_factory=PenaltySection)
-    constrained: ConstrainedSection = Field(default_factory=ConstrainedSection)
-
-    @field_validator("policy")
-    @classmethod
-    def _known(cls, v: str) -> str:
-        if v not in POLICIES:
-            raise ValueError(f"unknown policy {v!r} (one of {', '.join(POLICIES)})")
-        return v
-
-    @field_validator("decision_period_s")
-    @classmethod
-    def _whole_ms(cls, v: float) -> float:
-        if abs(v * 1000.0 - round(v * 1000.0)) > 1e-6:
-            raise ValueError("must be a whole number of milliseconds")
-        return v
-
-
-class TrackerSection(BaseModel):
-    """Target filter tuning and how long radar silence may last."""
-
-    model_config = _STRICT
-    accel_noise: float = Field(default=0.5, gt=0)
-    init_speed_std: float = Field(default=20.0, gt=0)
-    stale_after_s: float = Field(default=5.0, gt=0)
-    lost_after_s: float = Field(default=15.0, gt=0, validate_default=True)
-    method: str = "converted"
-
-    @field_validator("method")
-    @classmethod
-    def _method(cls, v: str) -> str:
-        if v not in _TRACKER_METHODS:
-            raise ValueError(f"unknown method {v!r} (one of {', '.join(_TRACKER_METHODS)})")
-        return v
-
-    @field_validator("lost_after_s")
-    @classmethod
-    def _after_stale(cls, v: float, info: ValidationInfo) -> float:
-        stale = info.data.get("stale_after_s")
-        if stale is not None and v < stale:
-            raise ValueError("lost_after_s must not be below stale_after_s")
-        return v
-
-
-class ObstaclesSection(BaseModel):
+@section
+class ObstaclesSection:
     """Obstacle inputs besides NO_FLY_ZONE: ADS-B traffic and fence exclusion circles."""
 
-    model_config = _STRICT
-    adsb_protection_radius_m: float = Field(default=150.0, gt=0)
-    adsb_danger_radius_m: float = Field(default=300.0, gt=0, validate_default=True)
-    use_adsb: bool = True
-    use_fence: bool = True
-    fence_danger_buffer_m: float = Field(default=70.0, ge=0)
-    zone_timeout_s: float = Field(default=5.0, gt=0)
+    adsb_protection_radius_m: float = Field(default=150.0, gt=0, description="No-fly radius "
+                                            "around ADS-B traffic.")
+    adsb_danger_radius_m: float = Field(default=300.0, gt=0, validate_default=True,
+                                        description="Danger radius around ADS-B traffic (>= the "
+                                        "protection radius).")
+    use_adsb: bool = Field(default=True, description="Treat ADSB_VEHICLE reports (valid "
+                           "coordinates required) as moving zones; velocity from `hor_velocity` "
+                           "and `heading` when both are flagged valid.")
+    use_fence: bool = Field(default=True, description="Download the fence (mission protocol, "
+                            "mission_type FENCE) on every connection; each "
+                            "`MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION` becomes a static zone. Other "
+                            "fence items are ignored.")
+    fence_danger_buffer_m: float = Field(default=70.0, ge=0, description="A fence circle's "
+                                         "danger radius is its radius plus this.")
+    zone_timeout_s: float = Field(default=5.0, gt=0, description="A NO_FLY_ZONE or ADS-B zone "
+                                  "not refreshed for this long (autopilot clock) is forgotten; "
+                                  "fence zones stay.")
 
     @field_validator("adsb_danger_radius_m")
     @classmethod
@@ -202,35 +146,48 @@ class ObstaclesSection(BaseModel):
         return v
 
 
-class SetpointsSection(BaseModel):
+@section
+class SetpointsSection:
     """Re-sending of the bank setpoint between decisions (ArduPlane drops it after 3 s)."""
 
-    model_config = _STRICT
-    bank_resend_hz: float = Field(default=10.0, ge=5, le=50)
-    max_hold_s: float = Field(default=2.5, gt=0, le=10)
+    bank_resend_hz: float = Field(default=10.0, ge=5, le=50, description="Re-send the last bank "
+                                  "setpoint this often between decisions (5..50 Hz): ArduPlane "
+                                  "drops a forced roll after 3 s.")
+    max_hold_s: float = Field(default=2.5, gt=0, le=10, description="Stop re-sending a setpoint "
+                              "once it is older than T + this (decisions stopped, e.g. no "
+                              "positions): ArduPlane's own 3 s timeout then returns it to its "
+                              "GUIDED loiter.")
 
 
-class OriginSection(BaseModel):
+@section
+class OriginSection:
     """Geodetic origin of the local NED frame."""
 
-    model_config = _STRICT
-    lat_deg: float = Field(ge=-90, le=90)
-    lon_deg: float = Field(ge=-180, le=180)
-    alt_m: float = 0.0
+    lat_deg: float = Field(ge=-90, le=90, description="deg, -90..90.")
+    lon_deg: float = Field(ge=-180, le=180, description="deg, -180..180.")
+    alt_m: float = Field(default=0.0, description="m AMSL; also the altitude reported for the "
+                         "(ground) target.")
 
     def frame(self) -> LocalFrame:
         return LocalFrame(self.lat_deg, self.lon_deg, self.alt_m)
 
 
-class LoggingSection(BaseModel):
+@section
+class LoggingSection:
     """Where the run's logs go and how verbose the console is."""
 
-    model_config = _STRICT
-    dir: str = "logs"
-    level: str = "INFO"
-    tlog: bool = True
-    decisions: bool = True
-    status_interval_s: float = Field(default=5.0, gt=0)
+    dir: str = Field(default="logs", description="Each run writes `<dir>/<UTC timestamp>/` "
+                     "(relative paths: from the working directory). An unwritable directory "
+                     "costs one warning; the flight goes on without logs.")
+    level: str = Field(default="INFO", description="`DEBUG`, `INFO`, `WARNING`, `ERROR` (`-v` "
+                       "forces `DEBUG`). Log lines go to stderr.")
+    tlog: bool = Field(default=True, description="Write the MAVLink traffic as "
+                       "`<run>/mavlink.tlog` (MAVProxy format, flushed per message).")
+    decisions: bool = Field(default=True, description="Write `<run>/decisions.jsonl`, one JSON "
+                            "object per decision, flushed every cycle.")
+    status_interval_s: float = Field(default=5.0, gt=0, description="When stdout is not a "
+                                     "terminal, the status line is logged this often instead "
+                                     "of refreshed in place.")
 
     @field_validator("level")
     @classmethod
@@ -244,42 +201,23 @@ class LoggingSection(BaseModel):
 class FieldConfig(BaseModel):
     """The whole field configuration (``examples/field-config.yaml`` shows every key)."""
 
-    model_config = _STRICT
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     mavlink: MavlinkSection = Field(default_factory=MavlinkSection)
     vehicle: VehicleSection = Field(default_factory=VehicleSection)
-    radar: RadarSection = Field(default_factory=RadarSection)
+    radar: RadarModel = Field(default_factory=RadarModel)
     guidance: GuidanceSection = Field(default_factory=GuidanceSection)
-    tracker: TrackerSection = Field(default_factory=TrackerSection)
+    tracker: TrackerConfig = Field(default_factory=TrackerConfig)
     obstacles: ObstaclesSection = Field(default_factory=ObstaclesSection)
     setpoints: SetpointsSection = Field(default_factory=SetpointsSection)
-    origin: OriginSection | None = None
+    origin: OriginSection | None = Field(default=None, description="Local NED origin `{lat_deg, "
+                                         "lon_deg, alt_m}`. `null`: the autopilot's "
+                                         "HOME_POSITION, else its first position. It never "
+                                         "changes during a run.")
     logging: LoggingSection = Field(default_factory=LoggingSection)
 
     def guidance_config(self) -> GuidanceConfig:
         """The :class:`GuidanceConfig` the service (and an equivalent campaign) runs with."""
-        g = self.guidance
-        radar = RadarModel(sigma_r=self.radar.sigma_r, sigma_phi=self.radar.sigma_phi)
-        tracker = TrackerConfig(
-            sigma_r=self.radar.sigma_r,
-            sigma_phi=self.radar.sigma_phi,
-            accel_noise=self.tracker.accel_noise,
-            init_speed_std=self.tracker.init_speed_std,
-            stale_after=self.tracker.stale_after_s,
-            method=self.tracker.method,
-        )
-        return GuidanceConfig(
-            limits=self.vehicle.limits(),
-            decision_period=g.decision_period_s,
-            horizon=g.horizon,
-            policy=g.policy,
-            radar=radar,
-            tracker=tracker,
-            sensor_range=g.sensor_range_m,
-            penalty=PenaltyParams(g.penalty.alpha, g.penalty.c1, g.penalty.c2, g.penalty.scale),
-            constrained=ConstrainedParams(margin=g.constrained.margin_m),
-            starts=g.starts,
-            max_iter=g.max_iter,
-        )
+        return GuidanceConfig.from_settings(self.guidance, self.vehicle, self.radar, self.tracker)
 
 
 def _read_yaml(path: str) -> dict[str, Any]:
@@ -332,7 +270,7 @@ def _loc_key(loc: tuple[int | str, ...]) -> str:
 
 
 def _message(err: Mapping[str, Any]) -> str:
-    if err.get("type") == "extra_forbidden":
+    if err.get("type") in ("extra_forbidden", "unexpected_keyword_argument"):
         return "unknown key"
     msg = str(err.get("msg", "invalid value"))
     return msg.removeprefix("Value error, ")
@@ -357,3 +295,90 @@ def load_config(path: str | None, overrides: Mapping[str, Any] | None = None) ->
         from_cli = any(key == k or key.startswith(k + ".") for k in given)
         raise ConfigError(_message(err), source=COMMAND_LINE if from_cli else source,
                           key=key) from None
+
+
+# -- the settings table of docs/field-config.md --------------------------------------
+
+#: The generated part of docs/field-config.md lies between these lines.
+DOC_BEGIN = "<!-- settings: generated by `python -m companion.config --markdown`; do not edit -->"
+DOC_END = "<!-- end of generated settings -->"
+
+
+def _fields(cls: type) -> dict[str, FieldInfo]:
+    return dict(getattr(cls, "__pydantic_fields__", None) or getattr(cls, "model_fields", {}))
+
+
+def _section_type(info: FieldInfo) -> type | None:
+    """The settings class a field holds (also through ``X | None``), or None for a leaf."""
+    for t in (info.annotation, *get_args(info.annotation)):
+        if isinstance(t, type) and (dataclasses.is_dataclass(t) or issubclass(t, BaseModel)):
+            return t
+    return None
+
+
+def _default(info: FieldInfo, required: str) -> str:
+    if info.default is PydanticUndefined and info.default_factory is None:
+        return required
+    value = info.get_default(call_default_factory=True)
+    return f"`{value}`" if isinstance(value, str) else f"`{json.dumps(value)}`"
+
+
+def _rows(cls: type, prefix: str, required: str = "") -> Iterator[str]:
+    for name, info in _fields(cls).items():
+        key = f"{prefix}.{name}"
+        sub = _section_type(info)
+        if sub is None:
+            yield f"| `{key}` | {_default(info, required)} | {info.description or ''} |"
+            continue
+        if info.default is None:  # an optional section: null, or all of its keys
+            yield f"| `{key}` | `null` | {info.description or ''} |"
+            yield from _rows(sub, key, f"(required if `{key}` given)")
+        else:
+            yield from _rows(sub, key, required)
+
+
+def settings_keys(cls: type = FieldConfig, prefix: str = "") -> set[str]:
+    """Every dotted key of the configuration (sections and leaves)."""
+    out: set[str] = set()
+    for name, info in _fields(cls).items():
+        key = f"{prefix}{name}"
+        out.add(key)
+        sub = _section_type(info)
+        if sub is not None:
+            out |= settings_keys(sub, key + ".")
+    return out
+
+
+def settings_markdown() -> str:
+    """The settings tables of ``docs/field-config.md``: per section its purpose and every
+    key with its default and meaning, from the settings classes themselves."""
+    out = [DOC_BEGIN]
+    for name, info in FieldConfig.model_fields.items():
+        sub = _section_type(info)
+        assert sub is not None
+        out += ["", f"### `{name}`"]
+        doc = (sub.__doc__ or "").strip().split("\n\n")[0]
+        if doc:
+            out.append(" ".join(doc.split()))
+        out += ["", "| key | default | meaning |", "|---|---|---|"]
+        if info.default is None:
+            out.append(f"| `{name}` | `null` | {info.description or ''} |")
+            out += _rows(sub, name, f"(required if `{name}` given)")
+        else:
+            out += _rows(sub, name)
+    out += ["", DOC_END]
+    return "\n".join(out) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m companion.config",
+                                 description="Print the field config's settings tables.")
+    ap.add_argument("--markdown", action="store_true",
+                    help="the settings section of docs/field-config.md (the default)")
+    ap.parse_args(argv)
+    sys.stdout.write(settings_markdown())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

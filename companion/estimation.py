@@ -18,17 +18,20 @@ reports):
 Both updates are Joseph-form (filterpy) and P is symmetrised after every step. The
 filter initialises from the first measurement (polar -> Cartesian, covariance
 through the Jacobian) and coasts (predict only) when measurements stop; an
-estimate older than ``stale_after`` is flagged stale.
+estimate older than ``stale_after_s`` is flagged stale.
+
+The radar model (:class:`RadarModel`) and the filter tuning (:class:`TrackerConfig`)
+are the field config's ``radar`` and ``tracker`` sections.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
+from pydantic import Field, ValidationInfo, field_validator
 
 from companion.errors import EstimationError
 from companion.maths.angles import wrap_pi
@@ -39,23 +42,64 @@ from companion.maths.models import (
     polar_jacobian,
     polar_measurement,
 )
-from companion.types import FloatArray, RadarMeasurement, TargetEstimate
+from companion.types import FloatArray, RadarMeasurement, TargetEstimate, section
 
 log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True, slots=True)
-class TrackerConfig:
-    """Radar model (6) and filter tuning."""
+#: The target filter's measurement updates (``tracker.method``).
+TRACKER_METHODS = ("converted", "ekf")
 
-    sigma_r: float = 0.01  # range std per metre of range
-    sigma_phi: float = 0.0001  # bearing std (rad) per metre of range
-    accel_noise: float = 0.5  # q of (2), m/s^2: covers road bends and manoeuvres
-    init_speed_std: float = 20.0  # m/s, velocity prior at initialisation
-    stale_after: float = 5.0  # s without a measurement -> the track is stale
-    min_std_range: float = 0.05  # m, floor on the range std (r -> 0)
-    min_std_bearing: float = 1e-4  # rad, floor on the bearing std
-    method: str = "converted"  # "converted" (linear KF on converted measurements) or "ekf"
+
+@section
+class RadarModel:
+    """Radar model (6): standard deviations proportional to range."""
+
+    sigma_r: float = Field(default=0.01, gt=0, description="Range std per metre of range "
+                           "(eq. 6); used when a measurement carries `range_std = 0`.")
+    sigma_phi: float = Field(default=0.0001, gt=0, description="Bearing std (rad) per metre "
+                             "of range; used when `bearing_std = 0`.")
+    r_floor: float = Field(default=5.0, ge=0, description="m, range floor of the Fisher "
+                           "information (9)-(11): keeps it finite with the UAV right above "
+                           "the target.")
+
+
+@section
+class TrackerConfig:
+    """Target filter tuning and how long radar silence may last."""
+
+    accel_noise: float = Field(default=0.5, gt=0, description="m/s^2, white-acceleration "
+                               "process noise q of the target model (2): covers road bends "
+                               "and manoeuvres.")
+    init_speed_std: float = Field(default=20.0, gt=0, description="m/s, velocity prior when "
+                                  "the track starts.")
+    stale_after_s: float = Field(default=5.0, gt=0, description="Radar silent this long: mode "
+                                 "COAST (still steering on the predicted estimate).")
+    lost_after_s: float = Field(default=15.0, gt=0, validate_default=True, description="Radar "
+                                "silent this long: wings level, still avoiding obstacles (see "
+                                "Safety). >= `stale_after_s`.")
+    method: str = Field(default="converted", description="`converted`: linear Kalman filter on "
+                        "range/bearing converted to north/east; `ekf`: extended Kalman filter "
+                        "on range/bearing.")
+    min_std_range: float = Field(default=0.05, gt=0, description="m, floor on a measurement's "
+                                 "range std (r -> 0).")
+    min_std_bearing: float = Field(default=1e-4, gt=0, description="rad, floor on a "
+                                   "measurement's bearing std.")
+
+    @field_validator("method")
+    @classmethod
+    def _method(cls, v: str) -> str:
+        if v not in TRACKER_METHODS:
+            raise ValueError(f"unknown method {v!r} (one of {', '.join(TRACKER_METHODS)})")
+        return v
+
+    @field_validator("lost_after_s")
+    @classmethod
+    def _after_stale(cls, v: float, info: ValidationInfo) -> float:
+        stale = info.data.get("stale_after_s")
+        if stale is not None and v < stale:
+            raise ValueError("lost_after_s must not be below stale_after_s")
+        return v
 
 
 def polar_to_position(r: float, b: float, r_cov: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -83,8 +127,11 @@ def _residual(z: FloatArray, hx: FloatArray) -> FloatArray:
 class RadarTargetTracker:
     """Gaussian belief of the target state (n, e, vn, ve), updated from radar."""
 
-    def __init__(self, config: TrackerConfig | None = None) -> None:
+    def __init__(
+        self, config: TrackerConfig | None = None, radar: RadarModel | None = None
+    ) -> None:
         self.config = config or TrackerConfig()
+        self.radar = radar or RadarModel()
         self._kf: ExtendedKalmanFilter | None = None
         self._time = 0.0
         self._last_measurement_time = -math.inf
@@ -105,7 +152,7 @@ class RadarTargetTracker:
         self._last_measurement_time = -math.inf
 
     def _noise(self, m: RadarMeasurement) -> FloatArray:
-        sr, sp = measurement_std(m.range, self.config.sigma_r, self.config.sigma_phi)
+        sr, sp = measurement_std(m.range, self.radar.sigma_r, self.radar.sigma_phi)
         if m.range_std > 0.0:
             sr = m.range_std
         if m.bearing_std > 0.0:
@@ -210,5 +257,5 @@ class RadarTargetTracker:
         x = a @ self._kf.x[:, 0]
         p = a @ self._kf.P @ a.T + cv_process_noise(dt, self.config.accel_noise)
         p = 0.5 * (p + p.T)
-        stale = (t - self._last_measurement_time) > self.config.stale_after
+        stale = (t - self._last_measurement_time) > self.config.stale_after_s
         return TargetEstimate(time=t, mean=x, cov=p, stale=stale)

@@ -3,17 +3,54 @@
 Frames and units (design section 2): local NED metres (north, east), angles in
 radians clockwise from north, speeds in m/s. Plain frozen dataclasses: no behaviour
 beyond small derived quantities, so algorithms stay in their own modules.
+
+Settings are :func:`section` classes: frozen pydantic dataclasses, strict (unknown keys
+and non-finite numbers are errors). Each declares its settings once (default, bounds,
+description) and is at the same time a block of the field config
+(:mod:`companion.config`) and the object the code runs with.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import Enum
+from typing import TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import ConfigDict, Field, ValidationInfo, field_validator
+from pydantic.dataclasses import dataclass as _pydantic_dataclass
+from typing_extensions import dataclass_transform
 
 FloatArray = NDArray[np.float64]
+
+_T = TypeVar("_T")
+
+#: Strict settings: unknown keys and NaN / infinity are errors.
+STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+@dataclass_transform(frozen_default=True, field_specifiers=(Field,))
+def section(cls: type[_T]) -> type[_T]:
+    """Make ``cls`` a settings section: a frozen, slotted, strictly validated pydantic
+    dataclass whose ``Field`` declarations are the single source of each setting's
+    default, bounds and description (the field-config docs are generated from them)."""
+    made = _pydantic_dataclass(frozen=True, slots=True, config=STRICT)
+    return cast("type[_T]", made(cls))
+
+
+class Mode(str, Enum):
+    """What a decision does (announced by STATUSTEXT): a ``str``, so comparisons with
+    the plain strings and JSON output see ``"TRACK"`` etc."""
+
+    TRACK = "TRACK"  # steering to maximise information on the target
+    AVOID = "AVOID"  # a collision cone holds the velocity: the policy is avoiding
+    COAST = "COAST"  # no track yet, or a stale one: flying on the prediction
+    IDLE = "IDLE"  # nothing commanded
+
+    def __str__(self) -> str:
+        return self.value
 
 
 @dataclass(frozen=True, slots=True)
@@ -30,6 +67,32 @@ class VehicleLimits:
             raise ValueError("need 0 < speed_min <= speed_max")
         if not (self.accel_max > 0.0 and 0.0 < self.bank_max < math.pi / 2):
             raise ValueError("need accel_max > 0 and 0 < bank_max < 90 deg")
+
+
+@section
+class VehicleSection:
+    """Bounds of the kinematic model (1). Every control is clamped to them before it is sent."""
+
+    speed_min: float = Field(default=12.0, gt=0, description="m/s, lowest ground speed commanded.")
+    speed_max: float = Field(default=30.0, gt=0, validate_default=True,
+                             description="m/s, highest ground speed commanded (>= `speed_min`).")
+    accel_max: float = Field(default=3.0, gt=0, description="m/s^2, largest forward acceleration "
+                             "(also the largest speed ramp).")
+    bank_max_deg: float = Field(default=35.0, gt=0, lt=90, description="deg, largest bank "
+                                "commanded; keep it at or below ArduPlane's `ROLL_LIMIT_DEG`.")
+
+    @field_validator("speed_max")
+    @classmethod
+    def _ordered(cls, v: float, info: ValidationInfo) -> float:
+        lo = info.data.get("speed_min")
+        if lo is not None and v < lo:
+            raise ValueError("speed_max must not be below speed_min")
+        return v
+
+    def limits(self) -> VehicleLimits:
+        """The limits in the units the models use (bank in radians)."""
+        return VehicleLimits(self.speed_min, self.speed_max, self.accel_max,
+                             math.radians(self.bank_max_deg))
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,6 +171,11 @@ class Zone:
         """A minor ratio of 0 or 1 means a circle (design section 4)."""
         return self.minor_ratio >= 1.0 - 1e-12 or self.minor_ratio <= 0.0
 
+    @property
+    def axis_ratio(self) -> float:
+        """Semi-minor / semi-major of the boundaries: the minor ratio, 1 for a circle's 0 or 1."""
+        return self.minor_ratio if 0.0 < self.minor_ratio < 1.0 else 1.0
+
 
 @dataclass(frozen=True, slots=True)
 class TargetEstimate:
@@ -136,13 +204,13 @@ class TargetEstimate:
 class Decision:
     """What a policy decided for one cycle.
 
-    ``mode`` is TRACK, AVOID or COAST; ``plan`` holds all H controls (rows a, phi) of
+    ``mode`` is a :class:`Mode`; ``plan`` holds all H controls (rows a, phi) of
     which the first is applied; ``objective`` is the policy's achieved objective;
     ``threats`` are the ids of zones whose collision cone contains the UAV velocity.
     """
 
     control: Control
-    mode: str
+    mode: Mode
     objective: float
     plan: FloatArray
     threats: tuple[int, ...] = ()

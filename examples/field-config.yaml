@@ -30,6 +30,7 @@ vehicle:                     # bounds of the kinematic model; every command is c
 radar:                       # radar model (eq. 6): std proportional to range
   sigma_r: 0.01              # range std per metre of range
   sigma_phi: 0.0001          # bearing std (rad) per metre of range
+  r_floor: 5.0               # m, range floor of the Fisher information (UAV above the target)
 
 guidance:
   policy: hierarchical       # none | penalty | hierarchical | constrained
@@ -53,6 +54,8 @@ tracker:                     # target filter
   lost_after_s: 15.0         # radar silent this long: mode IDLE, wings level at speed
   method: converted          # converted (linear Kalman filter on converted measurements)
                              # | ekf (extended Kalman filter on range/bearing)
+  min_std_range: 0.05        # m, floor on a measurement's range std
+  min_std_bearing: 0.0001    # rad, floor on a measurement's bearing std
 
 obstacles:
   adsb_protection_radius_m: 150.0  # no-fly radius around ADS-B traffic

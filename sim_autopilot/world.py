@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from companion.maths.angles import wrap_pi
-from companion.maths.geometry import signed_distance
 from companion.types import FloatArray, RadarMeasurement, UAVState, Zone
+from companion.zones import signed_distance
 from sim_autopilot.dynamics import VehicleDynamics
 from sim_autopilot.scenario import Scenario
 

@@ -10,29 +10,22 @@ from typing import Any
 
 import pytest
 import yaml
-from pydantic import BaseModel
 
-from companion.config import COMMAND_LINE, FieldConfig, load_config
+from companion.config import (
+    COMMAND_LINE,
+    DOC_BEGIN,
+    DOC_END,
+    FieldConfig,
+    load_config,
+    settings_keys,
+    settings_markdown,
+)
 from companion.errors import ConfigError
-from companion.guidance import GuidanceConfig
+from companion.guidance import ConstrainedParams, GuidanceConfig, PenaltyParams
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "examples" / "field-config.yaml"
 DOC = ROOT / "docs" / "field-config.md"
-
-
-def dotted_keys(model: type[BaseModel], prefix: str = "") -> set[str]:
-    """Every dotted key of the config schema (sections and leaves)."""
-    out: set[str] = set()
-    for name, info in model.model_fields.items():
-        key = f"{prefix}{name}"
-        out.add(key)
-        ann = info.annotation
-        subs = [a for a in getattr(ann, "__args__", (ann,)) if isinstance(a, type)
-                and issubclass(a, BaseModel)]
-        for sub in subs:
-            out |= dotted_keys(sub, key + ".")
-    return out
 
 
 def yaml_keys(data: Any, prefix: str = "") -> set[str]:
@@ -66,7 +59,7 @@ def test_empty_file_is_the_defaults(tmp_path: Path) -> None:
 def test_example_file_loads_and_shows_every_key() -> None:
     cfg = load_config(str(EXAMPLE), {})
     assert cfg == FieldConfig()  # the example documents the defaults
-    schema = dotted_keys(FieldConfig)
+    schema = settings_keys()
     shown = yaml_keys(yaml.safe_load(EXAMPLE.read_text()))
     origin_leaves = {"origin.lat_deg", "origin.lon_deg", "origin.alt_m"}
     assert schema - origin_leaves <= shown  # origin is null (its keys in a comment)
@@ -76,7 +69,7 @@ def test_example_file_loads_and_shows_every_key() -> None:
 
 def test_doc_names_every_key() -> None:
     doc = DOC.read_text()
-    missing = [k for k in dotted_keys(FieldConfig)
+    missing = [k for k in settings_keys()
                if f"`{k}`" not in doc and k not in {"mavlink", "vehicle", "radar", "guidance",
                                                     "tracker", "obstacles", "setpoints",
                                                     "logging", "mavlink.signing",
@@ -97,8 +90,37 @@ tracker: {accel_noise: 0.8, stale_after_s: 3}
     assert (g.policy, g.decision_period, g.horizon, g.sensor_range) == ("constrained", 0.5, 4,
                                                                         800.0)
     assert g.limits.speed_min == 15 and g.limits.bank_max == pytest.approx(0.5235987756)
-    assert (g.radar.sigma_r, g.tracker.sigma_phi, g.tracker.accel_noise) == (0.02, 0.0002, 0.8)
-    assert g.tracker.stale_after == 3 and g.penalty.alpha == 2.0 and g.constrained.margin == 25
+    assert (g.radar.sigma_r, g.radar.sigma_phi, g.tracker.accel_noise) == (0.02, 0.0002, 0.8)
+    assert g.tracker.stale_after_s == 3
+    assert g.params["penalty"] == PenaltyParams(alpha=2.0)
+    assert g.params["constrained"] == ConstrainedParams(margin_m=25)
+
+
+def test_doc_settings_tables_are_generated_from_the_models() -> None:
+    """docs/field-config.md carries exactly ``python -m companion.config --markdown``:
+    regenerate it after changing a setting."""
+    doc = DOC.read_text()
+    begin, end = doc.index(DOC_BEGIN), doc.index(DOC_END) + len(DOC_END)
+    assert doc[begin:end] + "\n" == settings_markdown()
+
+
+def test_markdown_command_prints_the_tables(tmp_path: Path) -> None:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+    res = subprocess.run([sys.executable, "-m", "companion.config", "--markdown"], cwd=tmp_path,
+                         env=env, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0 and res.stdout == settings_markdown()
+    assert "| `guidance.penalty.alpha` | `16.0` |" in res.stdout
+
+
+def test_field_config_sections_are_the_runtime_objects() -> None:
+    """One declaration per setting: the sections the file fills are what the code runs
+    with, and the runtime defaults are the file's defaults."""
+    cfg = FieldConfig()
+    g = cfg.guidance_config()
+    assert g.radar is cfg.radar and g.tracker is cfg.tracker
+    assert g.params["penalty"] is cfg.guidance.penalty  # type: ignore[attr-defined]
+    assert g.limits == cfg.vehicle.limits()
 
 
 @pytest.mark.parametrize(("text", "key", "words"), [

@@ -9,7 +9,7 @@ import pytest
 from scipy.stats import chi2
 
 from companion.errors import EstimationError
-from companion.estimation import RadarTargetTracker, TrackerConfig
+from companion.estimation import RadarModel, RadarTargetTracker, TrackerConfig
 from companion.types import RadarMeasurement
 
 
@@ -51,8 +51,8 @@ def test_estimate_before_any_measurement_raises():
 
 
 def test_initialisation_polar_to_cartesian():
-    cfg = TrackerConfig(sigma_r=0.01, sigma_phi=1e-4, init_speed_std=7.0)
-    trk = RadarTargetTracker(cfg)
+    cfg = TrackerConfig(init_speed_std=7.0)
+    trk = RadarTargetTracker(cfg, RadarModel(sigma_r=0.01, sigma_phi=1e-4))
     uav = np.array([100.0, -50.0])
     r, b = 500.0, 0.6
     assert trk.update(_meas(3.0, r, b), uav)
@@ -101,8 +101,8 @@ def _ekf_update(x, p, z, uav, rcov):
 )
 def test_update_matches_independent_ekf_with_the_right_noise(rs, bs, expected_r_std,
                                                               expected_b_std):
-    cfg = TrackerConfig(sigma_r=0.02, sigma_phi=2e-4, accel_noise=0.4, method="ekf")
-    trk = RadarTargetTracker(cfg)
+    cfg = TrackerConfig(accel_noise=0.4, method="ekf")
+    trk = RadarTargetTracker(cfg, RadarModel(sigma_r=0.02, sigma_phi=2e-4))
     uav0 = np.array([0.0, 0.0])
     trk.update(_meas(0.0, 400.0, 0.5), uav0)
     prior = trk.estimate(1.0)  # predicted belief at the next measurement time
@@ -175,7 +175,7 @@ def test_out_of_order_and_invalid_measurements_are_rejected():
 
 
 def test_stale_flag():
-    cfg = TrackerConfig(stale_after=5.0)
+    cfg = TrackerConfig(stale_after_s=5.0)
     trk = RadarTargetTracker(cfg)
     trk.update(_meas(10.0, 300.0, 0.1), np.zeros(2))
     assert not trk.estimate(14.9).stale
@@ -202,8 +202,8 @@ def test_bearing_wraparound_due_south():
     """Target due south: bearings straddle +-pi. Without a wrapped residual the
     2 pi jump would throw the estimate hundreds of metres east/west."""
     rng = np.random.default_rng(5)
-    cfg = TrackerConfig(sigma_r=0.01, sigma_phi=1e-4, accel_noise=0.05)
-    trk = RadarTargetTracker(cfg)
+    cfg = TrackerConfig(accel_noise=0.05)
+    trk = RadarTargetTracker(cfg, RadarModel(sigma_r=0.01, sigma_phi=1e-4))
     target = np.array([-300.0, 0.0])
     signs_seen = set()
     for k in range(40):
@@ -260,14 +260,15 @@ def test_nees_consistency_monte_carlo():
     rng = np.random.default_rng(20240607)
     n_runs, n_steps, burn_in, dt = 50, 60, 15, 1.0
     q, sig_r, sig_p, v_std = 0.3, 0.01, 1e-4, 5.0
-    cfg = TrackerConfig(sigma_r=sig_r, sigma_phi=sig_p, accel_noise=q, init_speed_std=v_std,
-                        stale_after=100.0)
+    cfg = TrackerConfig(accel_noise=q, init_speed_std=v_std, stale_after_s=100.0,
+                        lost_after_s=100.0)
+    radar = RadarModel(sigma_r=sig_r, sigma_phi=sig_p)
     a = np.eye(4)
     a[0, 2] = a[1, 3] = dt
     lq = np.linalg.cholesky(_truth_q(dt, q))
     nees = np.zeros((n_runs, n_steps + 1))
     for run in range(n_runs):
-        trk = RadarTargetTracker(cfg)
+        trk = RadarTargetTracker(cfg, radar)
         x = np.array([0.0, 0.0, *rng.normal(0.0, v_std, 2)])  # prior-consistent velocity
         phase = rng.uniform(0, 2 * math.pi)
         for k in range(n_steps + 1):
@@ -293,8 +294,8 @@ def test_nees_consistency_monte_carlo():
 
 def test_converted_update_matches_independent_linear_kalman_update():
     """The default update: the measurement as a debiased position, fused linearly."""
-    cfg = TrackerConfig(sigma_r=0.02, sigma_phi=2e-4, accel_noise=0.4)
-    trk = RadarTargetTracker(cfg)
+    cfg = TrackerConfig(accel_noise=0.4)
+    trk = RadarTargetTracker(cfg, RadarModel(sigma_r=0.02, sigma_phi=2e-4))
     trk.update(_meas(0.0, 400.0, 0.5), np.zeros(2))
     prior = trk.estimate(1.0)
     uav = np.array([30.0, 10.0])
@@ -344,3 +345,16 @@ def test_converted_update_survives_a_target_turning_under_the_uav():
         errors[method] = worst
     assert errors["converted"] < 0.5
     assert errors["ekf"] > 5 * errors["converted"]
+
+
+def test_settings_are_validated_where_declared():
+    """The radar model and the filter tuning are the field config's sections: the same
+    bounds hold when the code builds them."""
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError):
+        RadarModel(sigma_r=0.0)
+    with pytest.raises(ValidationError):
+        TrackerConfig(method="ukf")
+    with pytest.raises(ValidationError):
+        TrackerConfig(stale_after_s=20.0)  # beyond the default lost_after_s

@@ -1,6 +1,7 @@
-"""Zone geometry: unit-circle map, collision cone (circles, ellipses, moving zones),
-signed distance. References are independent: closest approach of the relative
-motion, the ray/ellipse quadratic in the original frame, dense boundary sampling."""
+"""Zone geometry: the zone shapes' unit-circle map, collision cone (circles, ellipses,
+moving zones), signed distance and the forms the policies use. References are
+independent: closest approach of the relative motion, the ray/ellipse quadratic in the
+original frame, dense boundary sampling."""
 
 from __future__ import annotations
 
@@ -10,14 +11,28 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from companion.maths.geometry import (
-    in_collision_cone,
-    normalized_radius,
-    signed_distance,
-    unit_circle_map,
-    zone_axes,
-)
 from companion.types import Zone
+from companion.zones import (
+    Circle,
+    Ellipse,
+    danger_shape,
+    in_collision_cone,
+    nofly_shape,
+    shape_of,
+    signed_distance,
+)
+
+
+def unit_circle_map(zone: Zone, radius: float) -> np.ndarray:
+    shape = shape_of(zone, radius)
+    assert isinstance(shape, Ellipse)
+    return shape.unit_map
+
+
+def zone_axes(zone: Zone, radius: float) -> tuple[float, float]:
+    shape = shape_of(zone, radius)
+    assert isinstance(shape, Ellipse)
+    return shape.a, shape.b
 
 
 def circle(n=0.0, e=0.0, r=100.0, vn=0.0, ve=0.0, zid=1) -> Zone:
@@ -87,7 +102,7 @@ def test_unit_circle_map_circle_and_degenerate_ratio():
     z0 = Zone(1, 0, 0, 40.0, 80.0, minor_ratio=0.0, orientation=0.4)
     assert zone_axes(z0, 80.0) == (80.0, 80.0)
     rel = np.array([[30.0, -50.0], [80.0, 0.0]])
-    np.testing.assert_allclose(normalized_radius(z0, 80.0, rel), np.hypot(*rel.T) / 80.0)
+    np.testing.assert_allclose(shape_of(z0, 80.0).level(rel), np.hypot(*rel.T) / 80.0)
 
 
 # ----------------------------------------------------------------- collision cone
@@ -341,3 +356,76 @@ def test_signed_distance_ellipse_far_from_origin_on_major_axis():
     ref = ellipse_distance_by_sampling(a, b, orient, centre, point)
     assert ref == pytest.approx(-59.2536, abs=1e-3)
     assert signed_distance(zone, a, point) == pytest.approx(ref, abs=1e-3)
+
+
+# ------------------------------------------------------------ the shape protocol
+def test_shape_of_picks_circle_or_ellipse_and_the_boundaries():
+    z = Zone(1, 10.0, 20.0, 40.0, 80.0, minor_ratio=0.5, orientation=0.3)
+    assert type(shape_of(z, 80.0)) is Ellipse
+    assert type(shape_of(circle(), 100.0)) is Circle
+    assert danger_shape(z).a == 80.0 and nofly_shape(z).a == 40.0  # type: ignore[attr-defined]
+    assert danger_shape(z).b == pytest.approx(40.0)  # type: ignore[attr-defined]
+
+
+def test_shape_motion_predicts_the_centre():
+    z = Zone(1, 100.0, 0.0, 40.0, 80.0, vel_north=-2.0, vel_east=3.0, time=5.0)
+    shape = danger_shape(z)
+    np.testing.assert_allclose(shape.centre_at(7.0), [96.0, 6.0])
+    track = shape.track(7.0, np.array([0.0, 1.0, 2.0]))
+    np.testing.assert_allclose(track, [[96.0, 6.0], [94.0, 9.0], [92.0, 12.0]])
+
+
+@pytest.mark.parametrize("ratio", [1.0, 0.4])
+def test_grown_shape_is_the_boundary_pushed_out_by_the_margin(ratio):
+    z = Zone(1, 0.0, 0.0, 40.0, 100.0, minor_ratio=ratio, orientation=0.7)
+    shape = danger_shape(z)
+    grown = shape.grown(15.0)
+    assert shape.grown(0.0) is shape and shape.grown(15.0) is grown
+    major, minor = _axes_dirs(0.7)
+    assert grown.level(115.0 * major) == pytest.approx(1.0)
+    assert grown.level((100.0 * ratio + 15.0) * minor) == pytest.approx(1.0)
+    assert grown.signed_distance(115.0 * major) == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("ratio", [1.0, 0.3])
+def test_level_gradient_and_clearance_bound(ratio):
+    shape = danger_shape(Zone(1, 0.0, 0.0, 40.0, 100.0, minor_ratio=ratio, orientation=-0.4))
+    rng = np.random.default_rng(3)
+    rel = rng.uniform(-300.0, 300.0, (20, 2))
+    rho, grad = shape.level_and_gradient(rel)
+    np.testing.assert_allclose(rho, shape.level(rel))
+    for k in range(2):
+        step = np.zeros(2)
+        step[k] = 1e-5
+        num = (shape.level(rel + step) - shape.level(rel - step)) / 2e-5
+        np.testing.assert_allclose(grad[:, k], num, rtol=1e-6, atol=1e-9)
+    for r in rel:
+        d = shape.signed_distance(r)
+        if d > 0.0:
+            assert shape.clearance_bound(r[None, :]) <= d + 1e-9
+
+
+@pytest.mark.parametrize("ratio", [1.0, 0.5])
+def test_scalar_forms_agree_with_the_array_forms(ratio):
+    """The penalty's scalar distance and cone test against signed_distance and in_cone."""
+    shape = danger_shape(Zone(1, 0.0, 0.0, 40.0, 100.0, minor_ratio=ratio, orientation=0.9))
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        rel = rng.uniform(-400.0, 400.0, 2)
+        vel = rng.uniform(-30.0, 30.0, 2)
+        d, gx, gy, gn = shape.approx_distance(float(rel[0]), float(rel[1]))
+        exact = shape.signed_distance(rel)
+        assert math.copysign(1.0, d) == math.copysign(1.0, exact) or abs(exact) < 1e-9
+        if ratio == 1.0:
+            assert d == pytest.approx(exact, abs=1e-9)
+            np.testing.assert_allclose(np.array([gx, gy]) / gn, rel / np.hypot(*rel))
+        if exact > 0.0:
+            assert shape.closing_in_cone(*map(float, rel), *map(float, vel)) == shape.in_cone(
+                rel, vel)
+
+
+def test_circle_separation_is_euclidean_and_ellipse_is_scaled_level():
+    rel = np.array([[30.0, 40.0], [0.0, -10.0]])
+    np.testing.assert_allclose(danger_shape(circle(r=100.0)).separation(rel), [50.0, 10.0])
+    shape = danger_shape(ellipse(0.0, 0.0, 200.0, 0.25, 0.0))
+    np.testing.assert_allclose(shape.separation(rel), shape.level(rel) * 200.0)

@@ -10,11 +10,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from companion.guidance.core import COAST, GuidanceConfig, GuidanceCore
+from companion.estimation import RadarModel
+from companion.guidance import GuidanceConfig, GuidanceCore
 from companion.guidance.policies import (
-    AVOID,
     POLICIES,
-    TRACK,
     ConstrainedParams,
     ConstrainedPolicy,
     HierarchicalPolicy,
@@ -23,9 +22,19 @@ from companion.guidance.policies import (
     TrackingPolicy,
     escape_control,
 )
-from companion.guidance.problem import DecisionProblem, RadarModel, build_problem
+from companion.guidance.problem import DecisionProblem, build_avoidance, build_problem
 from companion.maths.models import uav_step
-from companion.types import Control, RadarMeasurement, TargetEstimate, UAVState, VehicleLimits, Zone
+from companion.types import (
+    Control,
+    Mode,
+    RadarMeasurement,
+    TargetEstimate,
+    UAVState,
+    VehicleLimits,
+    Zone,
+)
+
+TRACK, AVOID, COAST = Mode.TRACK, Mode.AVOID, Mode.COAST
 
 LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 H = 5
@@ -361,7 +370,7 @@ def test_constrained_keeps_every_waypoint_outside_grown_zone():
     blind = TrackingPolicy().decide(pb)
     wp_blind = waypoints(NORTH, blind.plan)
     assert np.min(np.hypot(*(wp_blind[2:] - [250.0, 0.0]).T)) < 100.0  # the blind plan enters
-    d = ConstrainedPolicy(ConstrainedParams(margin=margin)).decide(pb)
+    d = ConstrainedPolicy(ConstrainedParams(margin_m=margin)).decide(pb)
     assert_within_limits(d)
     wp = waypoints(NORTH, d.plan)
     dist = np.hypot(*(wp[2:] - [250.0, 0.0]).T)
@@ -373,7 +382,7 @@ def test_constrained_ellipse_waypoints_outside_grown_ellipse():
     zone = Zone(1, 260.0, 0.0, 60.0, 160.0, minor_ratio=0.4, orientation=math.pi / 2)
     margin = 15.0
     pb = make_problem(NORTH, (600.0, 0.0), [zone])
-    d = ConstrainedPolicy(ConstrainedParams(margin=margin)).decide(pb)
+    d = ConstrainedPolicy(ConstrainedParams(margin_m=margin)).decide(pb)
     assert_within_limits(d)
     wp = waypoints(NORTH, d.plan)[2:]
     rel = wp - [260.0, 0.0]
@@ -387,7 +396,7 @@ def test_constrained_moving_zone_all_waypoints_clear():
     zone = Zone(1, 0.0, 250.0, 40.0, 80.0, vel_north=0.0, vel_east=-10.0)
     margin = 10.0
     pb = make_problem(UAVState(0.0, 0.0, 20.0, math.pi / 2), (0.0, 700.0), [zone])
-    d = ConstrainedPolicy(ConstrainedParams(margin=margin)).decide(pb)
+    d = ConstrainedPolicy(ConstrainedParams(margin_m=margin)).decide(pb)
     wp = waypoints(pb.uav, d.plan)
     for i in range(2, H + 2):
         assert math.hypot(*(wp[i] - centre_at(zone, i * DT))) >= 80.0 + margin - 0.05
@@ -408,7 +417,7 @@ def test_constrained_fast_approaching_zone_is_respected():
     # a feasible plan exists: full right bank throughout
     hard_right = np.vstack([np.zeros(H), np.full(H, LIM.bank_max)])
     assert clearance(hard_right) > 0.0
-    d = ConstrainedPolicy(ConstrainedParams(margin=margin)).decide(pb)
+    d = ConstrainedPolicy(ConstrainedParams(margin_m=margin)).decide(pb)
     assert clearance(d.plan) >= -0.05
 
 
@@ -482,11 +491,11 @@ def test_core_tracks_then_marks_stale_decisions_coast():
     assert d.mode == TRACK
     assert_within_limits(d, cfg.horizon)
     assert math.isfinite(d.info_gain)
-    late = core.decide(cfg.tracker.stale_after + 1.0, NORTH, [])
+    late = core.decide(cfg.tracker.stale_after_s + 1.0, NORTH, [])
     assert late.mode == COAST
     assert_within_limits(late, cfg.horizon)
     # avoidance still wins over a stale track
-    avoid = core.decide(cfg.tracker.stale_after + 2.0, NORTH, [ZONE_AHEAD])
+    avoid = core.decide(cfg.tracker.stale_after_s + 2.0, NORTH, [ZONE_AHEAD])
     assert avoid.mode == AVOID
 
 
@@ -561,3 +570,79 @@ def test_avoid_only_escapes_a_threat_without_a_target_and_is_none_when_clear():
     beside = Zone(8, 0.0, 400.0, 60.0, 120.0)  # east of the UAV: not in the cone
     assert core.avoid_only(0.0, uav, [beside]) is None
     assert core.avoid_only(0.0, uav, []) is None
+
+
+# ------------------------------------------------------- registry and settings
+def test_registry_names_every_policy_once_in_the_docs_order():
+    assert list(POLICIES) == ["none", "penalty", "hierarchical", "constrained"]
+    for name, cls in POLICIES.items():
+        assert cls.name == name and cls.summary
+    assert POLICIES["penalty"].Params is PenaltyParams
+    assert POLICIES["constrained"].Params is ConstrainedParams
+
+
+def test_make_policy_passes_the_policys_own_params():
+    from companion.guidance import make_policy
+
+    prm = PenaltyParams(alpha=2.0, c1=1.0, c2=3.0, scale=120.0)
+    cfg = GuidanceConfig(policy="penalty").with_params(prm)
+    pol = make_policy(cfg)
+    assert isinstance(pol, PenaltyPolicy) and pol.params == prm
+    assert cfg.params["constrained"] == ConstrainedParams()  # the others untouched
+    assert make_policy(replace(cfg, policy="constrained", starts=3)).starts == 3
+
+
+def test_guidance_config_rejects_params_of_another_policy():
+    from companion.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="penalty"):
+        GuidanceConfig(params={"penalty": ConstrainedParams()})
+    with pytest.raises(ConfigError) as err:
+        GuidanceConfig(horizon=0)
+    assert err.value.key == "horizon"
+
+
+def test_a_new_policy_brings_its_settings_section():
+    """A registered policy with ``Params`` gets its ``guidance.<name>`` section."""
+    from pydantic import Field, ValidationError
+
+    from companion.guidance.policies import registry
+    from companion.guidance.settings import guidance_section
+    from companion.types import section
+
+    @section
+    class WiggleParams:
+        """Tuning of the wiggle."""
+
+        amplitude: float = Field(default=0.1, gt=0, description="rad of wiggle.")
+
+    class WigglePolicy(TrackingPolicy):
+        name = "wiggle"
+        summary = "tracking with a wiggle"
+        Params = WiggleParams
+
+    sect = guidance_section(registry(TrackingPolicy, WigglePolicy), __name__)
+    cfg = sect(policy="wiggle", wiggle={"amplitude": 0.2})  # type: ignore[call-arg]
+    assert cfg.wiggle == WiggleParams(0.2)  # type: ignore[attr-defined]
+    with pytest.raises(ValidationError):
+        sect(policy="penalty")
+
+
+def test_avoidance_problem_has_the_threats_and_escape_of_the_full_problem():
+    zones = [ZONE_AHEAD, ZONE_ABEAM]
+    full = make_problem(NORTH, (600.0, 0.0), zones)
+    bare = build_avoidance(0.0, NORTH, zones, dt=DT, horizon=H, limits=LIM)
+    assert [zt.zone.zone_id for _, zt in bare.threats()] == [1]
+    assert [t for t, _ in bare.threats()] == [t for t, _ in full.threats()]
+    z_full, d_full = escape_control(full, full.threats()[0][1])
+    z_bare, d_bare = escape_control(bare, bare.threats()[0][1])
+    np.testing.assert_array_equal(z_full, z_bare)
+    assert d_full == d_bare
+
+
+def test_modes_are_plain_strings_in_json():
+    import json
+
+    assert json.dumps({"mode": Mode.AVOID}) == '{"mode": "AVOID"}'
+    assert f"{Mode.COAST}: radar stale" == "COAST: radar stale"
+    assert Mode.TRACK == "TRACK" and Mode("IDLE") is Mode.IDLE

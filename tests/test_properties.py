@@ -11,8 +11,9 @@ import numpy as np
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from companion.guidance.policies import AVOID, POLICIES, TRACK
-from companion.guidance.problem import RadarModel, build_problem
+from companion.estimation import RadarModel
+from companion.guidance.policies import POLICIES
+from companion.guidance.problem import build_problem
 from companion.maths.angles import wrap_pi, wrap_pi_array
 from companion.maths.fisher import (
     fim_increment,
@@ -20,8 +21,8 @@ from companion.maths.fisher import (
     log_tracking_objective_and_grad,
     tracking_objective,
 )
-from companion.maths.geometry import in_collision_cone, signed_distance
-from companion.types import TargetEstimate, UAVState, VehicleLimits, Zone
+from companion.types import Mode, TargetEstimate, UAVState, VehicleLimits, Zone
+from companion.zones import in_collision_cone, signed_distance
 
 # Deterministic by default (no example database written into the repo); set
 # PROP_EXAMPLES / PROP_POLICY_EXAMPLES and PROP_RANDOM=1 for a longer exploratory run.
@@ -220,8 +221,8 @@ def test_every_policy_returns_finite_controls_within_limits(problem, name):
     assert d.plan.shape == (2, 5) and np.all(np.isfinite(d.plan))
     assert np.all(np.abs(d.plan[0]) <= LIM.accel_max + 1e-9)
     assert np.all(np.abs(d.plan[1]) <= LIM.bank_max + 1e-9)
-    assert d.mode in (TRACK, AVOID)
+    assert d.mode in (Mode.TRACK, Mode.AVOID)
     if problem.threats() and name in ("hierarchical", "penalty"):
-        assert d.mode == AVOID
+        assert d.mode == Mode.AVOID
     if name == "none":
-        assert d.mode == TRACK
+        assert d.mode == Mode.TRACK

@@ -1,6 +1,14 @@
-"""Guidance: decision problems, the four policies, and the core that drives them."""
+"""Guidance: decision problems, the policies (found by name in ``POLICIES``), and the
+core that drives them."""
 
-from companion.guidance.core import GuidanceConfig, GuidanceCore, make_policy
+from companion.estimation import RadarModel
+from companion.guidance.core import (
+    GuidanceConfig,
+    GuidanceCore,
+    GuidanceSection,
+    default_params,
+    make_policy,
+)
 from companion.guidance.policies import (
     POLICIES,
     ConstrainedParams,
@@ -10,22 +18,37 @@ from companion.guidance.policies import (
     PenaltyPolicy,
     Policy,
     TrackingPolicy,
+    escape_control,
 )
-from companion.guidance.problem import DecisionProblem, RadarModel, build_problem
+from companion.guidance.problem import (
+    AvoidanceProblem,
+    DecisionProblem,
+    ZoneTrack,
+    build_avoidance,
+    build_problem,
+)
+from companion.guidance.settings import GuidanceFields
 
 __all__ = [
     "POLICIES",
+    "AvoidanceProblem",
     "ConstrainedParams",
     "ConstrainedPolicy",
     "DecisionProblem",
     "GuidanceConfig",
     "GuidanceCore",
+    "GuidanceFields",
+    "GuidanceSection",
     "HierarchicalPolicy",
     "PenaltyParams",
     "PenaltyPolicy",
     "Policy",
     "RadarModel",
     "TrackingPolicy",
+    "ZoneTrack",
+    "build_avoidance",
     "build_problem",
+    "default_params",
+    "escape_control",
     "make_policy",
 ]

@@ -11,70 +11,117 @@ import math
 import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from pydantic import ValidationError
 
 from companion.errors import ConfigError
-from companion.estimation import RadarTargetTracker, TrackerConfig
-from companion.guidance.policies import (
-    POLICIES,
-    ConstrainedParams,
-    ConstrainedPolicy,
-    PenaltyParams,
-    PenaltyPolicy,
-    Policy,
-    escape_control,
-)
-from companion.guidance.problem import RadarModel, build_problem
+from companion.estimation import RadarModel, RadarTargetTracker, TrackerConfig
+from companion.guidance.policies import POLICIES, Policy, escape_control
+from companion.guidance.problem import build_avoidance, build_problem
+from companion.guidance.settings import GuidanceFields, guidance_section
 from companion.types import (
     Control,
     Decision,
     FloatArray,
+    Mode,
     RadarMeasurement,
     TargetEstimate,
     UAVState,
     VehicleLimits,
+    VehicleSection,
     Zone,
 )
 
-COAST = "COAST"
+if TYPE_CHECKING:
+    GuidanceSection = GuidanceFields
+else:
+    #: The field config's ``guidance`` section: :class:`GuidanceFields` and one
+    #: sub-section per policy with parameters.
+    GuidanceSection = guidance_section(POLICIES, __name__)
+
+_G = GuidanceFields()
+#: GuidanceConfig's names for the GuidanceFields it carries under another name.
+_RENAMED = {"decision_period_s": "decision_period", "sensor_range_m": "sensor_range"}
+
+
+def default_params() -> dict[str, Any]:
+    """Every registered policy's default parameters, by policy name."""
+    return {name: cls.Params() for name, cls in POLICIES.items() if cls.Params is not None}
 
 
 @dataclass(frozen=True, slots=True)
 class GuidanceConfig:
-    """Everything the guidance core needs; defaults as design section 3."""
+    """Everything the guidance core needs, in SI units.
 
-    limits: VehicleLimits = field(
-        default_factory=lambda: VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
-    )
-    decision_period: float = 1.0
-    horizon: int = 5
-    policy: str = "hierarchical"
+    The defaults and bounds are the field config's (:class:`GuidanceFields`,
+    :class:`~companion.types.VehicleSection`, :class:`~companion.estimation.RadarModel`,
+    :class:`~companion.estimation.TrackerConfig`, each policy's ``Params``):
+    :meth:`from_settings` maps the field config onto this. ``params`` holds the
+    parameters of every policy by name (the one running is ``policy``'s).
+    """
+
+    limits: VehicleLimits = field(default_factory=lambda: VehicleSection().limits())
+    decision_period: float = _G.decision_period_s
+    horizon: int = _G.horizon
+    policy: str = _G.policy
     radar: RadarModel = field(default_factory=RadarModel)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
-    sensor_range: float = 500.0
-    penalty: PenaltyParams = field(default_factory=PenaltyParams)
-    constrained: ConstrainedParams = field(default_factory=ConstrainedParams)
-    starts: int = 2
-    max_iter: int = 30
+    sensor_range: float = _G.sensor_range_m
+    params: dict[str, Any] = field(default_factory=default_params)
+    starts: int = _G.starts
+    max_iter: int = _G.max_iter
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
             raise ConfigError(f"unknown policy {self.policy!r} (one of {', '.join(POLICIES)})",
                               key="policy")
-        if not (self.decision_period > 0 and 1 <= self.horizon <= 50):
-            raise ConfigError("need decision_period > 0 and 1 <= horizon <= 50",
-                              key="horizon" if self.decision_period > 0 else "decision_period")
+        for name, params in self.params.items():
+            if name not in POLICIES or type(params) is not POLICIES[name].Params:
+                raise ConfigError(f"{type(params).__name__} are not {name!r}'s parameters",
+                                  key=f"params.{name}")
+        try:
+            GuidanceFields(policy=self.policy, decision_period_s=self.decision_period,
+                           horizon=self.horizon, sensor_range_m=self.sensor_range,
+                           starts=self.starts, max_iter=self.max_iter)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            key = str(err["loc"][0]) if err["loc"] else "(top)"
+            raise ConfigError(str(err["msg"]).removeprefix("Value error, "),
+                              key=_RENAMED.get(key, key)) from None
+
+    @classmethod
+    def from_settings(
+        cls, guidance: GuidanceFields, vehicle: VehicleSection, radar: RadarModel,
+        tracker: TrackerConfig,
+    ) -> GuidanceConfig:
+        """The config the field config's sections describe."""
+        return cls(
+            limits=vehicle.limits(),
+            decision_period=guidance.decision_period_s,
+            horizon=guidance.horizon,
+            policy=guidance.policy,
+            radar=radar,
+            tracker=tracker,
+            sensor_range=guidance.sensor_range_m,
+            params={name: getattr(guidance, name) for name in default_params()},
+            starts=guidance.starts,
+            max_iter=guidance.max_iter,
+        )
+
+    def with_params(self, params: Any) -> GuidanceConfig:
+        """This config with ``params`` for the policy whose ``Params`` they are."""
+        names = [name for name, c in POLICIES.items() if c.Params is type(params)]
+        if not names:
+            raise ConfigError(f"no policy takes {type(params).__name__}", key="params")
+        return replace(self, params={**self.params, names[0]: params})
 
 
 def make_policy(config: GuidanceConfig) -> Policy:
     """Instantiate the configured policy with its parameters."""
-    kw = {"starts": config.starts, "max_iter": config.max_iter}
-    if config.policy == "penalty":
-        return PenaltyPolicy(config.penalty, **kw)
-    if config.policy == "constrained":
-        return ConstrainedPolicy(config.constrained, **kw)
-    return POLICIES[config.policy](**kw)
+    return POLICIES[config.policy](config.params.get(config.policy), starts=config.starts,
+                                   max_iter=config.max_iter)
 
 
 class GuidanceCore:
@@ -82,9 +129,7 @@ class GuidanceCore:
 
     def __init__(self, config: GuidanceConfig) -> None:
         self.config = config
-        self.tracker = RadarTargetTracker(
-            replace(config.tracker, sigma_r=config.radar.sigma_r, sigma_phi=config.radar.sigma_phi)
-        )
+        self.tracker = RadarTargetTracker(config.tracker, config.radar)
         self.policy = make_policy(config)
         self._plan: FloatArray | None = None
 
@@ -107,17 +152,14 @@ class GuidanceCore:
         """The hierarchical escape (17)-(19) if a zone's collision cone holds the UAV's
         velocity, else None: what is left of guidance once the target is lost."""
         cfg = self.config
-        anchor = TargetEstimate(t, np.array([uav.north, uav.east, 0.0, 0.0]), np.eye(4))
-        problem = build_problem(
-            t, uav, anchor, zones, dt=cfg.decision_period, horizon=cfg.horizon,
-            limits=cfg.limits, radar=cfg.radar, sensor_range=cfg.sensor_range,
-        )
+        problem = build_avoidance(t, uav, zones, dt=cfg.decision_period, horizon=cfg.horizon,
+                                  limits=cfg.limits, sensor_range=cfg.sensor_range)
         threats = problem.threats()
         if not threats:
             return None
         z, dist = escape_control(problem, threats[0][1])
         h = cfg.horizon
-        return Decision(Control(float(z[0]), float(z[h])), "AVOID", dist,
+        return Decision(Control(float(z[0]), float(z[h])), Mode.AVOID, dist,
                         np.vstack([z[:h], z[h:]]), tuple(zt.zone.zone_id for _, zt in threats))
 
     def decide(self, t: float, uav: UAVState, zones: Sequence[Zone]) -> Decision:
@@ -132,7 +174,7 @@ class GuidanceCore:
         estimate = self.estimate(t)
         if estimate is None:
             h = cfg.horizon
-            return Decision(Control(0.0, 0.0), COAST, math.nan, np.zeros((2, h)),
+            return Decision(Control(0.0, 0.0), Mode.COAST, math.nan, np.zeros((2, h)),
                             solve_time=_time.perf_counter() - t0)
         problem = build_problem(
             t, uav, estimate, zones,
@@ -141,13 +183,12 @@ class GuidanceCore:
         )
         warm = None
         if self._plan is not None:
-            h = cfg.horizon
             a = np.append(self._plan[0, 1:], self._plan[0, -1])
             p = np.append(self._plan[1, 1:], self._plan[1, -1])
             warm = np.concatenate([a, p])
         decision = self.policy.decide(problem, warm)
         self._plan = decision.plan
-        mode = COAST if estimate.stale and decision.mode == "TRACK" else decision.mode
+        stale = estimate.stale and decision.mode == Mode.TRACK
         gain = problem.tracking_value(np.concatenate([decision.plan[0], decision.plan[1]]))
-        return replace(decision, mode=mode, info_gain=gain,
+        return replace(decision, mode=Mode.COAST if stale else decision.mode, info_gain=gain,
                        solve_time=_time.perf_counter() - t0)

@@ -1,11 +1,12 @@
 """The decision problem of one cycle, and the objective/constraint functions on it.
 
-A :class:`DecisionProblem` freezes what a policy needs at decision time ``t``: the UAV
-state, the target mean predicted by the CV model (2)-(3) to each waypoint time, the
-zones in sensor range with their centres predicted to each waypoint time, the
-vehicle limits and the radar model. Waypoint ``i`` is the UAV position ``p_i`` at
-``t + i T``; the tracking objective uses ``p_2 .. p_{H+1}`` (the positions the H
-controls move, see :mod:`companion.maths.trajectory`).
+An :class:`AvoidanceProblem` freezes what avoidance needs at decision time ``t``: the
+UAV state, the zones in sensor range with their centres predicted to each waypoint
+time, and the vehicle limits. A :class:`DecisionProblem` adds the target mean
+predicted by the CV model (2)-(3) to each waypoint time and the radar model, for the
+tracking objective. Waypoint ``i`` is the UAV position ``p_i`` at ``t + i T``; the
+tracking objective uses ``p_2 .. p_{H+1}`` (the positions the H controls move, see
+:mod:`companion.maths.trajectory`).
 """
 
 from __future__ import annotations
@@ -16,67 +17,33 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from companion.estimation import RadarModel
 from companion.maths.adjoint import Path, backward, forward, information
-from companion.maths.geometry import in_collision_cone, unit_circle_map
 from companion.maths.trajectory import Rollout, rollout
 from companion.types import FloatArray, TargetEstimate, UAVState, VehicleLimits, Zone
-
-
-@dataclass(frozen=True, slots=True)
-class RadarModel:
-    """Eq. (6): range and bearing std per metre of range; ``r_floor`` regularises r -> 0."""
-
-    sigma_r: float = 0.01
-    sigma_phi: float = 0.0001
-    r_floor: float = 5.0
+from companion.zones import ZoneShape, danger_shape
 
 
 @dataclass(frozen=True, slots=True)
 class ZoneTrack:
-    """A zone with its centre predicted at every waypoint time ``t + i T`` (i = 0..H+1)."""
+    """A zone with its centre predicted at every waypoint time ``t + i T`` (i = 0..H+1)
+    and its danger boundary."""
 
     zone: Zone
     centres: FloatArray  # (H+2, 2)
-    danger_map: FloatArray  # A of the danger ellipse (unit-circle map)
-
-    def normalized_radius(self, positions: FloatArray, expand: float = 0.0) -> FloatArray:
-        """|A (p_i - c_i)| for each waypoint, for the danger boundary grown by ``expand`` m."""
-        amat = self.danger_map if expand == 0.0 else _grown_map(self.zone, expand)
-        rel = positions - self.centres[: positions.shape[0]]
-        return np.linalg.norm(rel @ amat.T, axis=-1)
-
-
-def _grown_map(zone: Zone, expand: float) -> FloatArray:
-    grown = Zone(
-        zone.zone_id,
-        zone.north,
-        zone.east,
-        zone.r_nofly,
-        zone.r_danger + expand,
-        minor_ratio=(zone.r_danger * _ratio(zone) + expand) / (zone.r_danger + expand),
-        orientation=zone.orientation,
-    )
-    return unit_circle_map(grown, grown.r_danger)
-
-
-def _ratio(zone: Zone) -> float:
-    return zone.minor_ratio if 0.0 < zone.minor_ratio < 1.0 else 1.0
+    shape: ZoneShape  # the danger boundary
 
 
 @dataclass(frozen=True, slots=True)
-class DecisionProblem:
+class AvoidanceProblem:
+    """The UAV, the zones in sensor range over the horizon, and the vehicle limits."""
+
     time: float
     uav: UAVState
-    target_positions: FloatArray  # (H+2, 2) predicted target positions at t + iT
     zones: tuple[ZoneTrack, ...]
     dt: float
     horizon: int
     limits: VehicleLimits
-    radar: RadarModel
-    _targets: list[list[float]] = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "_targets", self.target_positions.tolist())
 
     @property
     def bounds(self) -> list[tuple[float, float]]:
@@ -87,6 +54,34 @@ class DecisionProblem:
 
     def rollout(self, z: FloatArray, jacobian: bool = True) -> Rollout:
         return rollout(self.uav, z, self.dt, self.limits, jacobian)
+
+    def threats(self) -> list[tuple[float, ZoneTrack]]:
+        """Zones whose collision cone holds the UAV's current velocity, most imminent first.
+
+        Imminence: time to reach the danger boundary at the current closing speed
+        (0 when already inside).
+        """
+        out: list[tuple[float, ZoneTrack]] = []
+        vel = self.uav.velocity
+        pos = self.uav.position
+        for zt in self.zones:
+            eta = zt.shape.time_to_collision(pos - zt.centres[0], vel - zt.zone.velocity)
+            if eta is not None:
+                out.append((eta, zt))
+        out.sort(key=lambda item: item[0])
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class DecisionProblem(AvoidanceProblem):
+    """An :class:`AvoidanceProblem` with the predicted target: the tracking objective (12)."""
+
+    target_positions: FloatArray  # (H+2, 2) predicted target positions at t + iT
+    radar: RadarModel
+    _targets: list[list[float]] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_targets", self.target_positions.tolist())
 
     def path(self, z: FloatArray) -> Path:
         """Scalar rollout of (1) under controls ``z`` (for the adjoint objectives)."""
@@ -110,30 +105,29 @@ class DecisionProblem:
     def tracking_value(self, z: FloatArray) -> float:
         return self.information(self.path(z), want_grad=False)[0]
 
-    def threats(self) -> list[tuple[float, ZoneTrack]]:
-        """Zones whose collision cone holds the UAV's current velocity, most imminent first.
 
-        Imminence: time to reach the danger boundary at the current closing speed
-        (0 when already inside).
-        """
-        out: list[tuple[float, ZoneTrack]] = []
-        vel = self.uav.velocity
-        pos = self.uav.position
-        for zt in self.zones:
-            z = zt.zone
-            rel_pos = zt.centres[0] - pos
-            rel_vel = vel - z.velocity
-            if not in_collision_cone(rel_pos, rel_vel, z, z.r_danger):
-                continue
-            p = zt.danger_map @ rel_pos
-            d = float(np.hypot(p[0], p[1]))
-            if d <= 1.0:
-                out.append((0.0, zt))
-                continue
-            closing = float(p @ (zt.danger_map @ rel_vel)) / d
-            out.append(((d - 1.0) / max(closing, 1e-9), zt))
-        out.sort(key=lambda item: item[0])
-        return out
+def build_avoidance(
+    time: float,
+    uav: UAVState,
+    zones: Sequence[Zone],
+    *,
+    dt: float,
+    horizon: int,
+    limits: VehicleLimits,
+    sensor_range: float = math.inf,
+) -> AvoidanceProblem:
+    """Predict the zones over the horizon, keeping those in sensor range: the problem
+    of avoidance alone (no target, e.g. once the track is lost)."""
+    steps = np.arange(horizon + 2) * dt
+    tracks: list[ZoneTrack] = []
+    pos = uav.position
+    for z in zones:
+        shape = danger_shape(z)
+        centres = shape.track(time, steps)
+        if float(np.hypot(*(centres[0] - pos))) > sensor_range:
+            continue
+        tracks.append(ZoneTrack(z, centres, shape))
+    return AvoidanceProblem(time, uav, tuple(tracks), dt, horizon, limits)
 
 
 def build_problem(
@@ -148,16 +142,9 @@ def build_problem(
     radar: RadarModel,
     sensor_range: float = math.inf,
 ) -> DecisionProblem:
-    """Predict the target mean and the zones over the horizon; keep zones in sensor range."""
+    """:func:`build_avoidance` plus the target mean predicted over the horizon."""
+    base = build_avoidance(time, uav, zones, dt=dt, horizon=horizon, limits=limits,
+                           sensor_range=sensor_range)
     steps = np.arange(horizon + 2) * dt
-    t_off = time - target.time
-    tgt = target.mean[:2] + np.outer(steps + t_off, target.mean[2:])
-    tracks: list[ZoneTrack] = []
-    pos = uav.position
-    for z in zones:
-        c0 = z.centre_at(time)
-        if float(np.hypot(*(c0 - pos))) > sensor_range:
-            continue
-        centres = c0 + np.outer(steps, z.velocity)
-        tracks.append(ZoneTrack(z, centres, unit_circle_map(z, z.r_danger)))
-    return DecisionProblem(time, uav, tgt, tuple(tracks), dt, horizon, limits, radar)
+    tgt = target.mean[:2] + np.outer(steps + (time - target.time), target.mean[2:])
+    return DecisionProblem(time, uav, base.zones, dt, horizon, limits, tgt, radar)

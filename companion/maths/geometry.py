@@ -1,10 +1,11 @@
-"""Zone geometry and the collision cone (Chakravarthy & Ghose), circles and ellipses.
+"""Ellipse geometry and the collision cone (Chakravarthy & Ghose), on plain numbers.
 
 An ellipse is handled through the affine map ``A`` that turns it into the unit
 circle: points inside, ray intersections (the cone test) and tangency are preserved
 by affine maps, so every test is the circle test in the mapped frame. Distances are
-not preserved: :func:`signed_distance` computes the true Euclidean distance to the
-boundary.
+not preserved: :func:`ellipse_signed_distance` computes the true Euclidean distance
+to the boundary. A circle is the ellipse of equal axes. The zone shapes of
+:mod:`companion.zones` are built on these functions.
 """
 
 from __future__ import annotations
@@ -13,51 +14,30 @@ import math
 
 import numpy as np
 
-from companion.types import FloatArray, Zone
+from companion.types import FloatArray
 
 
-def zone_axes(zone: Zone, radius: float) -> tuple[float, float]:
-    """Semi-major and semi-minor axes of the zone boundary of (semi-major) ``radius``."""
-    ratio = zone.minor_ratio if 0.0 < zone.minor_ratio < 1.0 else 1.0
-    return radius, radius * ratio
-
-
-def unit_circle_map(zone: Zone, radius: float) -> FloatArray:
-    """2x2 matrix A with ``|A (p - c)| <= 1`` exactly inside the boundary of ``radius``."""
-    a, b = zone_axes(zone, radius)
-    c, s = math.cos(zone.orientation), math.sin(zone.orientation)
+def ellipse_map(a: float, b: float, orientation: float) -> FloatArray:
+    """2x2 matrix A with ``|A rel| <= 1`` exactly inside the ellipse of semi-axes ``a``
+    (major, at ``orientation`` clockwise from north) and ``b``, for offsets ``rel``
+    from its centre."""
+    c, s = math.cos(orientation), math.sin(orientation)
     rot = np.array([[c, s], [-s, c]])  # rows: major axis, minor axis (in n, e)
     return np.diag([1.0 / a, 1.0 / b]) @ rot
 
 
-def normalized_radius(zone: Zone, radius: float, rel: FloatArray) -> FloatArray:
-    """``|A rel|`` for offsets ``rel`` (..., 2) from the centre: <= 1 inside."""
-    amat = unit_circle_map(zone, radius)
-    return np.linalg.norm(rel @ amat.T, axis=-1)
-
-
-def in_collision_cone(rel_pos: FloatArray, rel_vel: FloatArray, zone: Zone, radius: float) -> bool:
-    """Collision predicted for an obstacle at ``rel_pos`` (obstacle - UAV) and UAV velocity
-    relative to it ``rel_vel``: inside the boundary, or closing with the velocity inside
-    the cone of half-angle ``asin(R/d)`` (in the circle frame for an ellipse)."""
-    amat = unit_circle_map(zone, radius)
-    p = amat @ np.asarray(rel_pos, dtype=float)
-    v = amat @ np.asarray(rel_vel, dtype=float)
-    d = float(np.hypot(p[0], p[1]))
-    if d <= 1.0:
-        return True
-    speed = float(np.hypot(v[0], v[1]))
-    if speed <= 1e-12:
-        return False
-    closing = float(p @ v)
-    if closing <= 0.0:
+def cone_holds(closing: float, speed: float, d: float) -> bool:
+    """The collision cone of the unit circle seen from distance ``d > 1``: the relative
+    velocity (of norm ``speed``, with ``closing`` its component towards the centre times
+    ``d``) is closing and within ``asin(1/d)`` of the line of sight."""
+    if not (speed > 1e-12 and closing > 0.0):
         return False
     cos_angle = min(1.0, closing / (d * speed))
     # angle < asin(1/d)  <=>  cos(angle) > cos(asin(1/d)) = sqrt(1 - 1/d^2)
     return cos_angle > math.sqrt(1.0 - 1.0 / (d * d))
 
 
-def _ellipse_distance(a: float, b: float, u: float, w: float) -> float:
+def ellipse_distance(a: float, b: float, u: float, w: float) -> float:
     """Unsigned distance from (u, w) to the ellipse u^2/a^2 + w^2/b^2 = 1 (a >= b > 0).
 
     Works in the first quadrant and solves for the closest point's parameter by
@@ -103,20 +83,12 @@ def _ellipse_distance(a: float, b: float, u: float, w: float) -> float:
     return math.hypot(x - u, y - w)
 
 
-def signed_distance(zone: Zone, radius: float, point: FloatArray, t: float | None = None) -> float:
-    """Signed Euclidean distance from ``point`` to the zone boundary of ``radius``.
-
-    Negative inside. For a circle: distance to the centre minus the radius. ``t``
-    selects the predicted centre of a moving zone (default: its observation time).
-    """
-    centre = zone.centre_at(zone.time if t is None else t)
-    rel = np.asarray(point, dtype=float) - centre
-    if zone.is_circle:
-        return float(math.hypot(rel[0], rel[1]) - radius)
-    a, b = zone_axes(zone, radius)
-    c, s = math.cos(zone.orientation), math.sin(zone.orientation)
+def ellipse_signed_distance(a: float, b: float, orientation: float, rel: FloatArray) -> float:
+    """Signed Euclidean distance from the offset ``rel`` (from the centre) to the ellipse
+    of semi-axes ``a`` (major, at ``orientation``) and ``b``; negative inside."""
+    c, s = math.cos(orientation), math.sin(orientation)
     u = rel[0] * c + rel[1] * s
     w = -rel[0] * s + rel[1] * c
-    dist = _ellipse_distance(a, b, u, w)
+    dist = ellipse_distance(a, b, u, w)
     inside = (u / a) ** 2 + (w / b) ** 2 <= 1.0
     return -dist if inside else dist

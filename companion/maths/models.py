@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from companion.maths.angles import wrap_pi
 from companion.types import Control, FloatArray, UAVState, VehicleLimits
@@ -34,12 +35,25 @@ def clamp_control(u: Control, limits: VehicleLimits) -> Control:
 
 
 def uav_step(s: UAVState, u: Control, dt: float, limits: VehicleLimits) -> UAVState:
-    """One step of the discrete kinematic model (1) (speed floored at 1 mm/s for the turn)."""
-    return UAVState(
-        north=s.north + s.speed * dt * math.cos(s.course),
-        east=s.east + s.speed * dt * math.sin(s.course),
-        speed=clamp(s.speed + u.accel * dt, limits.speed_min, limits.speed_max),
-        course=wrap_pi(s.course + G * dt * math.tan(u.bank) / max(s.speed, 1e-3)),
+    """One step of the discrete kinematic model (1), the course wrapped to (-pi, pi]."""
+    north, east, speed, course = kinematics(s.north, s.east, s.speed, s.course,
+                                            u.accel, u.bank, dt, limits)
+    return UAVState(float(north), float(east), float(speed), wrap_pi(float(course)))
+
+
+def kinematics(
+    north: ArrayLike, east: ArrayLike, speed: ArrayLike, course: ArrayLike,
+    accel: ArrayLike, bank: ArrayLike, dt: float, limits: VehicleLimits,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Model (1), once: ``(north, east, speed, course)`` one step ``dt`` on under the
+    control ``(accel, bank)``, for floats or broadcasting arrays (e.g. one state under
+    a grid of controls). The speed is clamped to the limits and floored at 1 mm/s in
+    the turn; the course is not wrapped."""
+    return (
+        np.add(north, np.multiply(np.multiply(speed, dt), np.cos(course))),
+        np.add(east, np.multiply(np.multiply(speed, dt), np.sin(course))),
+        np.clip(np.add(speed, np.multiply(accel, dt)), limits.speed_min, limits.speed_max),
+        np.add(course, np.multiply(G * dt, np.tan(bank)) / np.maximum(speed, 1e-3)),
     )
 
 

@@ -1,0 +1,159 @@
+"""What every policy shares: the :class:`Policy` interface, the registry helper, the
+candidate starts and the bounded SLSQP maximiser.
+
+Every policy returns a :class:`~companion.types.Decision` whose control is within
+the vehicle limits; the plan it returns warm-starts the next decision.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+import numpy as np
+from scipy.optimize import minimize
+
+from companion.guidance.problem import AvoidanceProblem, DecisionProblem
+from companion.guidance.settings import GuidanceFields
+from companion.types import Control, Decision, FloatArray, Mode
+
+_DEFAULTS = GuidanceFields()
+
+
+class Policy(ABC):
+    """Chooses the controls of one decision problem.
+
+    A subclass names itself (``name``, the field config's ``guidance.policy``), says
+    what it does in a few words (``summary``, for the docs) and, if it has settings,
+    declares them as a :func:`~companion.types.section` class ``Params``: that class
+    is the field config's ``guidance.<name>`` section and what ``__init__`` receives.
+    """
+
+    name: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    Params: ClassVar[type[Any] | None] = None
+
+    #: Further starts are refined only if they begin within this much of the first
+    #: start's refined log objective (a factor e^2 of information).
+    skip_margin: ClassVar[float] = 2.0
+
+    def __init__(
+        self, params: Any = None, *, starts: int = _DEFAULTS.starts,
+        max_iter: int = _DEFAULTS.max_iter,
+    ) -> None:
+        self.starts = starts
+        self.max_iter = max_iter
+
+    def iterations(self, problem: DecisionProblem) -> int:
+        """SLSQP's iteration cap: ``max_iter`` (tuned at H = 5), growing with the 2H
+        variables of a longer horizon (6 per step), whichever is larger."""
+        return max(self.max_iter, 6 * problem.horizon)
+
+    @abstractmethod
+    def decide(self, problem: DecisionProblem, warm: FloatArray | None = None) -> Decision:
+        """The decision for ``problem``; ``warm`` is the previous plan shifted (packed z)."""
+
+    def _maximise(
+        self,
+        problem: DecisionProblem,
+        warm: FloatArray | None,
+        fun_and_grad: Callable[[FloatArray], tuple[float, FloatArray]],
+        value: Callable[[FloatArray], float],
+    ) -> tuple[FloatArray, float]:
+        """Bounded SLSQP with the analytic gradient from the best few starts.
+
+        SLSQP's dense BFGS model converges in far fewer iterations than L-BFGS-B on
+        these 2H-variable problems (measured: to within 1e-4 of the baseline's
+        objective 83 % of the time vs 23 % at the same cost, benchmarks/decision_time.py).
+        The search runs on controls scaled to [-1, 1] by their limits: acceleration
+        (m/s^2) and bank (rad) differ in scale and sensitivity by an order of magnitude.
+        Returns (z, value).
+        """
+        scored = pick_starts(problem, warm, value, self.starts)
+        best_z, best_v = scored[0], value(scored[0])
+        scale = bounds_arrays(problem)[1]
+
+        def scaled(u: FloatArray) -> tuple[float, FloatArray]:
+            v, g = fun_and_grad(u * scale)
+            return -v, -g * scale
+
+        for k, z0 in enumerate(scored):
+            if k > 0 and value(z0) < best_v - self.skip_margin:
+                continue  # a start this far below the refined optimum rarely overtakes it
+            res = minimize(
+                scaled,
+                z0 / scale,
+                jac=True,
+                method="SLSQP",
+                bounds=[(-1.0, 1.0)] * len(scale),
+                options={"maxiter": self.iterations(problem), "ftol": 1e-9},
+            )
+            v = -float(res.fun)
+            if np.all(np.isfinite(res.x)) and v > best_v:
+                best_z, best_v = res.x * scale, v
+        return np.asarray(best_z, dtype=float), best_v
+
+
+def registry(*policies: type[Policy]) -> dict[str, type[Policy]]:
+    """The policies by name, in the given order (the order the docs list them)."""
+    out: dict[str, type[Policy]] = {}
+    for cls in policies:
+        if not cls.name or cls.name in out:
+            raise ValueError(f"policy {cls.__name__} needs a unique name, has {cls.name!r}")
+        out[cls.name] = cls
+    return out
+
+
+def as_decision(
+    z: FloatArray, problem: AvoidanceProblem, mode: Mode, objective: float,
+    threats: tuple[int, ...],
+) -> Decision:
+    """The decision for the packed plan ``z``: its first control, clamped to the limits."""
+    h = problem.horizon
+    lim = problem.limits
+    a = float(np.clip(np.nan_to_num(z[0]), -lim.accel_max, lim.accel_max))
+    phi = float(np.clip(np.nan_to_num(z[h]), -lim.bank_max, lim.bank_max))
+    plan = np.vstack([z[:h], z[h:]])
+    return Decision(Control(a, phi), mode, objective, plan, threats)
+
+
+def threat_ids(problem: AvoidanceProblem) -> tuple[int, ...]:
+    """Ids of the zones whose collision cone holds the velocity, most imminent first."""
+    return tuple(zt.zone.zone_id for _, zt in problem.threats())
+
+
+def candidate_starts(problem: DecisionProblem, warm: FloatArray | None) -> list[FloatArray]:
+    """Warm start (the previous plan shifted by one) plus manoeuvre primitives.
+
+    The primitives (hold, full decelerate or accelerate, each with level flight, full
+    or half bank either way) keep the local optimiser out of the poor basins the
+    r^-6 objective has, e.g. when overtaking the target or with it behind the UAV.
+    """
+    h = problem.horizon
+    lim = problem.limits
+    starts = [] if warm is None else [np.clip(warm, *bounds_arrays(problem))]
+    for accel in (0.0, -lim.accel_max, lim.accel_max):
+        for frac in (0.0, 1.0, -1.0, 0.5, -0.5):
+            starts.append(np.concatenate([np.full(h, accel), np.full(h, frac * lim.bank_max)]))
+    return starts
+
+
+def pick_starts(
+    problem: DecisionProblem,
+    warm: FloatArray | None,
+    value: Callable[[FloatArray], float],
+    count: int,
+) -> list[FloatArray]:
+    """The starts to refine: the warm start (the receding-horizon plan) always, then
+    the best-scoring primitives, ``count`` in all, best first."""
+    starts = candidate_starts(problem, warm)
+    ranked = sorted(starts[1:] if warm is not None else starts, key=lambda z: -value(z))
+    picked = ([starts[0]] if warm is not None else []) + ranked
+    return sorted(picked[: max(1, count)], key=lambda z: -value(z))
+
+
+def bounds_arrays(problem: AvoidanceProblem) -> tuple[FloatArray, FloatArray]:
+    """Lower and upper bounds of the packed controls."""
+    b = np.array(problem.bounds)
+    return b[:, 0], b[:, 1]

@@ -1,0 +1,70 @@
+"""The field config's ``guidance`` section, declared once.
+
+:class:`GuidanceFields` holds the settings every policy shares; the section the field
+config reads, :func:`guidance_section`, adds one sub-section per registered policy
+that has parameters (``guidance.penalty``, ``guidance.constrained``), each the
+policy's own parameter class, so a new policy brings its settings with it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
+from pydantic import Field, field_validator
+
+from companion.types import section
+
+if TYPE_CHECKING:
+    from companion.guidance.policies.base import Policy
+
+
+@section
+class GuidanceFields:
+    """The decision problem: policy, period T, horizon H, obstacle sensor range r^D."""
+
+    policy: str = Field(default="hierarchical", description="The avoidance policy.")
+    decision_period_s: float = Field(default=1.0, ge=0.05, le=60, description="T, on the "
+                                     "autopilot's clock; a whole number of milliseconds, >= 0.05.")
+    horizon: int = Field(default=5, ge=1, le=50, description="H, decisions looked ahead (1..50).")
+    sensor_range_m: float = Field(default=500.0, gt=0, description="r^D: zones farther than "
+                                  "this are left out of the decision.")
+    starts: int = Field(default=2, ge=1, le=10, description="Optimiser starts per decision (the "
+                        "warm start plus manoeuvre primitives).")
+    max_iter: int = Field(default=30, ge=1, le=1000, description="Optimiser iterations per start.")
+
+    @field_validator("decision_period_s")
+    @classmethod
+    def _whole_ms(cls, v: float) -> float:
+        if abs(v * 1000.0 - round(v * 1000.0)) > 1e-6:
+            raise ValueError("must be a whole number of milliseconds")
+        return v
+
+
+def guidance_section(policies: Mapping[str, type[Policy]], module: str) -> type[GuidanceFields]:
+    """:class:`GuidanceFields` with ``policy`` checked against (and documented from)
+    ``policies``, plus a sub-section named after each policy that declares ``Params``;
+    the caller binds it to the name ``GuidanceSection`` in ``module`` (for pickling)."""
+    names = tuple(policies)
+    listing = ", ".join(f"`{name}` ({cls.summary})" for name, cls in policies.items())
+    default = GuidanceFields().policy
+    annotations: dict[str, Any] = {"policy": str}
+    namespace: dict[str, Any] = {
+        "__doc__": GuidanceFields.__doc__,
+        "__module__": module,
+        "__qualname__": "GuidanceSection",
+        "policy": Field(default=default, description=f"{listing}."),
+    }
+    for name, cls in policies.items():
+        if cls.Params is not None:
+            annotations[name] = cls.Params
+            namespace[name] = Field(default_factory=cls.Params)
+
+    def known(_cls: type, v: str) -> str:
+        if v not in names:
+            raise ValueError(f"unknown policy {v!r} (one of {', '.join(names)})")
+        return v
+
+    namespace["__annotations__"] = annotations
+    namespace["_known_policy"] = field_validator("policy")(classmethod(known))
+    return section(type("GuidanceSection", (GuidanceFields,), namespace))

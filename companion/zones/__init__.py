@@ -1,0 +1,57 @@
+"""Zone shapes behind one protocol (:class:`ZoneShape`): what the policies, the threat
+test and the simulator's metrics ask of a danger or no-fly boundary.
+
+:func:`shape_of` picks the class for a :class:`~companion.types.Zone`; a new kind of
+zone (e.g. a fence polygon) is one more :class:`ZoneShape` subclass and its branch
+there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from companion.types import FloatArray, Zone
+from companion.zones.base import ZoneShape
+from companion.zones.ellipse import Circle, Ellipse
+
+__all__ = [
+    "Circle",
+    "Ellipse",
+    "ZoneShape",
+    "danger_shape",
+    "in_collision_cone",
+    "nofly_shape",
+    "shape_of",
+    "signed_distance",
+]
+
+
+def shape_of(zone: Zone, radius: float) -> ZoneShape:
+    """The zone's boundary of (semi-major) ``radius``: a circle or an ellipse of the
+    zone's axis ratio and orientation."""
+    cls = Circle if zone.is_circle else Ellipse
+    return cls(zone, radius, zone.axis_ratio)
+
+
+def danger_shape(zone: Zone) -> ZoneShape:
+    """The danger boundary (what the policies keep out of)."""
+    return shape_of(zone, zone.r_danger)
+
+
+def nofly_shape(zone: Zone) -> ZoneShape:
+    """The no-fly boundary."""
+    return shape_of(zone, zone.r_nofly)
+
+
+def signed_distance(zone: Zone, radius: float, point: FloatArray, t: float | None = None) -> float:
+    """Signed Euclidean distance from ``point`` to the zone's boundary of ``radius``,
+    negative inside; ``t`` selects the predicted centre (default: the observation time)."""
+    centre = zone.centre_at(zone.time if t is None else t)
+    return shape_of(zone, radius).signed_distance(np.asarray(point, dtype=float) - centre)
+
+
+def in_collision_cone(rel_pos: FloatArray, rel_vel: FloatArray, zone: Zone, radius: float) -> bool:
+    """Collision predicted for the zone at ``rel_pos`` (centre - UAV) and the UAV's
+    velocity relative to it ``rel_vel``, against the boundary of ``radius`` (Fig. 1)."""
+    rel = -np.asarray(rel_pos, dtype=float)
+    return shape_of(zone, radius).in_cone(rel, np.asarray(rel_vel, dtype=float))
