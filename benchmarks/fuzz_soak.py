@@ -5,7 +5,7 @@ fixed up after a payload edit so the frame reaches the decoders, edge values in
 every field, foreign and own identities) and floods, and feeds them, interleaved
 with a valid vehicle (heartbeat, radar, position once per decision instant), into a
 :class:`~companion.service.CompanionService` over an in-process link whose wire side
-is the real :class:`~companion.link.mavlink.Codec`. Every frame the companion sends
+is the real :class:`~companion.mavlink.codec.Codec`. Every frame the companion sends
 is decoded again and checked: bank within ``vehicle.bank_max_deg``, speed command
 (airspeed type, finite, ramp within ``accel_max``, ground-speed target within
 ``speed_min..speed_max``), commands only while the vehicle's own autopilot says
@@ -25,7 +25,6 @@ import asyncio
 import functools
 import math
 import random
-import re
 import struct
 import sys
 import time
@@ -40,11 +39,13 @@ if __package__ in (None, ""):  # run as a script from a source checkout
 
 from companion.config import FieldConfig, load_config
 from companion.frames import LocalFrame
-from companion.link import constants as mc
-from companion.link.base import Message
-from companion.link.mavlink import Codec, MavlinkLink, SigningConfig, load_dialect
+from companion.mavlink import constants as mc
+from companion.mavlink.codec import Codec
+from companion.mavlink.messages import quaternion_bank
+from companion.mavlink.signing import SigningConfig
+from companion.mavlink.transports import MavlinkLink
+from companion.mavlink.transports.base import Message
 from companion.service import CompanionService
-from companion.telemetry import quaternion_bank
 from companion.types import RadarMeasurement, UAVState, Zone
 
 __all__ = [
@@ -58,6 +59,7 @@ __all__ = [
     "edge_fields",
     "fix_crc",
     "make_config",
+    "message_id",
     "mutate",
     "random_frames",
     "set_field",
@@ -86,8 +88,8 @@ _INT_RANGES = {"b": (-128, 127), "B": (0, 255), "h": (-(1 << 15), (1 << 15) - 1)
                "I": (0, (1 << 32) - 1), "q": (-(1 << 63), (1 << 63) - 1),
                "Q": (0, (1 << 64) - 1)}
 
-_dialect = load_dialect()
-_BY_NAME = {cls.msgname: cls for cls in _dialect.mavlink_map.values()}
+#: Frame building and CRCs for the generators below (no identity of its own).
+_CODEC = Codec(0, 0)
 
 
 # ----------------------------------------------------------------------------------
@@ -97,45 +99,24 @@ _BY_NAME = {cls.msgname: cls for cls in _dialect.mavlink_map.values()}
 
 def _layout(name: str) -> list[tuple[str, str, int]]:
     """(field, struct code, count) in wire order (char arrays: code "s", count = bytes)."""
-    cls = _BY_NAME[name]
-    codes = re.findall(r"(\d*)([a-zA-Z])", cls.unpacker.format.lstrip("<"))
-    return [(fname, code, int(n or 1))
-            for fname, (n, code) in zip(cls.ordered_fieldnames, codes, strict=True)]
+    return _CODEC.payload_layout(name)
 
 
-def _crc(raw: bytes, header: int, plen: int, crc_extra: int) -> int:
-    crc = _dialect.x25crc(raw[1:header + plen])
-    crc.accumulate(bytes([crc_extra]))
-    return int(crc.crc)
+def message_id(name: str) -> int:
+    return _CODEC.message_id(name)
 
 
 def build_frame(msg_id: int, payload: bytes, *, sysid: int = SYS, compid: int = 1,
                 seq: int = 0, crc_extra: int | None = None) -> bytes:
     """A MAVLink 2 frame (unsigned) with a correct CRC when the id is known."""
-    payload = payload[:255]
-    header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0, 0, seq & 0xFF, sysid & 0xFF,
-                         compid & 0xFF, msg_id & 0xFFFF, (msg_id >> 16) & 0xFF)
-    raw = header + payload
-    cls = _dialect.mavlink_map.get(msg_id)
-    extra = crc_extra if crc_extra is not None else (cls.crc_extra if cls else 0)
-    return raw + struct.pack("<H", _crc(raw + b"\0\0", 10, len(payload), extra))
+    return _CODEC.raw_frame(msg_id, payload, src_system=sysid, src_component=compid, seq=seq,
+                            crc_extra=crc_extra)
 
 
 def fix_crc(frame: bytes) -> bytes:
     """``frame`` (v2, unsigned part) with its CRC recomputed, so a payload edit reaches
     the decoders; unknown ids and v1 frames are returned as they are."""
-    if len(frame) < 12 or frame[0] != 0xFD:
-        return frame
-    plen = frame[1]
-    if len(frame) < 10 + plen + 2:
-        return frame
-    msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
-    cls = _dialect.mavlink_map.get(msg_id)
-    if cls is None:
-        return frame
-    body = bytearray(frame)
-    struct.pack_into("<H", body, 10 + plen, _crc(bytes(body), 10, plen, cls.crc_extra))
-    return bytes(body)
+    return _CODEC.fix_crc(frame)
 
 
 def structured_payload(name: str, rng: random.Random) -> bytes:
@@ -287,7 +268,7 @@ def _heartbeat(armed: bool = True, mode: int = mc.PLANE_MODE_GUIDED) -> dict[str
 @functools.lru_cache(maxsize=4)
 def templates(t_ms: int = 1000) -> dict[str, tuple[int, dict[str, Any]]]:
     """Valid fields of every handled message, with the component that sends them."""
-    from sim_autopilot import telemetry as wire
+    from companion.mavlink import messages as wire
 
     uav = UAVState(-200.0, -100.0, 20.0, math.pi / 2)
     lat, lon, _ = FRAME.to_geodetic(300.0, 0.0)
@@ -365,7 +346,7 @@ class Vehicle:
 
     def step(self, t_ms: int, *, radar: bool = True) -> list[bytes]:
         """Radar then position at ``t_ms`` (the lockstep order), the UAV flying straight."""
-        from sim_autopilot import telemetry as wire
+        from companion.mavlink import messages as wire
 
         t = t_ms * 1e-3
         uav = self.uav_at(t_ms)
@@ -413,14 +394,14 @@ def random_frames(rng: random.Random, base: Sequence[bytes], *, signer: Codec | 
         try:
             return [codec.encode(name, edited, component_id=comp)]
         except Exception:  # e.g. a value the packer refuses: send raw edge bytes instead
-            return [build_frame(_BY_NAME[name].id, structured_payload(name, rng), sysid=sysid,
+            return [build_frame(message_id(name), structured_payload(name, rng), sysid=sysid,
                                 compid=comp)]
     if r < 0.70:  # any known message, raw edge payload with a valid CRC
         name = rng.choice((*HANDLED, *HANDLED, *IGNORED))
         payload = structured_payload(name, rng)
         if rng.random() < 0.3:
             payload = payload[:rng.randrange(len(payload) + 1)]  # MAVLink 2 zero trimming
-        return [build_frame(_BY_NAME[name].id, payload, sysid=rng.choice((SYS, FOREIGN_SYS)),
+        return [build_frame(message_id(name), payload, sysid=rng.choice((SYS, FOREIGN_SYS)),
                             compid=rng.choice((1, 25, 26, COMPANION_COMP)))]
     if r < 0.78:  # unknown id, valid-looking
         msg_id = rng.choice((53010, 60000, 0xFFFFFF, 12345, 250))
@@ -599,7 +580,7 @@ class CommandChecker:
 
 def watch_decisions(service: CompanionService, violations: list[str]) -> None:
     """Flag a policy that returns a non-finite control (the clamp would hide it)."""
-    core = service.cycle.core
+    core = service.step.core
     decide = core.decide
 
     def checked(t: float, uav: UAVState, zones: Sequence[Zone]) -> Any:
@@ -665,13 +646,13 @@ class Harness:
                                 on_frame=self.checker.check_frame)
         self.service = CompanionService(self.config, self.link)
         self.stamps: set[int] = set()  # time_boot_ms of every attitude target sent
-        dispatch = self.service.view.dispatch
+        dispatch = self.service.vehicle.dispatch
 
         def observed(msg: Message) -> None:
             self.checker.observe(msg)
             dispatch(msg)
 
-        self.service.view.dispatch = observed  # type: ignore[method-assign]
+        self.service.vehicle.dispatch = observed  # type: ignore[method-assign]
         watch_decisions(self.service, self.checker.violations)
         check = self.checker.check_frame
 
@@ -690,7 +671,7 @@ class Harness:
         """Decode one datagram and hand its messages to the view synchronously."""
         msgs = self.link.codec.decode(datagram)
         for msg in msgs:
-            self.service.view.dispatch(msg)
+            self.service.vehicle.dispatch(msg)
         return len(msgs)
 
 

@@ -1,4 +1,4 @@
-"""The simulated ArduPlane's MAVLink endpoint over a :class:`~companion.link.base.Link`.
+"""The simulated ArduPlane's MAVLink endpoint over a :class:`~companion.mavlink.transports.Link`.
 
 Speaks as the autopilot (component 1) of the vehicle's system, and as two further
 components of the same system: the radar (``RADAR_TARGET_MEASUREMENT``) and the
@@ -22,11 +22,11 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
-from companion.link import constants as mav
-from companion.link.base import Link, Message
-from companion.telemetry import f32
+from companion.mavlink import constants as mav
+from companion.mavlink import messages as wire
+from companion.mavlink.messages import f32
+from companion.mavlink.transports.base import Link, Message
 from companion.types import RadarMeasurement, Zone
-from sim_autopilot import telemetry as wire
 from sim_autopilot.modes import GuidedModeMachine
 from sim_autopilot.world import World
 

@@ -1,38 +1,51 @@
-"""One run of the closed loop in-process: the sim's world and vehicle driven by the
-companion's own guidance core, with every value passed through the same wire
-encoders and decoders a MAVLink run uses (so the two agree for the same seed).
+"""One run of the closed loop in-process: the sim's world and GUIDED autopilot driven by
+the companion's own decision loop, through :class:`SimVehicle`, a vehicle port that
+rounds every value as the wire does (degE7, mm, cm/s, float32) by passing it through
+the same MAVLink encoders and decoders, so an in-process run and a lockstep MAVLink
+run of the same seed agree.
 
-Per decision step k (autopilot time t = k T), in the order the lockstep sim
-publishes: radar measurements due by t, zones in sensor range, the UAV position;
-then the decision, the estimate (FOLLOW_TARGET) and the setpoints, applied with
-ArduPlane GUIDED semantics (airspeed ramp, forced roll) while the world advances T.
+Per decision step the :class:`~sim_autopilot.schedule.DecisionSchedule` publishes the
+radar, the zones and the position; :class:`~companion.loop.DecisionLoop` decides and
+commands; the setpoints are applied with ArduPlane GUIDED semantics (airspeed ramp,
+forced roll) while the world advances T.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from companion.guidance import GuidanceConfig, GuidanceCore
-from companion.link.constants import MAV_CMD_GUIDED_CHANGE_SPEED
-from companion.maths.models import clamp_control
-from companion.telemetry import (
-    airspeed_setpoint,
+from companion.decision_log import DecisionRecord
+from companion.guidance import GuidanceConfig, RadarModel
+from companion.loop import DecisionLoop
+from companion.mavlink import constants as mc
+from companion.mavlink.messages import (
     attitude_target_fields,
     change_speed_params,
     follow_target_fields,
     follow_target_position,
+    global_position_int,
+    no_fly_zone,
     radar_from_fields,
+    radar_target_measurement,
     uav_state_from_global_position,
     zone_from_fields,
 )
-from sim_autopilot import telemetry as wire
+from companion.step import DecisionStep
+from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
+from companion.vehicle.history import StateSample
+from companion.vehicle.port import Authority, Severity, Snapshot, VehiclePort
+from companion.vehicle.radar import RadarFix
 from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
+from sim_autopilot.modes import GuidedModeMachine
 from sim_autopilot.scenario import Scenario
+from sim_autopilot.schedule import DecisionSchedule
 from sim_autopilot.world import World
+
+__all__ = ["RunResult", "SimVehicle", "guidance_config_for", "metrics_close", "run_one"]
 
 
 def guidance_config_for(
@@ -41,16 +54,114 @@ def guidance_config_for(
     """The guidance config a campaign run uses: ``base`` (a field config's, or the
     defaults) with the scenario's vehicle limits, the given policy, and — when no
     base is given — the scenario's radar model and obstacle sensor range."""
-    from dataclasses import replace
-
-    from companion.guidance import RadarModel
-
     if base is None:
         base = GuidanceConfig(
             radar=RadarModel(scenario.radar.sigma_r, scenario.radar.sigma_phi),
             sensor_range=scenario.obstacle_detection_range_m,
         )
     return replace(base, policy=policy, limits=scenario.uav.limits.to_limits())
+
+
+class SimVehicle(VehiclePort):
+    """The vehicle port over the simulated world, quantised like the wire.
+
+    The sim side publishes into it (:class:`~sim_autopilot.schedule.Publisher`); the
+    decision loop reads it and commands the world's GUIDED mode machine.
+    """
+
+    def __init__(self, world: World, modes: GuidedModeMachine) -> None:
+        self.world = world
+        self.modes = modes
+        self.frame = world.scenario.origin.frame
+        self.altitude = world.scenario.uav.altitude_m
+        self._fixes: list[RadarFix] = []
+        self._zones: tuple[Zone, ...] = ()
+        self._sample: StateSample | None = None
+        self.estimates: list[tuple[float, float, float]] = []  # (t, north, east) reported
+        self.status: list[str] = []
+
+    # -- the quantising adapter -------------------------------------------------------
+
+    def _ms(self) -> int:
+        return round(self.world.time * 1000.0)
+
+    def _uav(self) -> UAVState:
+        fields = global_position_int(self.world.uav, self.frame, self._ms(), self.altitude)
+        return uav_state_from_global_position(fields, self.frame)[1]
+
+    # -- the sim side -----------------------------------------------------------------
+
+    def publish_radar(self, measurement: RadarMeasurement) -> None:
+        fields = radar_target_measurement(measurement)
+        self._fixes.append(RadarFix(int(fields["time_usec"]), radar_from_fields(fields),
+                                    self._uav()))
+
+    def publish_zones(self, zones: Sequence[Zone]) -> None:
+        t = self.world.time
+        self._zones = tuple(zone_from_fields(no_fly_zone(z, self.frame, t), self.frame)[0]
+                            for z in zones)
+
+    def publish_position(self) -> None:
+        self._sample = StateSample(self._ms(), self._uav(), self.altitude)
+
+    @property
+    def sample(self) -> StateSample:
+        assert self._sample is not None, "publish_position first"
+        return self._sample
+
+    # -- the port: state and sensors --------------------------------------------------
+
+    async def next_decision_state(self) -> StateSample:
+        return self.sample
+
+    @property
+    def epoch(self) -> int:
+        return 0
+
+    def authority(self) -> Authority:
+        m = self.modes
+        if not m.armed:
+            return Authority(False, "not armed")
+        if m.mode != mc.PLANE_MODE_GUIDED:
+            return Authority(False, f"not GUIDED ({m.mode_name})")
+        return Authority(True)
+
+    def snapshot(self, sample: StateSample) -> Snapshot:
+        return Snapshot(sample, self._zones, (0.0, 0.0), self.authority())
+
+    def take_radar(self, t_us: int) -> list[RadarFix]:
+        due = [f for f in self._fixes if f.t_us <= t_us]
+        self._fixes = [f for f in self._fixes if f.t_us > t_us]
+        return due
+
+    # -- the port: commands -----------------------------------------------------------
+
+    def set_airspeed(self, airspeed: float, ramp: float) -> None:
+        self.modes.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, change_speed_params(airspeed, ramp),
+                           self.world.time)
+
+    def set_bank(self, bank: float, stamp_ms: int) -> None:
+        self.modes.set_attitude_target(attitude_target_fields(bank, stamp_ms), self.world.time)
+
+    def release(self) -> None:
+        """Nothing to stop: the forced roll lapses after ArduPlane's 3 s by itself."""
+
+    # -- the port: reports ------------------------------------------------------------
+
+    def report_estimate(self, estimate: TargetEstimate, stamp_ms: int) -> None:
+        fields = follow_target_fields(estimate, self.frame, stamp_ms, 0.0)
+        t, north, east = follow_target_position(fields, self.frame)
+        self.world.record_estimate(t, north, east)
+        self.estimates.append((t, north, east))
+
+    def report_decision(self, decision_time_s: float, info_gain: float, stamp_ms: int) -> None:
+        self.world.metrics.decision_times.append(decision_time_s)
+
+    def report_status(self, text: str, severity: Severity = Severity.INFO) -> None:
+        self.status.append(text)
+
+    def report_policy(self, name: str) -> None:
+        self.status.append(f"{mc.STATUSTEXT_POLICY_PREFIX}{name}")
 
 
 @dataclass
@@ -85,65 +196,31 @@ def run_one(
     world = World(scenario, seed, physics_rate_hz)
     modes = mode_machine_for(world, scenario.uav.speed)
     airframe = GuidedAirframe(world, modes)
-    core = GuidanceCore(cfg)
-    frame = scenario.origin.frame
-    alt = scenario.uav.altitude_m
-    period = cfg.decision_period
-    radar_period = scenario.radar.period_s
-    n_steps = math.floor(scenario.duration_s / period + 1e-9)
-    next_radar = 0.0
-    lim = cfg.limits
-    res = RunResult(run, seed, policy, {})
-    for k in range(n_steps):
-        t = round(k * period, 9)
-        ms = round(t * 1000)
-        # Radar measurements due by t (taken at their own instants within the last step).
-        while next_radar <= t + 1e-9:
-            if next_radar < t - 1e-9:
-                next_radar = t  # (radar slower than physics start-up: align)
-            meas = radar_from_fields(wire.radar_target_measurement(world.radar_measurement()))
-            _, uav_m, _ = uav_state_from_global_position(
-                wire.global_position_int(world.uav, frame, ms, alt), frame
-            )
-            core.on_radar(meas, uav_m)
-            next_radar = round(next_radar + radar_period, 9)
-        zones = [zone_from_fields(wire.no_fly_zone(z, frame, t), frame)[0]
-                 for z in world.reported_zones()]
-        _, uav, _ = uav_state_from_global_position(
-            wire.global_position_int(world.uav, frame, ms, alt), frame
-        )
-        world.record_waypoint()
-        decision = core.decide(t, uav, zones)
-        estimate = core.estimate(t)
-        if estimate is not None:
-            ft = follow_target_fields(estimate, frame, ms, 0.0)
-            _, en, ee = follow_target_position(ft, frame)
-            world.record_estimate(t, en, ee)
-            res.estimates.append((en, ee))
-            res.times.append(t)
-        world.metrics.decision_times.append(decision.solve_time)
-        res.modes.append(decision.mode)
-        # Setpoints as the companion sends them, handled by the sim's GUIDED mode.
-        control = clamp_control(decision.control, lim)
-        params = change_speed_params(
-            airspeed_setpoint(uav, control.accel, lim, period), control.accel
-        )
-        modes.command(MAV_CMD_GUIDED_CHANGE_SPEED, params, t)
-        modes.set_attitude_target(attitude_target_fields(control.bank, ms), t)
-        airframe.advance_to(round(t + period, 9))
+    vehicle = SimVehicle(world, modes)
+    records: list[DecisionRecord] = []
+    step = DecisionStep(cfg)
+    loop = DecisionLoop(step, vehicle, sinks=(records.append,))
+    schedule = DecisionSchedule(world, cfg.decision_period)
+    vehicle.report_policy(step.policy_name)
+    for t in schedule.instants():
+        schedule.publish(t, vehicle)
+        loop.cycle(vehicle.sample)
+        airframe.advance_to(round(t + schedule.period, 9))
     m = world.metrics
-    res.metrics = m.per_run()
-    res.distance_errors = list(m.distance_errors)
-    res.decision_times = list(m.decision_times)
-    res.waypoints = [(n, e) for _, n, e in m.waypoints]
-    res.targets = [(n, e) for _, n, e in m.targets]
-    res.zones = [
-        {"north": z.north, "east": z.east, "r_nofly": z.r_nofly, "r_danger": z.r_danger,
-         "vel_north": z.vel_north, "vel_east": z.vel_east, "minor_ratio": z.minor_ratio,
-         "orientation": z.orientation}
-        for z in world.zones
-    ]
-    return res
+    return RunResult(
+        run, seed, policy, m.per_run(),
+        times=[t for t, _, _ in vehicle.estimates],
+        distance_errors=list(m.distance_errors),
+        decision_times=list(m.decision_times),
+        waypoints=[(n, e) for _, n, e in m.waypoints],
+        targets=[(n, e) for _, n, e in m.targets],
+        estimates=[(n, e) for _, n, e in vehicle.estimates],
+        modes=[r.policy_mode for r in records],
+        zones=[{"north": z.north, "east": z.east, "r_nofly": z.r_nofly,
+                "r_danger": z.r_danger, "vel_north": z.vel_north, "vel_east": z.vel_east,
+                "minor_ratio": z.minor_ratio, "orientation": z.orientation}
+               for z in world.zones],
+    )
 
 
 def metrics_close(a: dict[str, float | int], b: dict[str, float | int], tol: float = 1e-6) -> bool:

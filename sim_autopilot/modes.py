@@ -31,9 +31,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from companion.link import constants as mav
 from companion.maths.models import G, clamp
-from companion.telemetry import f32, quaternion_bank
+from companion.mavlink import constants as mav
+from companion.mavlink.messages import f32, quaternion_bank
 
 #: Modes in which the sim circles at a constant bank.
 LOITERING_MODES = frozenset(

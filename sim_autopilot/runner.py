@@ -11,8 +11,9 @@ Two clocks:
   message), after a settle time (default 1 s wall) once the companion is first heard.
   It then holds simulated time until it receives a ``SET_ATTITUDE_TARGET``
   stamped with that ``time_boot_ms``, or a wall timeout (default 5 s, a missed
-  decision), applies it and advances by T. The publishing order and the random draws
-  are those of :func:`sim_autopilot.inprocess.run_one`, so both agree for one seed.
+  decision), applies it and advances by T. The publishing order is the one
+  :class:`~sim_autopilot.schedule.DecisionSchedule` (shared with the in-process
+  campaign), so both agree for one seed.
 
 What the companion reports feeds the run summary (design section 7): its policy from
 a ``STATUSTEXT`` ``"policy=<name>"`` (sent once at start), decision times from
@@ -34,18 +35,21 @@ import os
 import sys
 import time
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from companion.errors import ConfigError, GuidanceError
-from companion.link import constants as mav
-from companion.link.base import Link, Message
-from companion.telemetry import follow_target_position
+from companion.mavlink import constants as mav
+from companion.mavlink.messages import follow_target_position
+from companion.mavlink.transports.base import Link, Message
+from companion.types import RadarMeasurement, Zone
 from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
 from sim_autopilot.endpoint import SimEndpoint
 from sim_autopilot.modes import GuidedModeMachine
 from sim_autopilot.scenario import Scenario, load_scenario
+from sim_autopilot.schedule import DecisionSchedule
 from sim_autopilot.world import World
 
 log = logging.getLogger(__name__)
@@ -170,6 +174,26 @@ class _RecordingAirframe(GuidedAirframe):
     def on_segment(self) -> None:
         self._runner._record_truth()
 
+class _LockstepPublisher:
+    """A decision step's data to the endpoint: the due streams go just before the
+    position, and the position's stamp is the one the runner then waits for."""
+
+    def __init__(self, runner: SimRunner) -> None:
+        self._runner = runner
+        self._endpoint = runner.endpoint
+
+    def publish_radar(self, measurement: RadarMeasurement) -> None:
+        self._endpoint.publish_radar(measurement)
+
+    def publish_zones(self, zones: Sequence[Zone]) -> None:
+        self._endpoint.publish_zones(zones)
+
+    def publish_position(self) -> None:
+        self._endpoint.poll_streams(skip=frozenset({mav.MSG_ID_GLOBAL_POSITION_INT}))
+        self._runner.await_stamp(self._endpoint.time_boot_ms)
+        self._endpoint.publish_position()
+
+
 class SimRunner:
     """One run of the simulated autopilot over ``link`` (see the module docstring)."""
 
@@ -257,24 +281,10 @@ class SimRunner:
     async def _run_lockstep(self) -> None:
         opts = self.options
         await self._await_companion("lockstep")
-        period = opts.decision_period
-        radar_period = self.scenario.radar.period_s
-        n_steps = math.floor(self.scenario.duration_s / period + _EPS)
-        next_radar = 0.0
-        for k in range(n_steps):
-            t = round(k * period, 9)
-            # Radar measurements due by t, then zones, streams, and the position last.
-            while next_radar <= t + _EPS:
-                if next_radar < t - _EPS:
-                    next_radar = t
-                self.endpoint.publish_radar(self.world.radar_measurement())
-                next_radar = round(next_radar + radar_period, 9)
-            self.endpoint.publish_zones(self.world.reported_zones())
-            self.endpoint.poll_streams(skip=frozenset({mav.MSG_ID_GLOBAL_POSITION_INT}))
-            self._awaited_stamp = round(t * 1000.0)
-            self._stamp_arrived.clear()
-            self.endpoint.publish_position()
-            self.world.record_waypoint()
+        schedule = DecisionSchedule(self.world, opts.decision_period)
+        out = _LockstepPublisher(self)
+        for k, t in enumerate(schedule.instants()):
+            schedule.publish(t, out)
             try:
                 await asyncio.wait_for(self._stamp_arrived.wait(), opts.decision_timeout)
             except asyncio.TimeoutError:
@@ -282,8 +292,13 @@ class SimRunner:
                 log.info("step %d (t=%.3f s): no decision within %g s", k, t,
                          opts.decision_timeout)
             self._awaited_stamp = None
-            self._advance_to(round(t + period, 9))
+            self._advance_to(round(t + schedule.period, 9))
             await asyncio.sleep(0)
+
+    def await_stamp(self, stamp_ms: int) -> None:
+        """Lockstep: the decision stamped ``stamp_ms`` is the one to wait for."""
+        self._awaited_stamp = stamp_ms
+        self._stamp_arrived.clear()
 
     async def _run_realtime(self) -> None:
         opts = self.options
@@ -417,10 +432,10 @@ async def run_sim(
 ) -> dict[str, Any]:
     """Open ``url`` as the autopilot (``system_id``/1), fly ``scenario`` to its end.
 
-    ``signing`` is a :class:`companion.link.mavlink.SigningConfig` or None. Returns the
+    ``signing`` is a :class:`companion.mavlink.signing.SigningConfig` or None. Returns the
     run summary (also written to ``summary_path`` if given).
     """
-    from companion.link.mavlink import open_link
+    from companion.mavlink.transports import open_link
 
     scn = scenario if isinstance(scenario, Scenario) else load_scenario(os.fspath(scenario))
     options = RunOptions(
@@ -491,7 +506,7 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_from_args(args: argparse.Namespace) -> int:
     """Run from parsed arguments; exit code 0 ok, 2 bad input, 1 runtime failure."""
-    from companion.link.mavlink import SigningConfig
+    from companion.mavlink.signing import SigningConfig
 
     try:
         scenario = load_scenario(args.scenario)

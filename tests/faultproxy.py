@@ -45,21 +45,23 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:  # the benchmark imports this file by path
     sys.path.insert(0, str(ROOT))
 
+from companion.mavlink import constants as mc  # noqa: E402 - after the path set-up
+
 TO_SERVER = "to_server"  # companion -> autopilot
 TO_CLIENT = "to_client"  # autopilot -> companion
 DIRECTIONS = (TO_SERVER, TO_CLIENT)
 LOCALHOST = "127.0.0.1"
 
 # Message ids used below (common.xml and the private dialect).
-HEARTBEAT = 0
-STATUSTEXT = 253
-GLOBAL_POSITION_INT = 33
-ATTITUDE = 30
-SET_ATTITUDE_TARGET = 82
-COMMAND_INT = 75
-FOLLOW_TARGET = 144
-RADAR_TARGET_MEASUREMENT = 53000
-NO_FLY_ZONE = 53001
+HEARTBEAT = mc.MSG_ID_HEARTBEAT
+STATUSTEXT = mc.MSG_ID_STATUSTEXT
+GLOBAL_POSITION_INT = mc.MSG_ID_GLOBAL_POSITION_INT
+ATTITUDE = mc.MSG_ID_ATTITUDE
+SET_ATTITUDE_TARGET = mc.MSG_ID_SET_ATTITUDE_TARGET
+COMMAND_INT = mc.MSG_ID_COMMAND_INT
+FOLLOW_TARGET = mc.MSG_ID_FOLLOW_TARGET
+RADAR_TARGET_MEASUREMENT = mc.MSG_ID_RADAR_TARGET_MEASUREMENT
+NO_FLY_ZONE = mc.MSG_ID_NO_FLY_ZONE
 
 
 def frame_msg_id(data: bytes) -> int:
@@ -409,7 +411,7 @@ class Wire:
     """Decode and re-encode single-frame datagrams with the project's own codec."""
 
     def __init__(self, system_id: int = 1) -> None:
-        from companion.link.mavlink import Codec
+        from companion.mavlink.codec import Codec
 
         self._decoder = Codec(0, 0)
         self._encoders: dict[int, Any] = {}
@@ -417,7 +419,7 @@ class Wire:
         self._codec_cls = Codec
 
     def decode(self, data: bytes) -> Any:
-        """The :class:`~companion.link.base.Message` in ``data``, or None."""
+        """The :class:`~companion.mavlink.transports.base.Message` in ``data``, or None."""
         msgs = self._decoder.decode(data)
         return msgs[0] if msgs else None
 

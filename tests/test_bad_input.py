@@ -41,12 +41,12 @@ import pytest
 from support import load_benchmark
 
 from companion.config import FieldConfig
-from companion.link import constants as mc
-from companion.link.mavlink import Codec
 from companion.maths.angles import wrap_pi
-from companion.service import MAX_LIVE_ZONES
+from companion.mavlink import constants as mc
+from companion.mavlink import messages as wire
+from companion.mavlink.codec import Codec
 from companion.types import Zone
-from sim_autopilot import telemetry as wire
+from companion.vehicle import MAX_LIVE_ZONES
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.timeout(60)
@@ -315,7 +315,7 @@ async def test_foreign_heartbeat_claiming_guided_is_not_obeyed(learned: bool) ->
         await asyncio.sleep(0.2)
         assert h.stamps == set() and h.service.stats.commands == 0
         assert h.service.stats.rejected["foreign_system"] == 4
-        assert h.service.view.vehicle_id == fz.SYS
+        assert h.service.vehicle.vehicle_id == fz.SYS
         assert h.service.mode == "IDLE"
         v.heartbeat()  # the vehicle's own autopilot switches to GUIDED: now we command
         v.step(4000)
@@ -329,10 +329,10 @@ async def test_first_heartbeat_from_a_gcs_or_system_0_is_not_the_vehicle() -> No
                     autopilot=mc.MAV_AUTOPILOT_INVALID)
         v.heartbeat(sysid=0)
         await asyncio.sleep(0.1)
-        assert h.service.view.vehicle_id is None
+        assert h.service.vehicle.vehicle_id is None
         assert h.service.stats.rejected["bad_system_id"] == 1
         await _started(v)
-        assert h.service.view.vehicle_id == fz.SYS
+        assert h.service.vehicle.vehicle_id == fz.SYS
 
 
 async def test_radar_and_zones_from_another_system_are_ignored() -> None:
@@ -355,11 +355,11 @@ async def test_which_components_are_listened_to() -> None:
         v.send("HOME_POSITION", {**home, "latitude": 0, "longitude": 0}, comp=ZONE_COMP)
         v.send("WIND", {"direction": 0.0, "speed": 30.0, "speed_z": 0.0}, comp=RADAR_COMP)
         await asyncio.sleep(0.05)
-        assert h.service.view.origin.frame is None  # not the autopilot's home
-        assert h.service.view.wind == (0.0, 0.0)
+        assert h.service.vehicle.origin.frame is None  # not the autopilot's home
+        assert h.service.vehicle.wind == (0.0, 0.0)
         v.send("HOME_POSITION", home)  # the autopilot's
         await asyncio.sleep(0.05)
-        assert h.service.view.origin.frame is not None
+        assert h.service.vehicle.origin.frame is not None
         # Radar from any component of the vehicle but our own.
         v.step(0)
         assert await v.decided(0)

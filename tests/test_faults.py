@@ -32,12 +32,14 @@ import pytest
 
 from companion.config import FieldConfig, load_config
 from companion.frames import LocalFrame
-from companion.link import constants as mc
-from companion.link.base import Link, Message, VirtualBus
-from companion.link.mavlink import Codec, SigningConfig, UdpLink, open_link
-from companion.service import CompanionService, StateHistory, StateSample
+from companion.mavlink import constants as mc
+from companion.mavlink import messages as wire
+from companion.mavlink.codec import Codec
+from companion.mavlink.signing import SigningConfig
+from companion.mavlink.transports import Link, Message, UdpLink, VirtualBus, open_link
+from companion.service import CompanionService
 from companion.types import RadarMeasurement, UAVState
-from sim_autopilot import telemetry as wire
+from companion.vehicle import StateHistory, StateSample
 
 WAIT = 5.0
 
@@ -442,7 +444,7 @@ async def test_duplicated_radar_is_fused_once() -> None:
         await ap.expect(_attitude(1000))
         assert service.stats.radar_fused == 2
         assert service.stats.rejected["radar_duplicate"] == 2
-        assert service.cycle.core.tracker.updates == 2
+        assert service.step.core.tracker.updates == 2
 
 
 @pytest.mark.timeout(60)

@@ -3,7 +3,7 @@
 Random bytes and mutated real frames (bit flips, truncation, splices, length-field
 lies, payload edits with the CRC fixed up so they reach the decoders, edge values in
 every field, foreign and own identities, floods) go through the real
-:class:`~companion.link.mavlink.Codec` into the companion's :class:`VehicleView`, then
+:class:`~companion.mavlink.codec.Codec` into the companion's :class:`VehicleView`, then
 a decision is made on what was accepted. Invariants: nothing raises, every rejection
 has a reason, accepted input never makes the policy fail, and every command sent is
 within the configured limits and only follows an armed + GUIDED heartbeat of the
@@ -23,9 +23,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from support import load_benchmark
 
-from companion.link import constants as mc
-from companion.link.mavlink import Codec, SigningConfig
-from companion.service import StateSample
+from companion.mavlink import constants as mc
+from companion.mavlink.codec import Codec
+from companion.mavlink.signing import SigningConfig
+from companion.vehicle import StateSample
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.timeout(120)
@@ -98,9 +99,9 @@ def test_every_datagram_is_accepted_or_counted(frame: bytes) -> None:
 def _decide(h: object) -> None:
     """One decision cycle on the newest accepted state (or a valid one)."""
     service = h.service  # type: ignore[attr-defined]
-    latest = service.view.history.latest
+    latest = service.vehicle.history.latest
     sample = latest or StateSample(1000, VEHICLE.uav_at(1000), 120.0)
-    asyncio.run(service.cycle.run(sample))
+    asyncio.run(service.loop.cycle_async(sample))
 
 
 @fast(60)
@@ -210,7 +211,7 @@ def test_sim_autopilot_survives_fuzzed_commands(seed: int, n: int) -> None:
             payload = fz.set_field(name, payload, "command", rng.choice(SIM_COMMANDS))
         if name == "SET_ATTITUDE_TARGET" and rng.random() < 0.5:
             payload = fz.set_field(name, payload, "type_mask", 0xC6)
-        frame = fz.build_frame(fz._BY_NAME[name].id, payload, sysid=1, compid=191)
+        frame = fz.build_frame(fz.message_id(name), payload, sysid=1, compid=191)
         for msg in codec.decode(frame):
             if msg.name == "SET_ATTITUDE_TARGET":
                 runner._on_attitude_target(msg)

@@ -8,7 +8,10 @@ import struct
 import pytest
 
 from companion.errors import LinkError
-from companion.link.mavlink import Codec, SigningConfig, load_dialect
+from companion.mavlink import constants as mc
+from companion.mavlink.codec import Codec, frame_length
+from companion.mavlink.dialect import load_dialect
+from companion.mavlink.signing import SigningConfig
 
 RADAR = {
     "time_usec": 123_456_789,
@@ -190,3 +193,39 @@ def test_tampered_signed_frame_rejected() -> None:
     frame[-1] ^= 0x01  # signature byte
     assert rx.decode(bytes(frame)) == []
     assert rx.stats.rejected["bad_signature"] == 1
+
+
+def test_message_id_constants_match_the_dialect() -> None:
+    dialect = load_dialect()
+    ids = {name: value for name, value in vars(mc).items() if name.startswith("MSG_ID_")}
+    assert {"MSG_ID_WIND", "MSG_ID_ADSB_VEHICLE", "MSG_ID_FENCE_STATUS"} <= set(ids)
+    for name, value in ids.items():
+        assert getattr(dialect, "MAVLINK_MSG_ID_" + name.removeprefix("MSG_ID_")) == value
+
+
+def test_raw_frames_and_crc_repair() -> None:
+    tx, rx = Codec(1, 25), Codec(255, 190)
+    good = tx.encode("RADAR_TARGET_MEASUREMENT", RADAR)
+    plen = good[1]
+    raw = tx.raw_frame(53000, good[10 : 10 + plen], src_system=1, src_component=25, seq=good[4])
+    assert raw == good
+    assert frame_length(raw) == len(raw) and frame_length(b"\x00\x01\x02") is None
+    edited = bytearray(good)
+    edited[-3] ^= 0x01  # a payload byte: the CRC no longer matches
+    assert rx.decode(bytes(edited)) == []
+    assert rx.stats.rejected["bad_crc"] == 1
+    (msg,) = rx.decode(tx.fix_crc(bytes(edited)))
+    assert msg.name == "RADAR_TARGET_MEASUREMENT"
+    assert tx.fix_crc(b"\xfe\x00") == b"\xfe\x00"
+    layout = tx.payload_layout("RADAR_TARGET_MEASUREMENT")
+    assert [f for f, _, _ in layout][:1] == ["time_usec"] and layout[0][1] == "Q"
+
+
+def test_decode_recorded_checks_crc_but_not_signatures_and_counts_nothing() -> None:
+    signed = Codec(1, 1, SigningConfig(KEY, require=True))
+    frame = heartbeat(signed)
+    reader = Codec(0, 0, SigningConfig(bytes(32), require=True))
+    (msg,) = reader.decode_recorded(frame)
+    assert msg.name == "HEARTBEAT" and not msg.signed
+    assert reader.decode_recorded(frame[:-20] + bytes(20)) == []
+    assert reader.stats.received == 0 and not reader.stats.rejected

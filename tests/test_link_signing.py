@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from companion.errors import ConfigError
-from companion.link.mavlink import Codec, SigningConfig
+from companion.mavlink.codec import Codec
+from companion.mavlink.signing import SigningConfig
 
 HEX = "00112233445566778899aabbccddeeff00112233445566778899AABBCCDDEEFF"
 

@@ -12,8 +12,12 @@ from typing import Any
 import pytest
 
 from companion.errors import ConfigError, LinkError
-from companion.link.base import Link, Message
-from companion.link.mavlink import Codec, MavlinkLink, SigningConfig, open_link, read_tlog
+from companion.mavlink.codec import Codec
+from companion.mavlink.signing import SigningConfig
+from companion.mavlink.tlog import read_tlog
+from companion.mavlink.transports import TRANSPORTS, MavlinkLink, UdpLink, open_link
+from companion.mavlink.transports.base import Link, Message
+from companion.mavlink.urls import parse_url
 
 HB: dict[str, Any] = {"type": 1, "autopilot": 3, "base_mode": 129, "custom_mode": 15,
                       "system_status": 4, "mavlink_version": 3}
@@ -216,3 +220,36 @@ async def test_unopenable_transports_are_link_errors() -> None:
         await open_link("serial:/dev/does-not-exist-fisher:57600", 1, 1)
     with pytest.raises(LinkError):
         await open_link("udpin:203.0.113.1:0", 1, 1)  # not an address of this machine
+
+
+def test_every_url_scheme_has_a_transport() -> None:
+    for url in ("udpin:127.0.0.1:0", "udp:127.0.0.1:0", "udpout:127.0.0.1:1", "tcp:h:1",
+                "tcpin:h:0", "/dev/ttyS0,57600", "COM3", "serial:/dev/ttyUSB0:921600",
+                "virtual:bus"):
+        assert parse_url(url).scheme in TRANSPORTS
+    assert TRANSPORTS["udp"] is TRANSPORTS["udpin"] is UdpLink
+
+
+async def test_virtual_url_pairs_two_links(closing: list[Link]) -> None:
+    a = await open_link("virtual:pair-test", 1, 1, tlog_path="unused.tlog")
+    b = await open_link("virtual:pair-test", 255, 190)
+    closing.extend((a, b))
+    a.send("HEARTBEAT", **HB)
+    msg = await recv(b)
+    assert (msg.name, msg.src_system, msg.src_component) == ("HEARTBEAT", 1, 1)
+    b.set_system_id(7)
+    b.send("HEARTBEAT", **HB)
+    assert (await recv(a)).src_system == 7
+    with pytest.raises(ConfigError):
+        await open_link("virtual:signed", 1, 1, signing=SigningConfig(KEY, require=True))
+
+
+async def test_set_system_id_changes_the_sender(closing: list[Link]) -> None:
+    server = await open_link("udpin:127.0.0.1:0", 255, 190)
+    client = await open_link(f"udpout:127.0.0.1:{port_of(server)}", 1, 1)
+    closing.extend((server, client))
+    client.set_system_id(42)
+    client.send("HEARTBEAT", **HB)
+    assert (await recv(server)).src_system == 42
+    with pytest.raises(ConfigError):
+        client.set_system_id(256)

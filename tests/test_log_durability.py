@@ -35,7 +35,8 @@ import yaml
 
 from companion.config import load_config, nested_overrides
 from companion.demo import free_udp_port, scenario_overrides
-from companion.link.mavlink import Codec, read_tlog
+from companion.mavlink.codec import Codec
+from companion.mavlink.tlog import read_tlog
 from sim_autopilot.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -39,9 +39,11 @@ from support import load_benchmark
 
 from companion.config import load_config, nested_overrides
 from companion.demo import free_udp_port, scenario_overrides
-from companion.link import constants as mc
-from companion.link.mavlink import Codec, SigningConfig, read_tlog
-from companion.telemetry import attitude_target_fields, quaternion_bank
+from companion.mavlink import constants as mc
+from companion.mavlink.codec import Codec
+from companion.mavlink.messages import attitude_target_fields, quaternion_bank
+from companion.mavlink.signing import SigningConfig
+from companion.mavlink.tlog import read_tlog
 from sim_autopilot.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -123,7 +125,7 @@ async def test_signing_not_required_still_refuses_a_wrong_signature() -> None:
         h.link.feed(fz.Vehicle(SigningConfig(OTHER_KEY, True)).heartbeat())
         await asyncio.sleep(0.05)
         assert h.link.stats.rejected == {"bad_signature": 1}
-        assert h.service.view.watch.ever_seen
+        assert h.service.vehicle.watch.ever_seen
     finally:
         h.service.stop()
         await asyncio.wait_for(task, 5)

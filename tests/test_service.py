@@ -23,13 +23,13 @@ import pytest
 from companion.config import FieldConfig, load_config
 from companion.decision_log import DecisionLog, DecisionRecord, read_decisions
 from companion.frames import LocalFrame
-from companion.link import constants as mc
-from companion.link.base import Link, Message, VirtualBus
+from companion.mavlink import constants as mc
+from companion.mavlink import messages as wire
+from companion.mavlink.messages import quaternion_bank
+from companion.mavlink.transports import Link, Message, VirtualBus
 from companion.service import CompanionService
 from companion.status import StatusLine, format_status
-from companion.telemetry import quaternion_bank
 from companion.types import Control, Decision, RadarMeasurement, UAVState, Zone
-from sim_autopilot import telemetry as wire
 
 ORIGIN = {"lat_deg": 47.397742, "lon_deg": 8.545594, "alt_m": 488.0}
 FRAME = LocalFrame(ORIGIN["lat_deg"], ORIGIN["lon_deg"], ORIGIN["alt_m"])
@@ -232,7 +232,7 @@ async def test_controls_are_clamped_to_the_limits() -> None:
     cfg = make_config(**{"vehicle.bank_max_deg": 20.0, "vehicle.accel_max": 1.0})
     async with running(cfg) as (service, ap):
         wild = Decision(Control(50.0, 3.0), "TRACK", 0.0, np.zeros((2, cfg.guidance.horizon)))
-        service.cycle.core.decide = lambda t, uav, zones: wild  # type: ignore[method-assign]
+        service.step.core.decide = lambda t, uav, zones: wild  # type: ignore[method-assign]
         ap.heartbeat()
         ap.step(0, UAV0, TARGET)
         att = await ap.expect(attitude(0))

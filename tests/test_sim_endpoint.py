@@ -11,10 +11,10 @@ from typing import Any
 import pytest
 import yaml
 
-from companion.link import constants as mav
-from companion.link.base import Link, Message, VirtualBus
-from companion.link.mavlink import Codec
-from companion.telemetry import attitude_target_fields, uav_state_from_global_position
+from companion.mavlink import constants as mav
+from companion.mavlink.codec import Codec
+from companion.mavlink.messages import attitude_target_fields, uav_state_from_global_position
+from companion.mavlink.transports import Link, Message, VirtualBus
 from sim_autopilot.endpoint import SimEndpoint
 from sim_autopilot.modes import GuidedModeMachine, ModeLimits
 from sim_autopilot.runner import RunOptions, SimRunner
@@ -394,7 +394,8 @@ async def test_stale_setpoints_are_dropped(scenario: Scenario) -> None:
 
 async def test_lockstep_over_signed_udp(scenario: Scenario, tmp_path: Path) -> None:
     """The whole lockstep loop on 127.0.0.1 with MAVLink 2 signing required both ways."""
-    from companion.link.mavlink import MavlinkLink, SigningConfig, open_link
+    from companion.mavlink.signing import SigningConfig
+    from companion.mavlink.transports import MavlinkLink, open_link
     from sim_autopilot.runner import run_sim
 
     signing = SigningConfig(bytes(range(32)), require=True)

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from companion.link import constants as mav
-from companion.telemetry import quaternion_bank
+from companion.mavlink import constants as mav
+from companion.mavlink.messages import quaternion_bank
 from sim_autopilot.modes import GuidedModeMachine, ModeLimits, forces_roll
 
 LIMITS = ModeLimits(roll_limit=math.radians(35), airspeed_min=12, airspeed_max=30,

@@ -187,7 +187,7 @@ NAMED_VALUE_INFO_GAIN: Final = "info_gain"
 #: STATUSTEXT prefix the companion sends once at start: ``"policy=<name>"``.
 STATUSTEXT_POLICY_PREFIX: Final = "policy="
 
-# --- Message ids (common.xml / guidance.xml) used by id in commands ----------------
+# --- Message ids (common.xml / ardupilotmega.xml / guidance.xml) --------------------
 MSG_ID_HEARTBEAT: Final = 0
 MSG_ID_SYS_STATUS: Final = 1
 MSG_ID_SET_MODE: Final = 11
@@ -195,8 +195,15 @@ MSG_ID_GPS_RAW_INT: Final = 24
 MSG_ID_ATTITUDE: Final = 30
 MSG_ID_GLOBAL_POSITION_INT: Final = 33
 MSG_ID_VFR_HUD: Final = 74
+MSG_ID_COMMAND_INT: Final = 75
+MSG_ID_SET_ATTITUDE_TARGET: Final = 82
+MSG_ID_FOLLOW_TARGET: Final = 144
 MSG_ID_AUTOPILOT_VERSION: Final = 148
+MSG_ID_FENCE_STATUS: Final = 162
+MSG_ID_WIND: Final = 168  # ardupilotmega.xml
 MSG_ID_HOME_POSITION: Final = 242
+MSG_ID_ADSB_VEHICLE: Final = 246
+MSG_ID_STATUSTEXT: Final = 253
 MSG_ID_RADAR_TARGET_MEASUREMENT: Final = 53000
 MSG_ID_NO_FLY_ZONE: Final = 53001
 MAV_CMD_GET_MESSAGE_INTERVAL: Final = 510

@@ -2,7 +2,7 @@
 <!--
   Private MAVLink dialect of fisher-guidance (design.md section 4).
   Message ids from 53000 lie outside every range allocated in the MAVLink registry.
-  Generated into a per-user cache by companion.link.mavlink at first use; never committed.
+  Generated into a per-user cache by companion.mavlink.dialect at first use; never committed.
 -->
 <mavlink>
   <include>ardupilotmega.xml</include>

@@ -1,9 +1,18 @@
-"""Decoding MAVLink field values into model types, and encoding the companion's outputs.
+"""Every MAVLink field encoder and decoder: wire values <-> the model's types and units.
 
-Pure functions of field dicts (no pymavlink): the service applies them to received
-messages and the in-process campaign applies them to the same wire values, so both
-see identical numbers. Each decoder raises :class:`ValueError` with a short reason
-for input it must reject (the caller counts the reason and carries on).
+Pure functions of field dicts and numbers (no pymavlink), in both directions:
+
+* decoders of what the companion receives (GLOBAL_POSITION_INT, RADAR_TARGET_MEASUREMENT,
+  NO_FLY_ZONE, ADSB_VEHICLE, fence items, WIND, FOLLOW_TARGET). Each raises
+  :class:`ValueError` with a short reason for input it must reject (the caller counts
+  the reason and carries on);
+* encoders of what the companion sends (SET_ATTITUDE_TARGET, GUIDED_CHANGE_SPEED,
+  FOLLOW_TARGET) and of the simulated vehicle's world truth (GLOBAL_POSITION_INT,
+  ATTITUDE, VFR_HUD, the radar and zone reports).
+
+Integers come out as the wire carries them (degE7, mm, cm/s, cdeg) and floats rounded
+to float32 (:func:`f32`), so an in-process run, which skips the wire, sees exactly the
+numbers a MAVLink run delivers.
 """
 
 from __future__ import annotations
@@ -15,10 +24,10 @@ from typing import Any
 import numpy as np
 
 from companion.frames import LocalFrame
-from companion.link import constants as mc
 from companion.maths.angles import wrap_pi
-from companion.maths.models import clamp
-from companion.types import RadarMeasurement, TargetEstimate, UAVState, VehicleLimits, Zone
+from companion.maths.models import G
+from companion.mavlink import constants as mc
+from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
 
 MAX_ABS_NED_M = 200_000.0  # farther than this from the origin is not a plausible zone
 #: A radar std beyond these carries no information (and a bearing variance of a few
@@ -33,8 +42,27 @@ ADSB_FLAGS_VALID_HEADING = 4
 ADSB_FLAGS_VALID_VELOCITY = 8
 
 
+# ----------------------------------------------------------------------------------
+# Helpers
+# ----------------------------------------------------------------------------------
+
+
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
+
+
+def f32(x: float) -> float:
+    """``x`` as the wire carries it (MAVLink float fields are IEEE float32)."""
+    return float(np.float32(x))
+
+
+def _i16(x: float) -> int:
+    return max(-32768, min(32767, round(x)))
+
+
+# ----------------------------------------------------------------------------------
+# Wire -> model (what the companion receives)
+# ----------------------------------------------------------------------------------
 
 
 def uav_state_from_global_position(
@@ -182,9 +210,18 @@ def fence_zone(fields: Mapping[str, Any], frame: LocalFrame, buffer_m: float) ->
     return Zone(FENCE_ZONE_BASE + int(fields["seq"]), n, e, radius, radius + buffer_m)
 
 
-def bank_quaternion(bank: float) -> list[float]:
-    """Attitude quaternion [w, x, y, z] of a pure roll ``bank`` (pitch, yaw 0)."""
-    return [math.cos(bank / 2.0), math.sin(bank / 2.0), 0.0, 0.0]
+def wind_vector(direction_deg: float, speed: float) -> tuple[float, float]:
+    """MAVLink WIND (direction the wind comes FROM, deg) -> velocity it blows towards (n, e)."""
+    to = math.radians(direction_deg) + math.pi
+    return speed * math.cos(to), speed * math.sin(to)
+
+
+def follow_target_position(
+    fields: Mapping[str, Any], frame: LocalFrame
+) -> tuple[float, float, float]:
+    """(time_s, north, east) of a FOLLOW_TARGET estimate."""
+    n, e, _ = frame.to_ned(fields["lat"] * 1e-7, fields["lon"] * 1e-7)
+    return fields["timestamp"] * 1e-3, n, e
 
 
 def quaternion_bank(q: list[float]) -> float:
@@ -193,35 +230,33 @@ def quaternion_bank(q: list[float]) -> float:
     return math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
 
 
-def airspeed_for_groundspeed(
-    ground_speed: float, course: float, wind_north: float = 0.0, wind_east: float = 0.0
-) -> float:
-    """Airspeed that gives ``ground_speed`` along ``course`` in the wind (vector to where
-    the wind blows, m/s): |v_ground - v_wind| (ArduPlane takes airspeed only)."""
-    gn = ground_speed * math.cos(course) - wind_north
-    ge = ground_speed * math.sin(course) - wind_east
-    return math.hypot(gn, ge)
+# ----------------------------------------------------------------------------------
+# Model -> wire (what the companion sends)
+# ----------------------------------------------------------------------------------
 
 
-def airspeed_setpoint(
-    uav: UAVState, accel: float, limits: VehicleLimits, period: float,
-    wind: tuple[float, float] = (0.0, 0.0),
-) -> float:
-    """param2 of GUIDED_CHANGE_SPEED for a decision's acceleration ``accel``.
-
-    The ground speed ``clamp(v + a T)`` of model (1), converted to airspeed with the
-    wind estimate (n, e), and kept within the speed limits: ArduPlane refuses
-    airspeeds outside AIRSPEED_MIN..MAX, and a wild wind report must not produce one.
-    """
-    v_target = clamp(uav.speed + accel * period, limits.speed_min, limits.speed_max)
-    airspeed = airspeed_for_groundspeed(v_target, uav.course, *wind)
-    return clamp(airspeed, limits.speed_min, limits.speed_max)
+def bank_quaternion(bank: float) -> list[float]:
+    """Attitude quaternion [w, x, y, z] of a pure roll ``bank`` (pitch, yaw 0)."""
+    return [math.cos(bank / 2.0), math.sin(bank / 2.0), 0.0, 0.0]
 
 
-def wind_vector(direction_deg: float, speed: float) -> tuple[float, float]:
-    """MAVLink WIND (direction the wind comes FROM, deg) -> velocity it blows towards (n, e)."""
-    to = math.radians(direction_deg) + math.pi
-    return speed * math.cos(to), speed * math.sin(to)
+def attitude_target_fields(bank: float, time_boot_ms: int) -> dict[str, Any]:
+    """SET_ATTITUDE_TARGET fields for a bank demand (type_mask 0xC6: roll from q only,
+    pitch and throttle left to the autopilot's own controllers)."""
+    return {
+        "time_boot_ms": int(time_boot_ms),
+        "type_mask": 0xC6,
+        "q": [f32(v) for v in bank_quaternion(bank)],
+        "body_roll_rate": 0.0,
+        "body_pitch_rate": 0.0,
+        "body_yaw_rate": 0.0,
+        "thrust": 0.0,
+    }
+
+
+def change_speed_params(airspeed: float, rate: float) -> tuple[float, float, float]:
+    """(param1, param2, param3) of MAV_CMD_GUIDED_CHANGE_SPEED: airspeed type, target, ramp."""
+    return 0.0, f32(airspeed), f32(abs(rate))
 
 
 def follow_target_fields(
@@ -245,33 +280,84 @@ def follow_target_fields(
     }
 
 
-def follow_target_position(
-    fields: Mapping[str, Any], frame: LocalFrame
-) -> tuple[float, float, float]:
-    """(time_s, north, east) of a FOLLOW_TARGET estimate."""
-    n, e, _ = frame.to_ned(fields["lat"] * 1e-7, fields["lon"] * 1e-7)
-    return fields["timestamp"] * 1e-3, n, e
+# ----------------------------------------------------------------------------------
+# World truth -> wire (the simulated vehicle's reports)
+# ----------------------------------------------------------------------------------
 
 
-def f32(x: float) -> float:
-    """``x`` as the wire carries it (MAVLink float fields are IEEE float32)."""
-    return float(np.float32(x))
-
-
-def attitude_target_fields(bank: float, time_boot_ms: int) -> dict[str, Any]:
-    """SET_ATTITUDE_TARGET fields for a bank demand (type_mask 0xC6: roll from q only,
-    pitch and throttle left to the autopilot's own controllers)."""
+def global_position_int(
+    state: UAVState, frame: LocalFrame, time_boot_ms: int, altitude_m: float
+) -> dict[str, Any]:
+    """GLOBAL_POSITION_INT of the UAV at ``altitude_m`` above the origin (level flight)."""
+    lat, lon, alt = frame.to_geodetic(state.north, state.east, -altitude_m)
+    hdg = math.degrees(state.course) % 360.0
     return {
         "time_boot_ms": int(time_boot_ms),
-        "type_mask": 0xC6,
-        "q": [f32(v) for v in bank_quaternion(bank)],
-        "body_roll_rate": 0.0,
-        "body_pitch_rate": 0.0,
-        "body_yaw_rate": 0.0,
-        "thrust": 0.0,
+        "lat": round(lat * 1e7),
+        "lon": round(lon * 1e7),
+        "alt": round(alt * 1000.0),
+        "relative_alt": round(altitude_m * 1000.0),
+        "vx": _i16(state.speed * math.cos(state.course) * 100.0),
+        "vy": _i16(state.speed * math.sin(state.course) * 100.0),
+        "vz": 0,
+        "hdg": round(hdg * 100.0) % 36000,
     }
 
 
-def change_speed_params(airspeed: float, rate: float) -> tuple[float, float, float]:
-    """(param1, param2, param3) of MAV_CMD_GUIDED_CHANGE_SPEED: airspeed type, target, ramp."""
-    return 0.0, f32(airspeed), f32(abs(rate))
+def attitude(state: UAVState, bank: float, time_boot_ms: int) -> dict[str, Any]:
+    """ATTITUDE: roll = bank, level pitch, yaw = course (no wind: yaw equals course)."""
+    return {
+        "time_boot_ms": int(time_boot_ms),
+        "roll": f32(bank),
+        "pitch": 0.0,
+        "yaw": f32(state.course),
+        "rollspeed": 0.0,
+        "pitchspeed": 0.0,
+        "yawspeed": f32(G * math.tan(bank) / max(state.speed, 1e-3)),
+    }
+
+
+def vfr_hud(
+    state: UAVState, airspeed: float, altitude_m: float, throttle: int = 50
+) -> dict[str, Any]:
+    """VFR_HUD: airspeed and ground speed (m/s), heading (deg), throttle (%), altitude."""
+    return {
+        "airspeed": f32(airspeed),
+        "groundspeed": f32(state.speed),
+        "heading": round(math.degrees(state.course)) % 360,
+        "throttle": throttle,
+        "alt": f32(altitude_m),
+        "climb": 0.0,
+    }
+
+
+def radar_target_measurement(m: RadarMeasurement, valid: bool = True) -> dict[str, Any]:
+    """RADAR_TARGET_MEASUREMENT (private dialect, id 53000)."""
+    return {
+        "time_usec": round(m.time * 1e6),
+        "target_id": m.target_id,
+        "range": f32(m.range),
+        "bearing": f32(m.bearing),
+        "range_std": f32(m.range_std),
+        "bearing_std": f32(m.bearing_std),
+        "flags": 1 if valid else 0,
+    }
+
+
+def no_fly_zone(zone: Zone, frame: LocalFrame, time_s: float) -> dict[str, Any]:
+    """NO_FLY_ZONE (private dialect, id 53001) with the zone's centre at ``time_s``."""
+    c = zone.centre_at(time_s)
+    lat, lon, _ = frame.to_geodetic(float(c[0]), float(c[1]))
+    return {
+        "time_usec": round(time_s * 1e6),
+        "zone_id": zone.zone_id,
+        "lat": round(lat * 1e7),
+        "lon": round(lon * 1e7),
+        "radius_nofly": f32(zone.r_nofly),
+        "radius_danger": f32(zone.r_danger),
+        "vel_north": f32(zone.vel_north),
+        "vel_east": f32(zone.vel_east),
+        "flags": 1,
+        "minor_ratio": f32(zone.minor_ratio if zone.minor_ratio < 1.0 else 0.0),
+        "orientation": f32(zone.orientation),
+    }

@@ -1,18 +1,35 @@
-"""Backend-neutral MAVLink link: messages as plain records, an async ``Link`` ABC.
+"""The link contract: messages as plain records, the async :class:`Link`, its byte base.
 
-Messages cross the link as :class:`Message` records (name + field dict) so nothing
-outside :mod:`companion.link.mavlink` touches pymavlink's objects or its global
-dialect state. :class:`VirtualBus` connects two in-process endpoints for tests.
+Messages cross a link as :class:`Message` records (name + field dict), so nothing
+outside :mod:`companion.mavlink` touches pymavlink's objects or its global dialect
+state. :class:`MavlinkLink` is the base of the byte transports (udp, tcp, serial):
+a :class:`~companion.mavlink.codec.Codec` and an optional tlog over ``_write``.
 """
 
 from __future__ import annotations
 
 import asyncio
+import logging
+import os
 from abc import ABC, abstractmethod
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+from companion.errors import LinkError
+from companion.mavlink.signing import SigningConfig
+from companion.mavlink.urls import LinkAddress
+
+if TYPE_CHECKING:
+    from typing import Self
+
+    from companion.mavlink.codec import Codec
+    from companion.mavlink.tlog import TlogWriter
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Link", "LinkStats", "MavlinkLink", "Message"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,42 +90,140 @@ class Link(ABC):
         finally:
             self.component_id = saved
 
+    def set_system_id(self, system_id: int) -> None:
+        """Speak as ``system_id`` from now on (a companion adopts its vehicle's id)."""
+        self.system_id = system_id
+
+    @classmethod
+    async def open(
+        cls,
+        url: str,
+        address: LinkAddress,
+        system_id: int,
+        component_id: int,
+        *,
+        signing: SigningConfig | None = None,
+        tlog_path: str | os.PathLike[str] | None = None,
+    ) -> Link:
+        """Open ``address`` (parsed from ``url``) as this transport: the factory
+        :func:`~companion.mavlink.transports.open_link` calls."""
+        raise LinkError(f"{url}: {cls.__name__} cannot be opened from a URL")
+
     async def close(self) -> None:  # noqa: B027 - optional hook
         """Release the transport."""
 
 
-class VirtualBus:
-    """A two-ended in-process bus: what one end sends, the other receives.
+_QUEUE_SIZE = 4096
 
-    ``bus.a`` and ``bus.b`` are :class:`Link` objects. Without a codec the fields pass
-    as given; tests that need wire fidelity use the pymavlink-backed codec link.
+
+class _Closed:
+    """Queue sentinel: the transport is gone."""
+
+
+class MavlinkLink(Link):
+    """A :class:`Link` over a byte transport, using a :class:`Codec` and an optional tlog.
+
+    Subclasses provide ``_write(frame) -> bool`` and call ``_accept(data, stream=...)``
+    with what arrives. ``stats`` is the codec's: link-level rejections
+    (``foreign_peer``, ``overflow``) land in the same counter.
     """
 
-    def __init__(self, a_ids: tuple[int, int], b_ids: tuple[int, int]) -> None:
-        qa: asyncio.Queue[Message] = asyncio.Queue()
-        qb: asyncio.Queue[Message] = asyncio.Queue()
-        self.a: Link = _VirtualEnd(a_ids, inbox=qa, outbox=qb)
-        self.b: Link = _VirtualEnd(b_ids, inbox=qb, outbox=qa)
+    def __init__(self, codec: Codec, tlog: TlogWriter | None) -> None:
+        super().__init__(codec.system_id, codec.component_id)
+        self.codec = codec
+        self.stats = codec.stats
+        self.unsent = 0  # frames dropped because there was nowhere to send them
+        self._tlog = tlog
+        self._queue: asyncio.Queue[Message | _Closed] = asyncio.Queue(_QUEUE_SIZE)
+        self._closed = False
 
+    @classmethod
+    async def open(
+        cls,
+        url: str,
+        address: LinkAddress,
+        system_id: int,
+        component_id: int,
+        *,
+        signing: SigningConfig | None = None,
+        tlog_path: str | os.PathLike[str] | None = None,
+    ) -> Self:
+        """A codec for (system, component) with ``signing``, a tlog if asked, and the
+        transport opened by the subclass's ``_from_address``."""
+        # Imported here: the codec and the tlog import Message from this package.
+        from companion.mavlink.codec import Codec
+        from companion.mavlink.tlog import TlogWriter
 
-class _VirtualEnd(Link):
-    def __init__(
-        self,
-        ids: tuple[int, int],
-        inbox: asyncio.Queue[Message],
-        outbox: asyncio.Queue[Message],
-    ) -> None:
-        super().__init__(*ids)
-        self._inbox = inbox
-        self._outbox = outbox
+        codec = Codec(system_id, component_id, signing)
+        tlog = TlogWriter(tlog_path) if tlog_path is not None else None
+        try:
+            link = await cls._from_address(url, address, codec, tlog)
+        except BaseException:
+            if tlog is not None:
+                tlog.close()
+            raise
+        log.info("opened MAVLink link %s as %d/%d", url, system_id, component_id)
+        return link
+
+    @classmethod
+    async def _from_address(
+        cls, url: str, address: LinkAddress, codec: Codec, tlog: TlogWriter | None
+    ) -> Self:
+        """Construct the link and open its transport (bind, connect, open the port)."""
+        raise LinkError(f"{url}: {cls.__name__} cannot be opened from a URL")
 
     async def recv(self) -> Message:
-        msg = await self._inbox.get()
-        self.stats.received += 1
-        return msg
+        item = await self._queue.get()
+        if isinstance(item, _Closed):
+            self._queue.put_nowait(item)  # every later recv() fails too
+            raise LinkError("MAVLink link closed")
+        return item
+
+    def set_system_id(self, system_id: int) -> None:
+        """Speak as ``system_id`` from now on (the vehicle's id, learned from its heartbeat)."""
+        self.codec.set_system_id(system_id)
+        self.system_id = system_id
 
     def send(self, name: str, /, **fields: Any) -> None:
-        self.stats.sent += 1
-        self._outbox.put_nowait(
-            Message(name, dict(fields), src_system=self.system_id, src_component=self.component_id)
-        )
+        if self._closed:
+            raise LinkError("MAVLink link closed")
+        if not self._can_send():
+            self.unsent += 1
+            return
+        frame = self.codec.encode(name, fields, component_id=self.component_id)
+        if self._write(frame):
+            if self._tlog is not None:
+                self._tlog.write(frame)
+        else:
+            self.stats.sent -= 1
+            self.unsent += 1
+
+    def _can_send(self) -> bool:
+        return True
+
+    def _write(self, frame: bytes) -> bool:
+        raise NotImplementedError
+
+    def _accept(self, data: bytes, *, stream: bool) -> int:
+        """Decode ``data``, log and queue what is accepted; return how many were."""
+        frames = self.codec.feed_frames(data) if stream else self.codec.decode_frames(data)
+        for msg, raw in frames:
+            if self._tlog is not None:
+                self._tlog.write(raw)
+            if self._queue.full():
+                self._queue.get_nowait()
+                self.stats.reject("overflow")
+            self._queue.put_nowait(msg)
+        return len(frames)
+
+    def _mark_closed(self) -> None:
+        if not self._closed:
+            self._closed = True
+            if self._queue.full():
+                self._queue.get_nowait()
+            self._queue.put_nowait(_Closed())
+
+    async def close(self) -> None:
+        self._mark_closed()
+        if self._tlog is not None:
+            self._tlog.close()

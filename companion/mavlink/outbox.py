@@ -1,0 +1,119 @@
+"""What the companion sends: its messages built from model values, and the held bank.
+
+ArduPlane drops a forced roll 3 s after the last SET_ATTITUDE_TARGET
+(``ModeGuided::update``), so the bank of a decision is re-sent between decisions
+(:class:`BankHold`), and a GUIDED_CHANGE_SPEED that got no COMMAND_ACK goes again with
+some of those re-sends (the MAVLink command protocol's retry; the command is idempotent).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from companion.errors import LinkError
+from companion.frames import LocalFrame
+from companion.mavlink import constants as mc
+from companion.mavlink.messages import (
+    attitude_target_fields,
+    change_speed_params,
+    follow_target_fields,
+)
+from companion.mavlink.transports.base import Link
+from companion.types import TargetEstimate
+
+log = logging.getLogger(__name__)
+
+__all__ = ["SPEED_RETRIES", "SPEED_RETRY_EVERY", "BankHold", "Outbox"]
+
+#: MAV_CMD_GUIDED_CHANGE_SPEED not acknowledged is sent again with every
+#: SPEED_RETRY_EVERY-th re-send of the bank setpoint, at most SPEED_RETRIES times.
+SPEED_RETRY_EVERY = 2
+SPEED_RETRIES = 3
+STATUSTEXT_LEN = 50
+
+
+class Outbox:
+    """Builds the companion's messages and sends them; a send failure never raises."""
+
+    def __init__(self, link: Link, target: Callable[[], tuple[int, int]]) -> None:
+        self._link = link
+        self._target = target
+        self.failures = 0
+
+    def send(self, name: str, /, **fields: Any) -> bool:
+        try:
+            self._link.send(name, **fields)
+        except LinkError as exc:
+            self.failures += 1
+            log.debug("could not send %s: %s", name, exc)
+            return False
+        return True
+
+    def to_autopilot(self, name: str, /, **fields: Any) -> bool:
+        sysid, comp = self._target()
+        return self.send(name, target_system=sysid, target_component=comp, **fields)
+
+    def heartbeat(self, active: bool) -> None:
+        self.send("HEARTBEAT", type=mc.MAV_TYPE_ONBOARD_CONTROLLER,
+                  autopilot=mc.MAV_AUTOPILOT_INVALID, base_mode=0, custom_mode=0,
+                  system_status=mc.MAV_STATE_ACTIVE if active else mc.MAV_STATE_STANDBY,
+                  mavlink_version=3)
+
+    def statustext(self, text: str, severity: int = mc.MAV_SEVERITY_INFO) -> None:
+        log.info("STATUSTEXT %s", text)
+        self.send("STATUSTEXT", severity=severity, text=text[:STATUSTEXT_LEN], id=0,
+                  chunk_seq=0)
+
+    def command_long(self, command: int, *params: float) -> None:
+        p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+        self.to_autopilot("COMMAND_LONG", command=command, confirmation=0,
+                          param1=p[0], param2=p[1], param3=p[2], param4=p[3],
+                          param5=p[4], param6=p[5], param7=p[6])
+
+    def change_speed(self, airspeed: float, rate: float) -> None:
+        """MAV_CMD_GUIDED_CHANGE_SPEED: airspeed (ArduPlane denies groundspeed), ramp |a|."""
+        p1, p2, p3 = change_speed_params(airspeed, rate)
+        self.to_autopilot("COMMAND_INT", frame=mc.MAV_FRAME_GLOBAL,
+                          command=mc.MAV_CMD_GUIDED_CHANGE_SPEED, current=0, autocontinue=0,
+                          param1=p1, param2=p2, param3=p3, param4=0.0, x=0, y=0, z=0.0)
+
+    def attitude(self, fields: dict[str, Any]) -> None:
+        self.to_autopilot("SET_ATTITUDE_TARGET", **fields)
+
+    def named_float(self, name: str, value: float, time_boot_ms: int) -> None:
+        v = float(value)
+        self.send("NAMED_VALUE_FLOAT", time_boot_ms=time_boot_ms, name=name,
+                  value=v if math.isfinite(v) else 0.0)
+
+    def follow_target(self, estimate: TargetEstimate, frame: LocalFrame,
+                      time_boot_ms: int) -> None:
+        self.send("FOLLOW_TARGET",
+                  **follow_target_fields(estimate, frame, time_boot_ms, frame.alt_m))
+
+
+@dataclass(slots=True)
+class BankHold:
+    """The last bank setpoint sent, re-sent between decisions until replaced or too old."""
+
+    fields: dict[str, Any]
+    decided_at: float  # monotonic s
+    sent_at: float
+    speed: tuple[float, float] | None = None  # (airspeed, ramp) of the decision's command
+    speed_acks: int = 0  # speed COMMAND_ACKs received when the command was sent
+    speed_retries: int = 0
+    resends: int = 0
+
+    @classmethod
+    def of(cls, bank: float, stamp_ms: int, now: float,
+           speed: tuple[float, float] | None, speed_acks: int) -> BankHold:
+        return cls(attitude_target_fields(bank, stamp_ms), now, now, speed, speed_acks)
+
+    def speed_retry_due(self, speed_acks: int) -> bool:
+        """Whether this re-send should carry the unacknowledged speed command again."""
+        return (self.speed is not None and speed_acks == self.speed_acks
+                and self.resends % SPEED_RETRY_EVERY == 0
+                and self.speed_retries < SPEED_RETRIES)

@@ -1,0 +1,489 @@
+"""The vehicle port over MAVLink: routing, stream requests, retries, fence and reboots.
+
+One reader takes every received message. Only the vehicle's system is listened to
+(others are rejected and counted), bad input is decoded by
+:mod:`companion.mavlink.messages`, whose ``ValueError(reason)`` is counted by reason,
+and the small state holders of :mod:`companion.vehicle` keep what was learned. Around
+it run the heartbeat (1 Hz), the bank re-sender (ArduPlane drops a forced roll after
+3 s) and the watchdog (autopilot link loss, fence download retries, suspect input).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+from collections import deque
+from collections.abc import Callable
+
+from companion.config import FieldConfig
+from companion.mavlink import constants as mc
+from companion.mavlink.fence import FenceDownloader, fence_zones
+from companion.mavlink.messages import (
+    MAX_BEARING_STD_RAD,
+    adsb_zone,
+    radar_from_fields,
+    uav_state_from_global_position,
+    wind_vector,
+    zone_from_fields,
+)
+from companion.mavlink.outbox import BankHold, Outbox
+from companion.mavlink.transports.base import Link, Message
+from companion.stats import MAX_REJECT_REASONS, ServiceStats
+from companion.types import TargetEstimate
+from companion.vehicle.clock import CLOCK_RESET_MS, ClockOrder
+from companion.vehicle.history import StateHistory, StateSample
+from companion.vehicle.origin import OriginResolver
+from companion.vehicle.port import Authority, Severity, Snapshot, VehiclePort
+from companion.vehicle.radar import RadarFix, RadarQueue
+from companion.vehicle.trigger import DecisionTrigger
+from companion.vehicle.watch import AutopilotWatch
+from companion.vehicle.zones import ZoneBook
+
+log = logging.getLogger(__name__)
+
+__all__ = ["MavlinkVehicle"]
+
+#: Streams the companion asks for, with MAV_CMD_SET_MESSAGE_INTERVAL.
+STREAM_IDS = (mc.MSG_ID_GLOBAL_POSITION_INT, mc.MSG_ID_ATTITUDE, mc.MSG_ID_VFR_HUD,
+              mc.MSG_ID_WIND)
+MAX_EARLY = 500  # messages kept while waiting for the autopilot's first heartbeat
+#: Link rejections that suggest injection (vs. line noise); warned about periodically.
+SUSPECT_LINK_REJECTS = ("unsigned", "bad_signature", "replay", "foreign_peer")
+LINK_REJECT_LOG_PERIOD_S = 10.0
+WATCHDOG_PERIOD_S = 0.2
+#: Messages taken only from the autopilot component (HEARTBEAT and GLOBAL_POSITION_INT
+#: check it in their handlers); radar, NO_FLY_ZONE and ADS-B come from any component
+#: of the vehicle's system but the companion's own.
+AUTOPILOT_ONLY = frozenset({"HOME_POSITION", "WIND", "MISSION_COUNT", "MISSION_ITEM_INT",
+                            "COMMAND_ACK"})
+#: Messages addressed to a component: ignored (counted) unless addressed to us.
+ADDRESSED = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "COMMAND_ACK"})
+#: Commands the companion sends: an ACK of any other is not an answer to us.
+OUR_COMMANDS = frozenset({mc.MAV_CMD_SET_MESSAGE_INTERVAL, mc.MAV_CMD_REQUEST_MESSAGE,
+                          mc.MAV_CMD_GUIDED_CHANGE_SPEED})
+
+
+class MavlinkVehicle(VehiclePort):
+    """The port over one MAVLink :class:`Link` (see the module docstring)."""
+
+    def __init__(self, config: FieldConfig, link: Link, stats: ServiceStats, *,
+                 clock: Callable[[], float]) -> None:
+        mav = config.mavlink
+        self.config = config
+        self.link = link
+        self.stats = stats
+        self._clock = clock
+        self.vehicle_id: int | None = mav.system_id
+        if mav.system_id is not None:
+            link.set_system_id(mav.system_id)
+        self.outbox = Outbox(link, self._target)
+        self.watch = AutopilotWatch(mav.link_timeout_s)
+        self.origin = OriginResolver(
+            config.origin.frame() if config.origin is not None else None, mav.home_wait_s)
+        self.zones = ZoneBook(config.obstacles.zone_timeout_s)
+        self.history = StateHistory()
+        self.radar = RadarQueue(self.history, stats)
+        self.fence = FenceDownloader(self.outbox.to_autopilot)
+        self.wind = (0.0, 0.0)
+        self.speed_acks = 0  # COMMAND_ACKs of MAV_CMD_GUIDED_CHANGE_SPEED received
+        self.hold: BankHold | None = None
+        self._speed: tuple[float, float] | None = None  # this decision's (airspeed, ramp)
+        self._policy: str | None = None
+        self._epoch = 0
+        self._clock_order = ClockOrder()
+        self._early: deque[Message] = deque()
+        self.trigger = DecisionTrigger(round(config.guidance.decision_period_s * 1000.0),
+                                       stats, clock)
+        self._link_lost = asyncio.Event()
+        self._suspect_logged = 0
+        self._suspect_log_at = -math.inf
+        self._handlers: dict[str, Callable[[Message], None]] = {
+            "GLOBAL_POSITION_INT": self._on_position,
+            "RADAR_TARGET_MEASUREMENT": self._on_radar,
+            "NO_FLY_ZONE": self._on_zone,
+            "ADSB_VEHICLE": self._on_adsb,
+            "WIND": self._on_wind,
+            "HOME_POSITION": self._on_home,
+            "MISSION_COUNT": self._on_mission_count,
+            "MISSION_ITEM_INT": self._on_mission_item,
+            "COMMAND_ACK": self._on_command_ack,
+        }
+
+    # -- the port: state and sensors --------------------------------------------------
+
+    async def next_decision_state(self) -> StateSample:
+        return await self.trigger.next()
+
+    @property
+    def epoch(self) -> int:
+        return self._epoch
+
+    def authority(self) -> Authority:
+        return Authority(True) if self.watch.may_command else Authority(False,
+                                                                        self.watch.why_not())
+
+    def snapshot(self, sample: StateSample) -> Snapshot:
+        return Snapshot(sample, self.zones.in_view(sample.t_ms * 1e-3), self.wind,
+                        self.authority())
+
+    def take_radar(self, t_us: int) -> list[RadarFix]:
+        return self.radar.take(t_us)
+
+    async def await_radar(self, t_ms: int, period_ms: int) -> None:
+        await self.radar.await_due(t_ms, period_ms)
+
+    async def wait_link_lost(self) -> None:
+        """Return once the autopilot's heartbeat has been missing past the timeout."""
+        await self._link_lost.wait()
+        self._link_lost.clear()
+
+    # -- the port: commands -----------------------------------------------------------
+
+    def set_airspeed(self, airspeed: float, ramp: float) -> None:
+        self._speed = (airspeed, ramp)
+        self.outbox.change_speed(airspeed, ramp)
+
+    def set_bank(self, bank: float, stamp_ms: int) -> None:
+        now = self._clock()
+        self.hold = BankHold.of(bank, stamp_ms, now, self._speed, self.speed_acks)
+        self._speed = None
+        self.outbox.attitude(self.hold.fields)
+
+    def release(self) -> None:
+        self.hold = None
+        self._speed = None
+
+    # -- the port: reports ------------------------------------------------------------
+
+    def report_estimate(self, estimate: TargetEstimate, stamp_ms: int) -> None:
+        frame = self.origin.frame
+        if frame is not None:
+            self.outbox.follow_target(estimate, frame, stamp_ms)
+
+    def report_decision(self, decision_time_s: float, info_gain: float, stamp_ms: int) -> None:
+        self.outbox.named_float(mc.NAMED_VALUE_DECISION_TIME, decision_time_s, stamp_ms)
+        self.outbox.named_float(mc.NAMED_VALUE_INFO_GAIN, info_gain, stamp_ms)
+
+    def report_status(self, text: str, severity: Severity = Severity.INFO) -> None:
+        self.outbox.statustext(text, int(severity))
+
+    def report_policy(self, name: str) -> None:
+        self._policy = name
+        self.outbox.statustext(f"{mc.STATUSTEXT_POLICY_PREFIX}{name}")
+
+    # -- tasks ------------------------------------------------------------------------
+
+    async def run(self) -> None:
+        """Reader, heartbeat, re-sender and watchdog, until cancelled (or one fails)."""
+        tasks = [asyncio.create_task(coro, name=f"vehicle-{name}") for name, coro in (
+            ("reader", self._reader()), ("heartbeat", self._heartbeat()),
+            ("resender", self._resender()), ("watchdog", self._watchdog()))]
+        try:
+            await asyncio.gather(*tasks)
+        finally:
+            for t in tasks:
+                t.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+
+    async def _reader(self) -> None:
+        while True:
+            self.dispatch(await self.link.recv())
+
+    async def _heartbeat(self) -> None:
+        while True:
+            self.outbox.heartbeat(active=self.watch.may_command)
+            await asyncio.sleep(1.0)
+
+    async def _watchdog(self) -> None:
+        while True:
+            now = self._clock()
+            if self.watch.check(now):
+                self.stats.link_losses += 1
+                log.warning("autopilot heartbeat lost for > %.1f s: commanding stopped",
+                            self.watch.timeout_s)
+                self._link_lost.set()
+            self.fence.tick(now)
+            self._report_link_rejects(now)
+            await asyncio.sleep(WATCHDOG_PERIOD_S)
+
+    async def _resender(self) -> None:
+        period = 1.0 / self.config.setpoints.bank_resend_hz
+        hold_s = self.config.guidance.decision_period_s + self.config.setpoints.max_hold_s
+        while True:
+            sp = self.hold
+            now = self._clock()
+            if sp is None or not self.watch.may_command or now - sp.decided_at > hold_s:
+                await asyncio.sleep(period)
+                continue
+            due = sp.sent_at + period
+            if now < due:
+                await asyncio.sleep(due - now)
+                continue
+            sp.resends += 1
+            if sp.speed is not None and sp.speed_retry_due(self.speed_acks):
+                self.outbox.change_speed(*sp.speed)  # unacknowledged: lost?
+                sp.speed_retries += 1
+                self.stats.speed_retries += 1
+            self.outbox.attitude(sp.fields)
+            sp.sent_at = now
+            self.stats.resends += 1
+
+    def _report_link_rejects(self, now: float) -> None:
+        """Warn (at most every LINK_REJECT_LOG_PERIOD_S) while frames failing signing or
+        arriving from a stranger's address are being dropped: someone may be injecting."""
+        rej = self.link.stats.rejected
+        count = sum(rej[r] for r in SUSPECT_LINK_REJECTS)
+        if count > self._suspect_logged and now - self._suspect_log_at >= LINK_REJECT_LOG_PERIOD_S:
+            log.warning("link rejected %s so far (unsigned, wrongly signed, replayed or "
+                        "foreign-address MAVLink input)",
+                        {r: rej[r] for r in SUSPECT_LINK_REJECTS if rej[r]})
+            self._suspect_logged = count
+            self._suspect_log_at = now
+
+    # -- routing ----------------------------------------------------------------------
+
+    def _target(self) -> tuple[int, int]:
+        return (self.vehicle_id or 0), self.config.mavlink.autopilot_component
+
+    def dispatch(self, msg: Message) -> None:
+        """Take one received message (bad input is counted, never raised).
+
+        Until the autopilot's first HEARTBEAT (its system id, mode and arming) the
+        other messages wait in a short buffer and are replayed in order after it, so
+        the first decision instant is not lost to a heartbeat that comes a little late.
+        """
+        if msg.name == "HEARTBEAT":
+            self._guarded(self._on_heartbeat, msg)
+            return
+        handler = self._handlers.get(msg.name)
+        if handler is None:
+            return
+        if not self.watch.ever_seen:
+            if len(self._early) >= MAX_EARLY:
+                self._early.popleft()
+                self.stats.reject("before_autopilot_overflow")
+            self._early.append(msg)
+            return
+        mav = self.config.mavlink
+        if self.vehicle_id is None:
+            self.stats.reject("no_vehicle_yet")
+        elif msg.src_system != self.vehicle_id:
+            self.stats.reject("foreign_system")
+        elif msg.src_component == mav.component_id:
+            self.stats.reject("own_identity")  # an echo of our own traffic, or a spoof
+        elif msg.name in AUTOPILOT_ONLY and msg.src_component != mav.autopilot_component:
+            self.stats.reject(f"{msg.name.lower()}_not_from_autopilot")
+        elif msg.name in ADDRESSED and not self._for_us(msg):
+            self.stats.reject("not_for_us")
+        else:
+            self._guarded(handler, msg)
+
+    def _for_us(self, msg: Message) -> bool:
+        """Whether an addressed message targets us (0 = broadcast, as MAVLink routes)."""
+        try:
+            sysid = int(msg.get("target_system", 0) or 0)
+            comp = int(msg.get("target_component", 0) or 0)
+        except (TypeError, ValueError):
+            return False
+        return sysid in (0, self.vehicle_id) and comp in (0, self.config.mavlink.component_id)
+
+    def _guarded(self, handler: Callable[[Message], None], msg: Message) -> None:
+        try:
+            handler(msg)
+        except ValueError as exc:
+            self.stats.reject(str(exc).replace(" ", "_") or f"{msg.name.lower()}_bad")
+        except (KeyError, TypeError, OverflowError):
+            self.stats.reject(f"{msg.name.lower()}_malformed")
+
+    def autopilot_now(self) -> float:
+        """The latest autopilot time known (s), from the last accepted UAV state."""
+        last = self.history.latest
+        return last.t_ms * 1e-3 if last is not None else 0.0
+
+    # -- handlers ---------------------------------------------------------------------
+
+    def _on_heartbeat(self, msg: Message) -> None:
+        mav = self.config.mavlink
+        not_autopilots = (mc.MAV_TYPE_GCS, mc.MAV_TYPE_ONBOARD_CONTROLLER)
+        is_autopilot = (msg.src_component == mav.autopilot_component
+                        and int(msg["autopilot"]) != mc.MAV_AUTOPILOT_INVALID
+                        and int(msg["type"]) not in not_autopilots)
+        if self.vehicle_id is not None and msg.src_system != self.vehicle_id:
+            self.stats.reject("foreign_system")
+            return
+        if msg.src_system == 0:  # the broadcast id: no vehicle sends as system 0
+            self.stats.reject("bad_system_id")
+            return
+        if not is_autopilot:
+            return  # another component of the vehicle (a camera, the radar, a relay)
+        if self.vehicle_id is None:
+            self.vehicle_id = msg.src_system
+            log.info("vehicle system id %d learned from its heartbeat", msg.src_system)
+            self.link.set_system_id(msg.src_system)
+        first = not self.watch.ever_seen
+        before = (self.watch.armed, self.watch.mode_name)
+        custom = int(msg["custom_mode"])
+        appeared = self.watch.on_heartbeat(
+            armed=bool(int(msg["base_mode"]) & mc.MAV_MODE_FLAG_SAFETY_ARMED),
+            guided=custom == mc.PLANE_MODE_GUIDED,
+            mode_name=mc.PLANE_MODE_NAMES.get(custom, str(custom)), now=self._clock())
+        if appeared:
+            self._link_up(first)
+            while self._early:
+                self.dispatch(self._early.popleft())
+        elif before != (self.watch.armed, self.watch.mode_name):
+            log.info("autopilot: %s", "armed, GUIDED" if self.watch.guided_armed
+                     else self.watch.why_not())
+
+    def _link_up(self, first: bool) -> None:
+        now = self._clock()
+        if self.origin.frame is None:
+            self.origin.start(now)
+        if self.config.obstacles.use_fence and not self.fence.active:
+            self.fence.start(now)
+        if first:
+            log.info("autopilot %d/%d found", *self._target())
+        else:
+            log.warning("autopilot link restored")
+            self.outbox.statustext("link restored", mc.MAV_SEVERITY_NOTICE)
+        if self._policy is not None:
+            self.report_policy(self._policy)
+        self._request_streams()
+
+    def _request_streams(self) -> None:
+        """Ask for the streams (and HOME_POSITION while the origin is unknown)."""
+        interval_us = 1e6 / self.config.mavlink.stream_rate_hz
+        for msg_id in STREAM_IDS:
+            self.outbox.command_long(mc.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+        self.outbox.command_long(mc.MAV_CMD_SET_MESSAGE_INTERVAL, mc.MSG_ID_HEARTBEAT, 1e6)
+        if self.origin.frame is None:
+            self.outbox.command_long(mc.MAV_CMD_REQUEST_MESSAGE, mc.MSG_ID_HOME_POSITION)
+
+    def _on_home(self, msg: Message) -> None:
+        if self.origin.on_home(int(msg["latitude"]) * 1e-7, int(msg["longitude"]) * 1e-7,
+                               int(msg["altitude"]) * 1e-3):
+            self._refresh_fence()
+
+    def _on_position(self, msg: Message) -> None:
+        if msg.src_component != self.config.mavlink.autopilot_component:
+            self.stats.reject("position_not_from_autopilot")
+            return
+        had_frame = self.origin.frame is not None
+        frame = self.origin.on_position(int(msg["lat"]) * 1e-7, int(msg["lon"]) * 1e-7,
+                                        int(msg["alt"]) * 1e-3, self._clock())
+        if frame is None:
+            self.stats.reject("waiting_for_origin")
+            return
+        if not had_frame:
+            self._refresh_fence()
+        _, state, alt = uav_state_from_global_position(msg.fields, frame)
+        if not all(math.isfinite(v) for v in (state.north, state.east, state.speed, alt)):
+            raise ValueError("position_not_finite")
+        sample = StateSample(int(msg["time_boot_ms"]), state, alt)
+        if not self._in_clock_order(sample):
+            return
+        self.history.add(sample)
+        self.radar.poke()
+        self.trigger.offer(sample)
+
+    def _in_clock_order(self, sample: StateSample) -> bool:
+        """Whether ``sample`` goes on the autopilot clock: newer than the last, or the
+        confirmed start of a restarted clock (then the track is reset)."""
+        last = self.history.latest
+        verdict = self._clock_order.judge(sample, last)
+        if verdict is None:
+            return True
+        if isinstance(verdict, str):
+            self.stats.reject(verdict)
+            return False
+        assert last is not None
+        log.warning("autopilot clock restarted (%d -> %d ms): reboot? track reset",
+                    last.t_ms, sample.t_ms)
+        self.history.clear()
+        # Radar already stamped on the new clock is kept; the old clock's is not.
+        self.radar.restart((last.t_ms - CLOCK_RESET_MS) * 1000)
+        self.zones.clear_live()
+        self.hold = None
+        self._epoch += 1
+        self.trigger.restart()
+        self.stats.clock_resets += 1
+        self.outbox.statustext("FAULT autopilot clock restarted: track reset",
+                               mc.MAV_SEVERITY_WARNING)
+        self._request_streams()  # a rebooted autopilot forgets SET_MESSAGE_INTERVAL
+        for s in verdict.samples[:-1]:
+            self.history.add(s)
+        return True
+
+    def _on_radar(self, msg: Message) -> None:
+        meas = radar_from_fields(msg.fields)
+        if (meas.bearing_std or self.config.radar.sigma_phi * meas.range) > MAX_BEARING_STD_RAD:
+            raise ValueError("radar_too_uncertain")  # the model's bearing std at this range
+        self.radar.add(int(msg["time_usec"]), meas)
+
+    def _on_zone(self, msg: Message) -> None:
+        frame = self.origin.frame
+        if frame is None:
+            self.stats.reject("waiting_for_origin")
+            return
+        zone, active = zone_from_fields(msg.fields, frame)
+        if active:
+            if not self.zones.put("nfz", zone.zone_id, zone, self.autopilot_now()):
+                self.stats.reject("zone_overflow")
+        else:
+            self.zones.drop("nfz", zone.zone_id)
+
+    def _on_adsb(self, msg: Message) -> None:
+        obs = self.config.obstacles
+        frame = self.origin.frame
+        if not obs.use_adsb:
+            return
+        if frame is None:
+            self.stats.reject("waiting_for_origin")
+            return
+        now = self.autopilot_now()
+        zone = adsb_zone(msg.fields, frame, now, obs.adsb_protection_radius_m,
+                         obs.adsb_danger_radius_m)
+        if not self.zones.put("adsb", zone.zone_id, zone, now):
+            self.stats.reject("zone_overflow")
+
+    def _on_wind(self, msg: Message) -> None:
+        direction, speed = float(msg["direction"]), float(msg["speed"])
+        if not (math.isfinite(direction) and math.isfinite(speed) and 0.0 <= speed < 100.0):
+            raise ValueError("wind_bad_value")
+        self.wind = wind_vector(direction, speed)
+
+    def _on_mission_count(self, msg: Message) -> None:
+        if self.fence.on_count(msg.fields, self._clock()):
+            self._refresh_fence()
+
+    def _on_mission_item(self, msg: Message) -> None:
+        if self.fence.on_item(msg.fields, self._clock()):
+            self._refresh_fence()
+
+    def _refresh_fence(self) -> None:
+        frame = self.origin.frame
+        if frame is None or self.fence.items is None:
+            return
+        zones = fence_zones(self.fence.items, frame,
+                            self.config.obstacles.fence_danger_buffer_m, self.stats)
+        self.zones.set_static(zones)
+        log.info("%d fence exclusion circles in use", len(zones))
+
+    def _on_command_ack(self, msg: Message) -> None:
+        result = int(msg["result"])
+        cmd = int(msg["command"])
+        if cmd not in OUR_COMMANDS:
+            self.stats.reject("command_ack_not_ours")
+            return
+        if cmd == mc.MAV_CMD_GUIDED_CHANGE_SPEED:
+            self.speed_acks += 1  # any answer: retrying cannot change it
+        if result not in (mc.MAV_RESULT_ACCEPTED, mc.MAV_RESULT_IN_PROGRESS):
+            key = f"command_{cmd}_result_{result}"
+            seen = self.stats.rejected
+            if key not in seen and len(seen) < MAX_REJECT_REASONS:
+                # A stream the autopilot cannot produce (WIND on a non-ArduPilot) is benign.
+                level = logging.INFO if cmd == mc.MAV_CMD_SET_MESSAGE_INTERVAL else logging.WARNING
+                log.log(level, "autopilot refused command %d (result %d)", cmd, result)
+            self.stats.reject(key)
+

@@ -1,0 +1,205 @@
+"""The decision step: fuse, decide, apply the safety rules. No asyncio, no wire protocol.
+
+Every runner calls this one step through :class:`companion.loop.DecisionLoop`: the
+companion service over MAVLink, the in-process campaign over the simulated world, and
+so the lockstep sim through the service. For the UAV state of decision instant k*T:
+
+1. every radar measurement up to that time is fused, each with the UAV state at its own
+   time (:meth:`DecisionStep.fuse`);
+2. the policy decides (:meth:`DecisionStep.decide`, the expensive part, which a service
+   may run in a worker thread);
+3. the safety rules make it a command (:meth:`DecisionStep.conclude`).
+
+Safety rules, all here:
+
+* Controls are clamped to the vehicle limits, a non-finite control becomes wings level
+  at the current speed, and the airspeed setpoint is kept within the speed limits.
+* Nothing is commanded unless the port says the autopilot hands over control (heard,
+  armed, GUIDED): mode IDLE, still estimating and reporting.
+* Without a track yet, or with a stale one, the policy's COAST applies (level, or
+  steering on the prediction).
+* When the radar has been silent past ``tracker.lost_after_s`` the estimate no longer steers:
+  the collision-cone escape (17)-(19) still runs (AVOID, "target lost"), else wings
+  level (IDLE, "target lost, wings level").
+* A solver failure never stops the loop: wings level, mode IDLE, one FAULT status.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.decision_log import DecisionRecord
+from companion.guidance import GuidanceConfig, GuidanceCore
+from companion.maths.airspeed import airspeed_setpoint
+from companion.maths.models import clamp_control
+from companion.stats import ServiceStats
+from companion.types import Control, Decision, Mode, TargetEstimate
+from companion.vehicle.port import Authority, Snapshot
+from companion.vehicle.radar import RadarFix
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Command", "DecisionStep", "Proposal", "StepResult"]
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """Setpoints for the autopilot: bank (rad) and airspeed (m/s) reached at ``ramp``."""
+
+    bank: float
+    airspeed: float
+    ramp: float
+
+
+@dataclass(frozen=True, slots=True)
+class Proposal:
+    """What :meth:`DecisionStep.decide` found, before the authority rules."""
+
+    snapshot: Snapshot
+    decision: Decision
+    lost: bool
+    notes: tuple[str, ...]
+    fault: str | None
+
+
+@dataclass(frozen=True, slots=True)
+class StepResult:
+    """One step's outcome: the command (None: command nothing), what to report, the
+    mode to announce with its reason, a fault to report, and the decision record."""
+
+    command: Command | None
+    estimate: TargetEstimate | None
+    mode: Mode
+    reason: str
+    fault: str | None
+    lost: bool
+    record: DecisionRecord
+
+
+class DecisionStep:
+    """The guidance core plus the rules around it (see the module docstring)."""
+
+    def __init__(self, config: GuidanceConfig, *, stats: ServiceStats | None = None) -> None:
+        self.config = config
+        self.core = GuidanceCore(config)
+        self.lost_after_s = config.tracker.lost_after_s
+        self.stats = stats if stats is not None else ServiceStats()
+        self._last_fused_us: int | None = None
+
+    @property
+    def policy_name(self) -> str:
+        return self.core.policy_name
+
+    def reset(self) -> None:
+        """Forget the track (the autopilot clock restarted)."""
+        self.core.reset()
+        self._last_fused_us = None
+
+    def __call__(self, snapshot: Snapshot, fixes: Sequence[RadarFix]) -> StepResult:
+        """The whole step with the snapshot's authority (the in-process path)."""
+        self.fuse(fixes)
+        return self.conclude(self.decide(snapshot), snapshot.authority)
+
+    # -- 1. fuse ----------------------------------------------------------------------
+
+    def fuse(self, fixes: Sequence[RadarFix]) -> None:
+        """Fuse measurements in time order. One stamped like the last one fused is a
+        duplicate (the link repeated it) and is dropped; a filter failure costs the
+        measurement, never the loop."""
+        for fix in fixes:
+            if fix.t_us == self._last_fused_us:
+                self.stats.reject("radar_duplicate")
+                continue
+            try:
+                fused = self.core.on_radar(fix.measurement, fix.uav)
+            except Exception:
+                first = not self.stats.rejected["radar_filter_error"]
+                log.log(logging.ERROR if first else logging.DEBUG,
+                        "radar measurement at t=%.3f s could not be fused",
+                        fix.measurement.time, exc_info=True)
+                self.stats.reject("radar_filter_error")
+                continue
+            if fused:
+                self.stats.radar_fused += 1
+                self._last_fused_us = fix.t_us
+            else:
+                self.stats.reject("radar_rejected_by_filter")
+
+    # -- 2. decide --------------------------------------------------------------------
+
+    def _level(self) -> Decision:
+        return Decision(Control(0.0, 0.0), Mode.IDLE, math.nan,
+                        np.zeros((2, self.config.horizon)))
+
+    def track_lost(self, t: float) -> bool:
+        """Whether the radar has been silent past ``lost_after_s`` on a track we had."""
+        tracker = self.core.tracker
+        return tracker.initialised and t - tracker.last_measurement_time > self.lost_after_s
+
+    def decide(self, snapshot: Snapshot) -> Proposal:
+        """Run the policy on ``snapshot`` (or the lost-target escape); never raises."""
+        t = snapshot.time
+        state, zones = snapshot.sample.state, snapshot.zones
+        self.stats.decisions += 1
+        if self.track_lost(t):
+            escape = self.core.avoid_only(t, state, zones)
+            note = "target lost: " + ("avoiding" if escape is not None else "wings level")
+            return Proposal(snapshot, escape if escape is not None else self._level(), True,
+                            (note,), None)
+        try:
+            decision = self.core.decide(t, state, zones)
+        except Exception as exc:  # the loop must survive any solver failure
+            self.stats.faults += 1
+            log.exception("decision failed at t=%.3f", t)
+            return Proposal(snapshot, self._level(), False, ("fault: wings level",),
+                            f"decision failed: {type(exc).__name__}")
+        return Proposal(snapshot, decision, False, (), None)
+
+    # -- 3. conclude ------------------------------------------------------------------
+
+    def conclude(self, proposal: Proposal, authority: Authority) -> StepResult:
+        """Clamp, convert to airspeed, and apply the authority and mode rules.
+
+        ``authority`` is taken again after :meth:`decide`: a hand-back to the pilot while
+        the policy ran must stop the command it produced.
+        """
+        snap, decision = proposal.snapshot, proposal.decision
+        t, uav = snap.time, snap.sample.state
+        lim = self.config.limits
+        control = clamp_control(decision.control, lim)
+        airspeed = airspeed_setpoint(uav, control.accel, lim, self.config.decision_period,
+                                     snap.wind)
+        estimate = self.core.estimate(t)
+        mode, reason = self._mode(decision, authority, proposal.lost, estimate is None)
+        command = (Command(control.bank, airspeed, abs(control.accel))
+                   if authority.may_command else None)
+        record = DecisionRecord(
+            time=t, mode=mode, policy_mode=decision.mode, commanded=command is not None,
+            uav=uav, altitude_m=snap.sample.altitude_m, estimate=estimate, zones=snap.zones,
+            control=control, airspeed_cmd=airspeed, objective=decision.objective,
+            info_gain=decision.info_gain, decision_time_s=decision.solve_time,
+            threats=decision.threats, notes=proposal.notes,
+        )
+        return StepResult(command, estimate, mode, reason, proposal.fault, proposal.lost, record)
+
+    @staticmethod
+    def _mode(decision: Decision, authority: Authority, lost: bool,
+              no_track: bool) -> tuple[Mode, str]:
+        """(mode, reason) to announce for this step."""
+        if not authority.may_command:
+            return Mode.IDLE, authority.reason
+        if lost:
+            if decision.mode == Mode.AVOID:
+                return Mode.AVOID, "target lost"
+            return Mode.IDLE, "target lost, wings level"
+        if decision.mode == Mode.IDLE:
+            return Mode.IDLE, "fault, wings level"
+        if decision.mode == Mode.COAST:
+            return Mode.COAST, "no track yet" if no_track else "radar stale"
+        return Mode(decision.mode), ""
+
