@@ -29,6 +29,7 @@ from typing import Any
 from companion.config import FieldConfig, load_config
 from companion.decision_log import read_decisions
 from companion.errors import ConfigError, GuidanceError
+from companion.plotting import add_zone
 
 log = logging.getLogger(__name__)
 
@@ -260,18 +261,6 @@ def log_summary(result: DemoResult) -> None:
 # -- the trajectory plot -------------------------------------------------------------
 
 
-def _zone_patches(ax: Any, zone: Mapping[str, Any]) -> None:
-    from matplotlib.patches import Ellipse
-
-    ratio = zone.get("minor_ratio") or 1.0
-    angle = 90.0 - float(zone.get("orientation_deg") or 0.0)  # x = east, y = north
-    centre = (float(zone["east"]), float(zone["north"]))
-    for radius, style in (("r_danger", {"fill": False, "ls": "--", "ec": "tab:orange"}),
-                          ("r_nofly", {"fc": "tab:red", "alpha": 0.35, "ec": "tab:red"})):
-        r = float(zone[radius])
-        ax.add_patch(Ellipse(centre, 2 * r, 2 * r * ratio, angle=angle, **style))
-
-
 def plot_trajectory(decisions: Sequence[Mapping[str, Any]], path: Path, *,
                     title: str = "") -> None:
     """UAV path, target estimates and zones (danger dashed, no-fly filled) from a decision log.
@@ -302,7 +291,9 @@ def plot_trajectory(decisions: Sequence[Mapping[str, Any]], path: Path, *,
             last[int(z["id"])] = z
             tracks.setdefault(int(z["id"]), []).append((z["east"], z["north"]))
     for zid, z in last.items():
-        _zone_patches(ax, z)
+        add_zone(ax, float(z["north"]), float(z["east"]), float(z["r_danger"]),
+                 float(z["r_nofly"]), minor_ratio=float(z.get("minor_ratio") or 1.0),
+                 orientation=math.radians(float(z.get("orientation_deg") or 0.0)))
         pts = tracks[zid]
         if len(set(pts)) > 1:
             ax.plot([p[0] for p in pts], [p[1] for p in pts], ":", color="tab:red", lw=1)

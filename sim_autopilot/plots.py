@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -13,23 +12,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.patches import Ellipse
 
+from companion.plotting import add_zone
 from sim_autopilot.inprocess import RunResult
 from sim_autopilot.scenario import Scenario
 
 COLOURS = {"none": "tab:gray", "penalty": "tab:orange", "hierarchical": "tab:blue",
            "constrained": "tab:green"}
-
-
-def _zone_patch(z: dict[str, Any], radius: float, t: float, **kw: Any) -> Ellipse:
-    n = z["north"] + z["vel_north"] * t
-    e = z["east"] + z["vel_east"] * t
-    ratio = z["minor_ratio"] if 0 < z["minor_ratio"] < 1 else 1.0
-    # Axes are (east, north): the major axis at orientation clockwise from north
-    # makes an angle 90 - orientation with the east axis.
-    return Ellipse((e, n), 2 * radius, 2 * radius * ratio,
-                   angle=90.0 - math.degrees(z["orientation"]), **kw)
 
 
 def draw_zones(ax: Axes, zones: Sequence[dict[str, Any]], times: Sequence[float]) -> None:
@@ -39,9 +28,9 @@ def draw_zones(ax: Axes, zones: Sequence[dict[str, Any]], times: Sequence[float]
         ts = times if moving else [0.0]
         for k, t in enumerate(ts):
             a = 1.0 if not moving else 0.25 + 0.75 * k / max(1, len(ts) - 1)
-            ax.add_patch(_zone_patch(z, z["r_danger"], t, fill=False, ls="--", color="red",
-                                     alpha=a, lw=1))
-            ax.add_patch(_zone_patch(z, z["r_nofly"], t, color="red", alpha=0.15 * a, lw=0))
+            add_zone(ax, z["north"] + z["vel_north"] * t, z["east"] + z["vel_east"] * t,
+                     z["r_danger"], z["r_nofly"], minor_ratio=z["minor_ratio"],
+                     orientation=z["orientation"], alpha=a)
 
 
 def plot_trajectories(path: Path, scenario: Scenario, runs: Sequence[RunResult], title: str

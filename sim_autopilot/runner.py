@@ -32,7 +32,6 @@ import json
 import logging
 import math
 import os
-import sys
 import time
 from collections import deque
 from collections.abc import Sequence
@@ -545,19 +544,3 @@ def run_from_args(args: argparse.Namespace) -> int:
     log.info("sim-autopilot: done: %d decisions applied, %d missed",
              summary["decisions_applied"], summary["decisions_missed"])
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m sim_autopilot.runner``: the run command without the CLI wrapper."""
-    parser = argparse.ArgumentParser(prog="sim-autopilot", description=__doc__.splitlines()[0])
-    add_run_arguments(parser)
-    parser.add_argument("-v", "--verbose", action="store_true")
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    return run_from_args(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
-

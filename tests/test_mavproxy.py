@@ -1,6 +1,6 @@
 """MAVProxy, a real ground station, connects to sim-autopilot over UDP on 127.0.0.1.
 
-Runs both as processes: the sim (``python -m sim_autopilot.runner``) sends to
+Runs both as processes: the sim (``python -m sim_autopilot``) sends to
 MAVProxy's ``udpin`` port; MAVProxy must see the vehicle armed in GUIDED, read a
 position near the scenario origin, a parameter and the fence.
 """
@@ -107,7 +107,7 @@ def test_mavproxy_sees_guided_and_position(tmp_path: Path) -> None:
     try:
         assert out.wait_for(r"Waiting for heartbeat", 30), out.text
         sim = subprocess.Popen(
-            [sys.executable, "-m", "sim_autopilot.runner", "--mavlink",
+            [sys.executable, "-m", "sim_autopilot", "--mavlink",
              f"udpout:127.0.0.1:{port}", "--scenario", str(scn_file), "--seed", "4",
              "--summary", str(summary), "--fence"],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=env,
