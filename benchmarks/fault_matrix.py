@@ -4,7 +4,7 @@
                                       [--only NAME,...] [--duration S] [--markdown]
 
 Runs the sim autopilot and the companion as processes on 127.0.0.1 with the UDP fault
-proxy of ``tests/faultproxy.py`` between them, once per fault, and prints
+proxy of ``companion/testing/faultproxy.py`` between them, once per fault, and prints
 
     fault x outcome: completed, no-fly waypoints, mean distance error and its ratio
     to the clean run on the same clock, decisions missed, commands rejected
@@ -12,10 +12,12 @@ proxy of ``tests/faultproxy.py`` between them, once per fault, and prints
 Rows on the real-time clock run at ``--speedup`` (default 5) with every wall-clock
 time of the network and the companion divided by it, so they are 1x flights played
 faster; their reference is the clean real-time run. Lockstep rows (radar silence,
-clock restart: faults defined on the autopilot clock) compare with the clean lockstep
-run. "decisions missed" is the sim's count in lockstep and, in real time, the decision
-instants without a fresh setpoint applied. "commands rejected" is the sum of the
-sim's ``commands_rejected`` (mostly ``attitude_stale``: re-sends overtaken on the link).
+clock restart: faults defined on the autopilot clock; the stranger's flood, run
+without the proxy, the companion on ``udpin``: companion/testing/stranger.py)
+compare with the clean lockstep run. "decisions missed" is the sim's count in
+lockstep and, in real time, the decision instants without a fresh setpoint applied.
+"commands rejected" is the sum of the sim's ``commands_rejected`` (mostly
+``attitude_stale``: re-sends overtaken on the link).
 What each fault does is described in docs/reliability.md. Takes about 5 minutes for the
 whole matrix on two cores.
 """
@@ -32,9 +34,10 @@ from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-
-import faultproxy as fp
+from companion.mavlink import constants as mc
+from companion.testing import rig
+from companion.testing.faultproxy import Faults
+from companion.testing.stranger import run_stranger
 
 
 @dataclass(frozen=True)
@@ -42,69 +45,76 @@ class Row:
     name: str
     what: str
     reference: str  # the clean row it is compared with
-    run: Callable[[Path, argparse.Namespace], Awaitable[fp.Outcome]]
+    run: Callable[[Path, argparse.Namespace], Awaitable[rig.Outcome]]
 
 
-def _rt(args: argparse.Namespace) -> fp.Clock:
-    return fp.Clock(lockstep=False, speedup=args.speedup)
+def _rt(args: argparse.Namespace) -> rig.Clock:
+    return rig.Clock(lockstep=False, speedup=args.speedup)
 
 
-def _lockstep() -> fp.Clock:
-    return fp.Clock(lockstep=True, decision_timeout_s=2.0)
+def _lockstep() -> rig.Clock:
+    return rig.Clock(lockstep=True, decision_timeout_s=2.0)
 
 
-def _network(faults: fp.Faults | None) -> Callable[[Path, argparse.Namespace],
-                                                     Awaitable[fp.Outcome]]:
-    async def run(d: Path, a: argparse.Namespace) -> fp.Outcome:
-        return await fp.run_network(d, faults, duration_s=a.duration, seed=a.seed,
+def _network(faults: Faults | None) -> Callable[[Path, argparse.Namespace],
+                                                     Awaitable[rig.Outcome]]:
+    async def run(d: Path, a: argparse.Namespace) -> rig.Outcome:
+        return await rig.run_network(d, faults, duration_s=a.duration, seed=a.seed,
                                     scenario=a.scenario, proxy_seed=a.proxy_seed,
                                     clock=_rt(a))
     return run
 
 
-async def _clean_lockstep(d: Path, a: argparse.Namespace) -> fp.Outcome:
-    return await fp.run_network(d, None, duration_s=a.duration, seed=a.seed,
+async def _clean_lockstep(d: Path, a: argparse.Namespace) -> rig.Outcome:
+    return await rig.run_network(d, None, duration_s=a.duration, seed=a.seed,
                                 scenario=a.scenario, clock=_lockstep())
 
 
-async def _link(d: Path, a: argparse.Namespace) -> fp.Outcome:
-    return await fp.run_link_loss(d, at_s=15.0, blackout_s=8.0, clock=_rt(a),
+async def _link(d: Path, a: argparse.Namespace) -> rig.Outcome:
+    return await rig.run_link_loss(d, at_s=15.0, blackout_s=8.0, clock=_rt(a),
                                   duration_s=a.duration, seed=a.seed, scenario=a.scenario)
 
 
-async def _kill(d: Path, a: argparse.Namespace) -> fp.Outcome:
-    return await fp.run_companion_kill(d, kill_at_s=15.0, dead_for_s=6.0, clock=_rt(a),
+async def _kill(d: Path, a: argparse.Namespace) -> rig.Outcome:
+    return await rig.run_companion_kill(d, kill_at_s=15.0, dead_for_s=6.0, clock=_rt(a),
                                        duration_s=a.duration, seed=a.seed,
                                        scenario=a.scenario)
 
 
-async def _radar(d: Path, a: argparse.Namespace) -> fp.Outcome:
-    return await fp.run_radar_silence(d, start_s=15.0, end_s=35.0, duration_s=a.duration,
+async def _radar(d: Path, a: argparse.Namespace) -> rig.Outcome:
+    return await rig.run_radar_silence(d, start_s=15.0, end_s=35.0, duration_s=a.duration,
                                       seed=a.seed, scenario=a.scenario, clock=_lockstep())
 
 
-async def _clock(d: Path, a: argparse.Namespace) -> fp.Outcome:
-    return await fp.run_clock_restart(d, at_s=20.0, duration_s=a.duration, seed=a.seed,
+async def _clock(d: Path, a: argparse.Namespace) -> rig.Outcome:
+    return await rig.run_clock_restart(d, at_s=20.0, duration_s=a.duration, seed=a.seed,
                                       scenario=a.scenario, clock=_lockstep())
 
 
-RADAR_ONLY = frozenset({fp.RADAR_TARGET_MEASUREMENT})
+async def _stranger(d: Path, a: argparse.Namespace) -> rig.Outcome:
+    return await run_stranger(d, clock=_lockstep(), duration_s=a.duration, seed=a.seed,
+                              scenario=a.scenario, flood_seed=a.proxy_seed)
+
+
+RADAR_ONLY = frozenset({mc.MSG_ID_RADAR_TARGET_MEASUREMENT})
 ROWS = [
     Row("clean-lockstep", "no fault (lockstep)", "clean-lockstep", _clean_lockstep),
     Row("clean", "no fault (real time)", "clean", _network(None)),
     Row("network", "30% loss + 10% dup + 10% reorder + 200 ms jitter", "clean",
-        _network(fp.NETWORK)),
-    Row("loss", "30% loss", "clean", _network(fp.Faults(loss=0.3))),
+        _network(rig.NETWORK)),
+    Row("loss", "30% loss", "clean", _network(Faults(loss=0.3))),
     Row("radar-loss", "30% loss of radar reports only", "clean",
-        _network(fp.Faults(loss=0.3, msg_ids=RADAR_ONLY))),
-    Row("duplicate", "30% duplicated", "clean", _network(fp.Faults(duplicate=0.3))),
-    Row("reorder", "30% reordered", "clean", _network(fp.Faults(reorder=0.3))),
-    Row("jitter", "0-200 ms jitter", "clean", _network(fp.Faults(jitter_s=0.2))),
+        _network(Faults(loss=0.3, msg_ids=RADAR_ONLY))),
+    Row("duplicate", "30% duplicated", "clean", _network(Faults(duplicate=0.3))),
+    Row("reorder", "30% reordered", "clean", _network(Faults(reorder=0.3))),
+    Row("jitter", "0-200 ms jitter", "clean", _network(Faults(jitter_s=0.2))),
     Row("link-lost", "autopilot link lost 8 s (both ways)", "clean", _link),
     Row("sigkill", "companion SIGKILL at 15 s, restarted 6 s later", "clean", _kill),
     Row("radar-silent", "radar silent 15-35 s", "clean-lockstep", _radar),
     Row("clock-restart", "autopilot clock restarts near 0 at 20 s", "clean-lockstep",
         _clock),
+    Row("stranger", "a stranger floods the companion's udpin port first (12 s)",
+        "clean-lockstep", _stranger),
 ]
 
 
@@ -144,7 +154,7 @@ async def main(argv: list[str] | None = None) -> int:
 
 
 async def _matrix(args: argparse.Namespace, rows: list[Row], root: Path) -> int:
-    results: dict[str, fp.Outcome | None] = {}
+    results: dict[str, rig.Outcome | None] = {}
     errors: dict[str, str] = {}
     t0 = time.monotonic()
     for row in rows:

@@ -24,15 +24,8 @@ import yaml
 
 from companion.config import nested_overrides
 from companion.demo import free_udp_port, scenario_overrides
+from companion.testing.processes import child_env
 from sim_autopilot.scenario import load_scenario
-
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def env() -> dict[str, str]:
-    e = dict(os.environ)
-    e["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [e.get("PYTHONPATH")])])
-    return e
 
 
 def cpu_seconds(pid: int) -> float:
@@ -62,10 +55,10 @@ def run_loop(work: Path, scenario_file: Path, policy: str, seed: int, *, lockste
     sim_cmd += ["--lockstep"] if lockstep else ["--speedup", str(speedup)]
     comp_cmd = [sys.executable, "-m", "companion", "--mavlink", f"udpout:127.0.0.1:{port}",
                 "--config", str(cfg_file), "--log-dir", str(work / "logs")]
-    sim = subprocess.Popen(sim_cmd, env=env(), stdout=subprocess.DEVNULL,
+    sim = subprocess.Popen(sim_cmd, env=child_env(), stdout=subprocess.DEVNULL,
                            stderr=subprocess.DEVNULL)
     t0 = time.monotonic()
-    comp = subprocess.Popen(comp_cmd, env=env(), stdout=subprocess.DEVNULL,
+    comp = subprocess.Popen(comp_cmd, env=child_env(), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     cpu0 = t_cpu0 = None
     try:

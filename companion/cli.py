@@ -1,10 +1,13 @@
-"""``companion``: the MAVLink companion service, and ``companion demo``.
+"""``companion``: the MAVLink companion service, ``companion demo`` and ``companion report``.
 
     companion --mavlink URL [--config FIELD.yaml] [--log-dir DIR] [--policy P] [-v]
     companion demo [--scenario FILE_OR_NAME] [--policy P] [--seed N] [--out DIR]
                    [--speedup X | --lockstep] [--config FIELD.yaml] [-v]
+    companion report LOGDIR [--out DIR]
 
-Command-line flags override the field config. Exit codes: 0 success, 2 bad input
+Command-line flags override the field config; GUID_* parameters set from a ground
+station persist in ``<config stem>.params.yaml`` beside the config file (without one,
+``params.yaml`` in the log directory) and override both. Exit codes: 0 success, 2 bad input
 (config, scenario or arguments: one line on stderr naming the file and key), 1 a
 runtime failure (the link could not be opened, the run failed).
 """
@@ -63,7 +66,7 @@ def run_parser() -> argparse.ArgumentParser:
         description="MAVLink companion: radar target tracking by Fisher-information "
                     "guidance with no-fly-zone avoidance, for ArduPlane in GUIDED mode.",
         epilog="`companion demo --help`: run the bundled sim autopilot and the companion "
-               "over loopback UDP.")
+               "over loopback UDP. `companion report --help`: a run's logs as one HTML page.")
     p.add_argument("--mavlink", metavar="URL",
                    help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial "
                         "device[,baud] (overrides mavlink.url)")
@@ -90,6 +93,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
 def run_service(argv: Sequence[str]) -> int:
     """``companion --mavlink URL ...``."""
     from companion.config import load_config
+    from companion.params import params_path
     from companion.service import run_companion
     from companion.status import StatusLine
 
@@ -104,8 +108,9 @@ def run_service(argv: Sequence[str]) -> int:
     configure_logging(config.logging.level, args.verbose)
     status = StatusLine(interval_s=config.logging.status_interval_s)
     status.attach_to_logging()
+    params_file = params_path(args.config, config.logging.dir) if args.config else None
     try:
-        run = asyncio.run(run_companion(config, sinks=(status,)))
+        run = asyncio.run(run_companion(config, sinks=(status,), params_file=params_file))
     except ConfigError as exc:  # e.g. a malformed URL or signing key, found on opening
         _fail("companion", exc, EXIT_BAD_INPUT)
     except (GuidanceError, OSError) as exc:
@@ -127,4 +132,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         from companion.demo import demo_main
 
         return demo_main(args[1:])
+    if args and args[0] == "report":
+        from companion.report.command import report_main
+
+        return report_main(args[1:])
     return run_service(args)

@@ -89,10 +89,24 @@ class MavlinkSection:
                             "`/dev/ttyAMA0,921600`. Required (here or `--mavlink`).")
     system_id: int | None = Field(default=None, ge=1, le=255, description="The vehicle's "
                                   "system id; the companion speaks as the same system. `null`: "
-                                  "learned from the first autopilot HEARTBEAT (the link is "
-                                  "opened as system 1 until then). Set it on a network with "
-                                  "more than one vehicle: otherwise the first autopilot heard "
-                                  "wins.")
+                                  "learned from the autopilot's stream (ArduPilot plane "
+                                  "heartbeats and positions from one address; the link is "
+                                  "opened as system 1 until then). Set it in the field: then "
+                                  "nothing else is adopted.")
+    peer: str | None = Field(default=None, description="`HOST:PORT` (IPv6 in brackets) of the "
+                             "autopilot or router for a `udpin` link: the only address "
+                             "listened to and answered, from the start. `null`: the address "
+                             "of the autopilot's stream (docs/reliability.md, threat model).")
+
+    @field_validator("peer")
+    @classmethod
+    def _host_port(cls, v: str | None) -> str | None:
+        host, sep, port = (v or "").rpartition(":")
+        if v is not None and not (sep and host.strip("[]") and port.isdigit()
+                                  and 0 < int(port) < 65536):
+            raise ValueError("must be HOST:PORT with a port in 1..65535")
+        return v
+
     component_id: int = Field(default=191, ge=1, le=255, description="The companion's "
                               "component id (`MAV_COMP_ID_ONBOARD_COMPUTER`).")
     autopilot_component: int = Field(default=1, ge=1, le=255, description="The autopilot's "

@@ -6,7 +6,8 @@ udpin:127.0.0.1:PORT ...``) on a free port; the companion runs in this process w
 local origin taken from the scenario (what a field config would say for that
 airframe and site). Lockstep by default, for speed and reproducibility. Writes to
 ``--out``: ``summary.json`` (the sim's run summary), ``logs/<UTC>/`` (decisions and
-tlog), ``sim.log`` and ``trajectory.png``.
+tlog), ``sim.log``, ``trajectory.png`` and ``report.html`` (``companion report`` of the
+run's logs).
 """
 
 from __future__ import annotations
@@ -73,6 +74,7 @@ class DemoResult:
     summary_path: Path
     trajectory_path: Path | None
     log_dir: Path | None
+    report_path: Path | None = None
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -219,10 +221,26 @@ async def run_demo(options: DemoOptions) -> DemoResult:
         except (OSError, ValueError) as exc:
             log.warning("demo: no trajectory plot: %s", exc)
             trajectory = None
+    report = _write_report(run.log_dir, out)
     ok = rc == 0 and summary is not None
     if not ok:
         log.error("demo: the sim autopilot exited with %s (see %s)", rc, out / SIM_LOG_FILE)
-    return DemoResult(0 if ok else 1, summary, summary_path, trajectory, run.log_dir)
+    return DemoResult(0 if ok else 1, summary, summary_path, trajectory, run.log_dir, report)
+
+
+def _write_report(log_dir: Path | None, out: Path) -> Path | None:
+    """``companion report`` of the run's logs into ``out`` (a failure costs a warning)."""
+    from companion.report import build_report
+
+    if log_dir is None:
+        return None
+    try:
+        path = build_report(log_dir, out).path
+    except (OSError, ValueError) as exc:
+        log.warning("demo: no report: %s", exc)
+        return None
+    log.info("demo: report written to %s", path)
+    return path
 
 
 def _read_summary(path: Path) -> dict[str, Any] | None:
@@ -253,6 +271,7 @@ def log_summary(result: DemoResult) -> None:
         f"wall time         {num('wall_time_s', '.1f')} s for {num('sim_time_s', '.0f')} s",
         f"summary           {result.summary_path}",
         f"trajectory        {result.trajectory_path or '(none)'}",
+        f"report            {result.report_path or '(none)'}",
         f"logs              {result.log_dir or '(none)'}",
     ]
     log.info("demo finished:\n  %s", "\n  ".join(lines))

@@ -28,6 +28,7 @@ from companion.errors import ConfigError
 from companion.loop import DecisionLoop, DecisionSink
 from companion.mavlink.transports.base import Link
 from companion.mavlink.vehicle import MavlinkVehicle
+from companion.params import ParamTable, params_path
 from companion.stats import ServiceStats
 from companion.step import DecisionStep
 from companion.types import Mode
@@ -41,13 +42,16 @@ class CompanionService:
     """The companion over one link: the vehicle port's tasks and the decider."""
 
     def __init__(self, config: FieldConfig, link: Link, *, sinks: Sequence[DecisionSink] = (),
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 params: ParamTable | None = None) -> None:
+        self.params = params if params is not None else ParamTable(config)
+        config = self.params.config  # with the saved GUID_* parameters
         self.config = config
         self.link = link
         self.stats = ServiceStats()
         self._period_ms = round(config.guidance.decision_period_s * 1000.0)
         self._stop = asyncio.Event()
-        self.vehicle = MavlinkVehicle(config, link, self.stats, clock=clock)
+        self.vehicle = MavlinkVehicle(config, link, self.stats, clock=clock, params=self.params)
         self.step = DecisionStep(config.guidance_config(), stats=self.stats)
         self.loop = DecisionLoop(self.step, self.vehicle, sinks)
 
@@ -101,7 +105,18 @@ class CompanionService:
                 epoch = self.vehicle.epoch
                 self.step.reset()
             await self.vehicle.await_radar(sample.t_ms, self._period_ms)
+            self._apply_params()
             await self.loop.cycle_async(sample)
+
+    def _apply_params(self) -> None:
+        """Parameters set since the last decision apply from this one (noted in its record)."""
+        change = self.params.take_change()
+        if change is None:
+            return
+        policy = self.step.policy_name
+        self.step.reconfigure(change.config.guidance_config(), change.notes)
+        if self.step.policy_name != policy:
+            self.vehicle.report_policy(self.step.policy_name)
 
     async def _link_monitor(self) -> None:
         while True:
@@ -119,9 +134,12 @@ class CompanionRun:
 
 
 async def run_companion(config: FieldConfig, *, sinks: Sequence[DecisionSink] = (),
-                        stop: asyncio.Event | None = None,
-                        install_signals: bool = True) -> CompanionRun:
+                        stop: asyncio.Event | None = None, install_signals: bool = True,
+                        params_file: Path | None = None) -> CompanionRun:
     """Open the configured link (signing, tlog), run the service until stopped, clean up.
+
+    GUID_* parameters persist in ``params_file`` (default: ``params.yaml`` in the log
+    directory), applied at start.
 
     SIGINT / SIGTERM (when ``install_signals``) or ``stop`` end the run: the tasks are
     cancelled, the decision log flushed and closed, the link closed.
@@ -134,6 +152,8 @@ async def run_companion(config: FieldConfig, *, sinks: Sequence[DecisionSink] = 
     if mav.url is None:
         raise ConfigError("required (give --mavlink URL or mavlink.url)", key="mavlink.url")
     parse_url(mav.url)  # a malformed URL is bad input: fail before creating any log
+    params = ParamTable.open(config, params_file or params_path(None, config.logging.dir))
+    config = params.config
     signing = None
     if mav.signing.key_file is not None:
         signing = SigningConfig.from_key_file(mav.signing.key_file, mav.signing.require)
@@ -145,7 +165,7 @@ async def run_companion(config: FieldConfig, *, sinks: Sequence[DecisionSink] = 
     except BaseException:
         dlog.close()
         raise
-    service = CompanionService(config, link, sinks=(dlog, *sinks))
+    service = CompanionService(config, link, sinks=(dlog, *sinks), params=params)
     loop = asyncio.get_running_loop()
     installed: list[signal.Signals] = []
     if install_signals:

@@ -29,7 +29,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -90,6 +90,7 @@ class DecisionStep:
         self.lost_after_s = config.tracker.lost_after_s
         self.stats = stats if stats is not None else ServiceStats()
         self._last_fused_us: int | None = None
+        self._notes: tuple[str, ...] = ()  # for the next decision's record
 
     @property
     def policy_name(self) -> str:
@@ -99,6 +100,19 @@ class DecisionStep:
         """Forget the track (the autopilot clock restarted)."""
         self.core.reset()
         self._last_fused_us = None
+
+    def reconfigure(self, config: GuidanceConfig, notes: Sequence[str] = ()) -> None:
+        """Decide with ``config`` (policy, horizon, margins...) from the next decision on,
+        keeping the track (the plan's warm start restarts); ``notes`` go in that
+        decision's record. Call it between decisions."""
+        self._notes += tuple(notes)
+        if config == self.config:
+            return
+        tracker = self.core.tracker
+        self.core = GuidanceCore(config)
+        self.core.tracker = tracker
+        self.config = config
+        self.lost_after_s = config.tracker.lost_after_s
 
     def __call__(self, snapshot: Snapshot, fixes: Sequence[RadarFix]) -> StepResult:
         """The whole step with the snapshot's authority (the in-process path)."""
@@ -143,6 +157,13 @@ class DecisionStep:
 
     def decide(self, snapshot: Snapshot) -> Proposal:
         """Run the policy on ``snapshot`` (or the lost-target escape); never raises."""
+        proposal = self._decide(snapshot)
+        if self._notes:
+            proposal = replace(proposal, notes=(*self._notes, *proposal.notes))
+            self._notes = ()
+        return proposal
+
+    def _decide(self, snapshot: Snapshot) -> Proposal:
         t = snapshot.time
         state, zones = snapshot.sample.state, snapshot.zones
         self.stats.decisions += 1

@@ -7,7 +7,10 @@ mavlink:
                              # udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:HOST:PORT,
                              # /dev/ttyAMA0,921600. The --mavlink flag overrides it.
   system_id: null            # the vehicle's system id (the companion speaks as the same
-                             # system); null = learn it from the autopilot's first HEARTBEAT
+                             # system); null = learn it from the autopilot's stream. Pin it
+                             # in the field (docs/reliability.md, threat model)
+  peer: null                 # udpin only: HOST:PORT of the autopilot or router, the only
+                             # address listened to and answered; null = the autopilot's
   component_id: 191          # our component id (MAV_COMP_ID_ONBOARD_COMPUTER)
   autopilot_component: 1     # the autopilot's component id within the vehicle's system
   signing:
@@ -39,13 +42,22 @@ guidance:
   sensor_range_m: 500.0      # r^D: zones farther than this are ignored by the policy
   starts: 2                  # optimiser starts per decision (warm start + primitives)
   max_iter: 30               # optimiser iterations per start
+  margin_m: 15.0             # m added to every danger boundary by every avoidance policy
+                             # (penalty, hierarchical, constrained); 0 = the paper's
+  objective: d-optimal       # d-optimal (12) | a-optimal (-log sum tr G^-1) | belief
+                             # ((12) from G_0 = P^-1, the belief's position information)
   penalty:                   # penalty policy (15)-(16)
     alpha: 16.0              # weight of the obstacle penalty against log f_tracking
     c1: 1.0                  # penalty while the velocity is in the collision cone near a zone
     c2: 4.0                  # penalty inside a danger zone
     scale: 100.0             # m, distance scale of the penalty
+  hierarchical:              # hierarchical policy (17)-(19)
+    escape: two-step         # two-step (the paper's (19)) | look-ahead (max-min clearance)
+    hysteresis_s: 4.0        # s the cone must be clear before tracking resumes (meanwhile
+                             # only tracking controls that stay out of the cones); 0 = paper
   constrained:               # constrained policy
-    margin_m: 15.0           # m added to every danger radius in the constraints
+    subpoints: 4             # points constrained on the arc flown over each step; 0 = none
+    escape: look-ahead       # when infeasible or inside a zone: look-ahead | two-step
 
 tracker:                     # target filter
   accel_noise: 0.5           # m/s^2, white-acceleration process noise q

@@ -1,4 +1,10 @@
-"""Transports: UDP peer locking, udpout filtering, TCP, tlogs, URL errors (127.0.0.1 only)."""
+"""Transports: UDP peer locking, udpout filtering, TCP, tlogs, URL errors (127.0.0.1 only).
+
+A ``udpin`` link without an identity book (the sim autopilot's) locks onto the first
+sender of a valid frame; the companion's has one (companion/mavlink/identity.py): a
+stranger that speaks first gets nothing, a provisional peer only heartbeats and stream
+requests, and the locked peer's held frames arrive in order once its positions confirm it.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +18,9 @@ from typing import Any
 import pytest
 
 from companion.errors import ConfigError, LinkError
+from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
+from companion.mavlink.identity import IdentityBook, Rules
 from companion.mavlink.signing import SigningConfig
 from companion.mavlink.tlog import read_tlog
 from companion.mavlink.transports import TRANSPORTS, MavlinkLink, UdpLink, open_link
@@ -253,3 +261,135 @@ async def test_set_system_id_changes_the_sender(closing: list[Link]) -> None:
     assert (await recv(server)).src_system == 42
     with pytest.raises(ConfigError):
         client.set_system_id(256)
+
+
+# -- the companion's udpin: an identity book picks the peer ------------------------------
+
+POSITION: dict[str, Any] = {"time_boot_ms": 1000, "lat": 473977420, "lon": 85455940,
+                            "alt": 608000, "relative_alt": 120000, "vx": 2000, "vy": 0,
+                            "vz": 0, "hdg": 9000}
+
+
+async def _identified(closing: list[Link], signing: SigningConfig | None = None) -> UdpLink:
+    server = await open_link("udpin:127.0.0.1:0", 1, 191, signing=signing)
+    assert isinstance(server, UdpLink)
+    closing.append(server)
+    server.use_identity(IdentityBook(rules=Rules(min_age_s=0.2)))
+    return server
+
+
+async def test_identified_udpin_a_stranger_first_gets_nothing_the_autopilot_locks(
+        closing: list[Link]) -> None:
+    server = await _identified(closing)
+    addr = ("127.0.0.1", port_of(server))
+    stranger = stranger_socket()
+    try:
+        stranger.sendto(Codec(42, 1).encode("HEARTBEAT", HB), addr)  # clean, and first
+        for i in range(8):  # then garbage and garbled frames
+            stranger.sendto(bytes(range(i, i + 40)), addr)
+            stranger.sendto(Codec(42, 1).encode("HEARTBEAT", HB)[:-3] + b"\0\0\0", addr)
+        await asyncio.sleep(0.2)
+        assert server.current_identity().system is None
+        server.send("HEARTBEAT", **HB)
+        assert server.unsent == 1  # nobody to send to
+        client = await open_link(f"udpout:127.0.0.1:{addr[1]}", 1, 1)
+        closing.append(client)
+        client.send("HEARTBEAT", **HB)
+        await asyncio.sleep(0.1)
+        ident = server.current_identity()
+        assert (ident.system, ident.confirmed, ident.trusted) == (1, False, False)
+        server.send("STATUSTEXT", severity=6, text="not yet")  # only heartbeats and
+        server.send("COMMAND_LONG", target_system=1, target_component=1,  # stream requests
+                    command=mc.MAV_CMD_SET_MESSAGE_INTERVAL, confirmation=0, param1=33.0,
+                    param2=1e5, param3=0.0, param4=0.0, param5=0.0, param6=0.0, param7=0.0)
+        assert server.withheld == 1
+        assert (await recv(client)).name == "COMMAND_LONG"
+        with pytest.raises(asyncio.TimeoutError):  # the provisional peer's frames wait
+            await recv(server, timeout=0.1)
+        await asyncio.sleep(0.15)
+        client.send("GLOBAL_POSITION_INT", **POSITION)
+        got = [await recv(server), await recv(server)]
+        assert [m.name for m in got] == ["HEARTBEAT", "GLOBAL_POSITION_INT"]
+        assert server.current_identity().confirmed
+        server.send("STATUSTEXT", severity=6, text="locked")
+        assert (await recv(client)).name == "STATUSTEXT"
+        stranger.sendto(Codec(42, 1).encode("HEARTBEAT", HB), addr)
+        await asyncio.sleep(0.1)
+        assert server.stats.rejected["foreign_peer"] == 1  # dropped unread
+        assert server.stats.rejected["peer_mostly_unparsed"] >= 1
+        assert await nothing_arrives(stranger)
+        report = {r["peer"]: r for r in server.identity.report()}  # type: ignore[union-attr]
+        assert report[f"127.0.0.1:{stranger.getsockname()[1]}"]["refused"]["peer_locked"] == 1
+    finally:
+        stranger.close()
+
+
+async def test_identified_udpin_an_unsigned_first_talker_cannot_lock(
+        closing: list[Link]) -> None:
+    signing = SigningConfig(KEY, require=True)
+    server = await _identified(closing, signing)
+    addr = ("127.0.0.1", port_of(server))
+    stranger = stranger_socket()
+    try:
+        for _ in range(3):
+            stranger.sendto(Codec(1, 1).encode("HEARTBEAT", HB), addr)
+            stranger.sendto(Codec(1, 1).encode("GLOBAL_POSITION_INT", POSITION), addr)
+        await asyncio.sleep(0.3)
+        assert server.current_identity().system is None
+        assert server.stats.rejected["unsigned"] == 6
+        client = await open_link(f"udpout:127.0.0.1:{addr[1]}", 1, 1, signing=signing)
+        closing.append(client)
+        client.send("HEARTBEAT", **HB)
+        await asyncio.sleep(0.25)
+        client.send("GLOBAL_POSITION_INT", **POSITION)
+        assert (await recv(server)).signed
+        ident = server.current_identity()
+        assert isinstance(client, UdpLink) and isinstance(ident.address, tuple)
+        assert ident.confirmed and ident.address[1] == client.local_address[1]
+        assert await nothing_arrives(stranger)
+    finally:
+        stranger.close()
+
+
+async def test_identified_udpin_messages_outside_the_dialect_are_not_garbage(
+        closing: list[Link]) -> None:
+    """ArduPlane streams ardupilotmega messages the companion's dialect lacks: well
+    formed, so they do not make its stream look unparseable."""
+    server = await _identified(closing)
+    client = await open_link(f"udpout:127.0.0.1:{port_of(server)}", 1, 1)
+    closing.append(client)
+    assert isinstance(client, UdpLink)
+    unknown = client.codec.raw_frame(60000, bytes(20), src_system=1, src_component=1,
+                                     crc_extra=7)
+    client.send("HEARTBEAT", **HB)
+    for _ in range(20):
+        client._write(unknown)
+    await asyncio.sleep(0.25)
+    client.send("GLOBAL_POSITION_INT", **POSITION)
+    await recv(server)
+    assert server.current_identity().confirmed
+    assert server.stats.rejected["unknown_id"] == 20
+
+
+async def test_pinned_udpin_peer_is_answered_from_the_start_and_only_it(
+        closing: list[Link]) -> None:
+    server = await open_link("udpin:127.0.0.1:0", 1, 191)
+    assert isinstance(server, UdpLink)
+    closing.append(server)
+    autopilot, stranger = stranger_socket(), stranger_socket()
+    try:
+        server.pin_peer("127.0.0.1", autopilot.getsockname()[1])
+        with pytest.raises(LinkError):
+            server.use_identity(IdentityBook())
+        server.send("HEARTBEAT", **HB)  # before the autopilot has said anything
+        await asyncio.sleep(0.1)
+        assert autopilot.recv(2048)
+        addr = ("127.0.0.1", port_of(server))
+        stranger.sendto(Codec(42, 1).encode("HEARTBEAT", HB), addr)
+        autopilot.sendto(Codec(1, 1).encode("HEARTBEAT", HB), addr)
+        assert (await recv(server)).src_system == 1
+        assert server.stats.rejected["foreign_peer"] == 1
+        assert await nothing_arrives(stranger)
+    finally:
+        autopilot.close()
+        stranger.close()

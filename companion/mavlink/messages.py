@@ -361,3 +361,89 @@ def no_fly_zone(zone: Zone, frame: LocalFrame, time_s: float) -> dict[str, Any]:
         "minor_ratio": f32(zone.minor_ratio if zone.minor_ratio < 1.0 else 0.0),
         "orientation": f32(zone.orientation),
     }
+
+
+# ----------------------------------------------------------------------------------
+# ArduPlane reports and GUIDED position commands (the sim's ArduPlane; DO_REPOSITION)
+# ----------------------------------------------------------------------------------
+
+
+def fence_status(breached: bool, breach_count: int, breach_type: int,
+                 breach_time_ms: int) -> dict[str, Any]:
+    """FENCE_STATUS as ``GCS_MAVLINK::send_fence_status()`` fills it (Plane: mitigation
+    FENCE_MITIGATE_UNKNOWN = 0)."""
+    return {
+        "breach_status": 1 if breached else 0,
+        "breach_count": min(int(breach_count), 65535),
+        "breach_type": int(breach_type),
+        "breach_time": int(breach_time_ms) & 0xFFFFFFFF,
+        "breach_mitigation": 0,
+    }
+
+
+def wind(vel_north: float, vel_east: float, vel_down: float = 0.0) -> dict[str, Any]:
+    """WIND (ardupilotmega.xml) of the air's velocity (m/s, NED, where it blows to), as
+    ``GCS_MAVLINK_Plane::send_wind()``: the direction it comes FROM (deg), horizontal speed."""
+    return {
+        "direction": f32(math.degrees(math.atan2(-vel_east, -vel_north))),
+        "speed": f32(math.hypot(vel_north, vel_east)),
+        "speed_z": f32(vel_down),
+    }
+
+
+def nav_controller_output(
+    nav_roll: float, target_bearing: float, wp_dist: float, alt_error: float,
+    aspd_error: float, xtrack_error: float, nav_bearing: float | None = None,
+) -> dict[str, Any]:
+    """NAV_CONTROLLER_OUTPUT (angles in rad in, degrees out; ArduPlane sends the airspeed
+    error x100, "incorrect units", and so does this)."""
+    nb = target_bearing if nav_bearing is None else nav_bearing
+    return {
+        "nav_roll": f32(math.degrees(nav_roll)),
+        "nav_pitch": 0.0,
+        "nav_bearing": _i16(math.degrees(wrap_pi(nb))),
+        "target_bearing": _i16(math.degrees(wrap_pi(target_bearing))),
+        "wp_dist": int(min(max(wp_dist, 0.0), 65535.0)),
+        "alt_error": f32(alt_error),
+        "aspd_error": f32(aspd_error * 100.0),
+        "xtrack_error": f32(xtrack_error),
+    }
+
+
+def position_target_global_int(time_boot_ms: int, lat_deg: float, lon_deg: float,
+                               alt_amsl_m: float) -> dict[str, Any]:
+    """POSITION_TARGET_GLOBAL_INT of a target location (``next_WP_loc``), position only."""
+    return {
+        "time_boot_ms": int(time_boot_ms),
+        "coordinate_frame": mc.MAV_FRAME_GLOBAL_INT,
+        "type_mask": 0xFFF8,  # velocities, accelerations, yaw and yaw rate ignored
+        "lat_int": round(lat_deg * 1e7),
+        "lon_int": round(lon_deg * 1e7),
+        "alt": f32(alt_amsl_m),
+        "vx": 0.0, "vy": 0.0, "vz": 0.0,
+        "afx": 0.0, "afy": 0.0, "afz": 0.0,
+        "yaw": 0.0, "yaw_rate": 0.0,
+    }
+
+
+def do_reposition_fields(
+    frame: LocalFrame, north: float, east: float, alt_amsl_m: float, *,
+    radius: float = 0.0, ccw: bool = False, change_mode: bool = False,
+) -> dict[str, Any]:
+    """COMMAND_INT fields (less targets) of MAV_CMD_DO_REPOSITION to a local point:
+    param2 bit 0 = change mode to GUIDED, param3 = loiter radius (> 0 to set one),
+    param4 = non-zero for counter-clockwise (ArduPlane's reading), altitude AMSL."""
+    lat, lon, _ = frame.to_geodetic(north, east)
+    return {
+        "frame": mc.MAV_FRAME_GLOBAL_INT,
+        "command": mc.MAV_CMD_DO_REPOSITION,
+        "current": 0,
+        "autocontinue": 0,
+        "param1": -1.0,  # ground speed: no change
+        "param2": 1.0 if change_mode else 0.0,
+        "param3": f32(radius),
+        "param4": 1.0 if ccw else 0.0,
+        "x": round(lat * 1e7),
+        "y": round(lon * 1e7),
+        "z": f32(alt_amsl_m),
+    }

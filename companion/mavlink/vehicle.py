@@ -1,7 +1,9 @@
-"""The vehicle port over MAVLink: routing, stream requests, retries, fence and reboots.
+"""The vehicle port over MAVLink: identity, routing, stream requests, retries, fence, reboots.
 
-One reader takes every received message. Only the vehicle's system is listened to
-(others are rejected and counted), bad input is decoded by
+One reader takes every received message. The vehicle's system id (and a ``udpin``
+link's peer) comes from its autopilot stream (:mod:`companion.mavlink.identity`);
+only that system is listened to (others are rejected and counted), and commanding
+waits until its position stream has confirmed it. Bad input is decoded by
 :mod:`companion.mavlink.messages`, whose ``ValueError(reason)`` is counted by reason,
 and the small state holders of :mod:`companion.vehicle` keep what was learned. Around
 it run the heartbeat (1 Hz), the bank re-sender (ArduPlane drops a forced roll after
@@ -19,6 +21,7 @@ from collections.abc import Callable
 from companion.config import FieldConfig
 from companion.mavlink import constants as mc
 from companion.mavlink.fence import FenceDownloader, fence_zones
+from companion.mavlink.identity import reports_autopilot_state
 from companion.mavlink.messages import (
     MAX_BEARING_STD_RAD,
     adsb_zone,
@@ -28,7 +31,9 @@ from companion.mavlink.messages import (
     zone_from_fields,
 )
 from companion.mavlink.outbox import BankHold, Outbox
+from companion.mavlink.params import PARAM_MESSAGES, ParamServer, ParamTable
 from companion.mavlink.transports.base import Link, Message
+from companion.mavlink.vehicle_identity import VehicleIdentity
 from companion.stats import MAX_REJECT_REASONS, ServiceStats
 from companion.types import TargetEstimate
 from companion.vehicle.clock import CLOCK_RESET_MS, ClockOrder
@@ -48,9 +53,6 @@ __all__ = ["MavlinkVehicle"]
 STREAM_IDS = (mc.MSG_ID_GLOBAL_POSITION_INT, mc.MSG_ID_ATTITUDE, mc.MSG_ID_VFR_HUD,
               mc.MSG_ID_WIND)
 MAX_EARLY = 500  # messages kept while waiting for the autopilot's first heartbeat
-#: Link rejections that suggest injection (vs. line noise); warned about periodically.
-SUSPECT_LINK_REJECTS = ("unsigned", "bad_signature", "replay", "foreign_peer")
-LINK_REJECT_LOG_PERIOD_S = 10.0
 WATCHDOG_PERIOD_S = 0.2
 #: Messages taken only from the autopilot component (HEARTBEAT and GLOBAL_POSITION_INT
 #: check it in their handlers); radar, NO_FLY_ZONE and ADS-B come from any component
@@ -68,16 +70,15 @@ class MavlinkVehicle(VehiclePort):
     """The port over one MAVLink :class:`Link` (see the module docstring)."""
 
     def __init__(self, config: FieldConfig, link: Link, stats: ServiceStats, *,
-                 clock: Callable[[], float]) -> None:
+                 clock: Callable[[], float], params: ParamTable | None = None) -> None:
         mav = config.mavlink
         self.config = config
         self.link = link
         self.stats = stats
         self._clock = clock
-        self.vehicle_id: int | None = mav.system_id
-        if mav.system_id is not None:
-            link.set_system_id(mav.system_id)
+        self.ident = VehicleIdentity(link, mav)
         self.outbox = Outbox(link, self._target)
+        self.params = ParamServer.over(config, self.outbox, params)  # GUID_* parameters
         self.watch = AutopilotWatch(mav.link_timeout_s)
         self.origin = OriginResolver(
             config.origin.frame() if config.origin is not None else None, mav.home_wait_s)
@@ -96,8 +97,6 @@ class MavlinkVehicle(VehiclePort):
         self.trigger = DecisionTrigger(round(config.guidance.decision_period_s * 1000.0),
                                        stats, clock)
         self._link_lost = asyncio.Event()
-        self._suspect_logged = 0
-        self._suspect_log_at = -math.inf
         self._handlers: dict[str, Callable[[Message], None]] = {
             "GLOBAL_POSITION_INT": self._on_position,
             "RADAR_TARGET_MEASUREMENT": self._on_radar,
@@ -120,8 +119,10 @@ class MavlinkVehicle(VehiclePort):
         return self._epoch
 
     def authority(self) -> Authority:
-        return Authority(True) if self.watch.may_command else Authority(False,
-                                                                        self.watch.why_not())
+        ident, watch = self.ident.current, self.watch  # the first reason that holds
+        why = ident.conflict or ("" if watch.may_command else watch.why_not()) or ident.why_not()
+        why = self.params.stand_down or why  # GUID_ENABLE=0 first: the operator's order
+        return Authority(not why, why)
 
     def snapshot(self, sample: StateSample) -> Snapshot:
         return Snapshot(sample, self.zones.in_view(sample.t_ms * 1e-3), self.wind,
@@ -192,7 +193,7 @@ class MavlinkVehicle(VehiclePort):
 
     async def _heartbeat(self) -> None:
         while True:
-            self.outbox.heartbeat(active=self.watch.may_command)
+            self.outbox.heartbeat(active=self.authority().may_command)
             await asyncio.sleep(1.0)
 
     async def _watchdog(self) -> None:
@@ -203,8 +204,9 @@ class MavlinkVehicle(VehiclePort):
                 log.warning("autopilot heartbeat lost for > %.1f s: commanding stopped",
                             self.watch.timeout_s)
                 self._link_lost.set()
+            self._sync_identity(now)
             self.fence.tick(now)
-            self._report_link_rejects(now)
+            self.ident.report_link_rejects(self.link.stats.rejected, now)
             await asyncio.sleep(WATCHDOG_PERIOD_S)
 
     async def _resender(self) -> None:
@@ -213,7 +215,7 @@ class MavlinkVehicle(VehiclePort):
         while True:
             sp = self.hold
             now = self._clock()
-            if sp is None or not self.watch.may_command or now - sp.decided_at > hold_s:
+            if sp is None or not self.authority().may_command or now - sp.decided_at > hold_s:
                 await asyncio.sleep(period)
                 continue
             due = sp.sent_at + period
@@ -229,17 +231,21 @@ class MavlinkVehicle(VehiclePort):
             sp.sent_at = now
             self.stats.resends += 1
 
-    def _report_link_rejects(self, now: float) -> None:
-        """Warn (at most every LINK_REJECT_LOG_PERIOD_S) while frames failing signing or
-        arriving from a stranger's address are being dropped: someone may be injecting."""
-        rej = self.link.stats.rejected
-        count = sum(rej[r] for r in SUSPECT_LINK_REJECTS)
-        if count > self._suspect_logged and now - self._suspect_log_at >= LINK_REJECT_LOG_PERIOD_S:
-            log.warning("link rejected %s so far (unsigned, wrongly signed, replayed or "
-                        "foreign-address MAVLink input)",
-                        {r: rej[r] for r in SUSPECT_LINK_REJECTS if rej[r]})
-            self._suspect_logged = count
-            self._suspect_log_at = now
+    @property
+    def vehicle_id(self) -> int | None:  # pinned, else the identity decision's
+        return self.ident.vehicle_id
+
+    def _sync_identity(self, now: float) -> None:
+        """Follow the identity decision (a new vehicle resets the track)."""
+        change = self.ident.update(now)
+        if change is not None and change.stand_down:
+            self.hold = None
+        if change is not None and change.new_vehicle:
+            self._early.clear()
+            self._reset_track(0)
+            self.watch = AutopilotWatch(self.config.mavlink.link_timeout_s)
+        if self.ident.streams_due(now):
+            self._request_streams()
 
     # -- routing ----------------------------------------------------------------------
 
@@ -247,14 +253,22 @@ class MavlinkVehicle(VehiclePort):
         return (self.vehicle_id or 0), self.config.mavlink.autopilot_component
 
     def dispatch(self, msg: Message) -> None:
-        """Take one received message (bad input is counted, never raised).
+        """Take one received message (bad input is counted, never raised), after the
+        identity decision. Until the autopilot's first HEARTBEAT (mode, arming) the other
+        messages wait in a short buffer, replayed in order after it: the first decision
+        instant is not lost to a late heartbeat."""
+        now = self._clock()
+        self.ident.observe(msg, now)
+        self._sync_identity(now)
+        self._route(msg)
 
-        Until the autopilot's first HEARTBEAT (its system id, mode and arming) the
-        other messages wait in a short buffer and are replayed in order after it, so
-        the first decision instant is not lost to a heartbeat that comes a little late.
-        """
+    def _route(self, msg: Message) -> None:
         if msg.name == "HEARTBEAT":
             self._guarded(self._on_heartbeat, msg)
+            return
+        if msg.name in PARAM_MESSAGES:  # a ground station's, from any system
+            if self.params.handle(msg, self.vehicle_id):
+                self.hold = None  # GUID_ENABLE=0: the forced roll stops at once
             return
         handler = self._handlers.get(msg.name)
         if handler is None:
@@ -304,23 +318,15 @@ class MavlinkVehicle(VehiclePort):
     # -- handlers ---------------------------------------------------------------------
 
     def _on_heartbeat(self, msg: Message) -> None:
-        mav = self.config.mavlink
-        not_autopilots = (mc.MAV_TYPE_GCS, mc.MAV_TYPE_ONBOARD_CONTROLLER)
-        is_autopilot = (msg.src_component == mav.autopilot_component
-                        and int(msg["autopilot"]) != mc.MAV_AUTOPILOT_INVALID
-                        and int(msg["type"]) not in not_autopilots)
-        if self.vehicle_id is not None and msg.src_system != self.vehicle_id:
-            self.stats.reject("foreign_system")
+        wrong = ("bad_system_id" if msg.src_system == 0  # the broadcast id: no vehicle's
+                 else "foreign_system" if self.vehicle_id not in (None, msg.src_system) else "")
+        if wrong:
+            self.stats.reject(wrong)
             return
-        if msg.src_system == 0:  # the broadcast id: no vehicle sends as system 0
-            self.stats.reject("bad_system_id")
-            return
-        if not is_autopilot:
+        if not self.ident.current.usable:
+            return  # the identity book has taken it into account
+        if not reports_autopilot_state(msg, self.config.mavlink.autopilot_component):
             return  # another component of the vehicle (a camera, the radar, a relay)
-        if self.vehicle_id is None:
-            self.vehicle_id = msg.src_system
-            log.info("vehicle system id %d learned from its heartbeat", msg.src_system)
-            self.link.set_system_id(msg.src_system)
         first = not self.watch.ever_seen
         before = (self.watch.armed, self.watch.mode_name)
         custom = int(msg["custom_mode"])
@@ -330,8 +336,9 @@ class MavlinkVehicle(VehiclePort):
             mode_name=mc.PLANE_MODE_NAMES.get(custom, str(custom)), now=self._clock())
         if appeared:
             self._link_up(first)
-            while self._early:
-                self.dispatch(self._early.popleft())
+            early, self._early = self._early, deque()
+            for m in early:
+                self._route(m)
         elif before != (self.watch.armed, self.watch.mode_name):
             log.info("autopilot: %s", "armed, GUIDED" if self.watch.guided_armed
                      else self.watch.why_not())
@@ -400,13 +407,8 @@ class MavlinkVehicle(VehiclePort):
         assert last is not None
         log.warning("autopilot clock restarted (%d -> %d ms): reboot? track reset",
                     last.t_ms, sample.t_ms)
-        self.history.clear()
         # Radar already stamped on the new clock is kept; the old clock's is not.
-        self.radar.restart((last.t_ms - CLOCK_RESET_MS) * 1000)
-        self.zones.clear_live()
-        self.hold = None
-        self._epoch += 1
-        self.trigger.restart()
+        self._reset_track((last.t_ms - CLOCK_RESET_MS) * 1000)
         self.stats.clock_resets += 1
         self.outbox.statustext("FAULT autopilot clock restarted: track reset",
                                mc.MAV_SEVERITY_WARNING)
@@ -414,6 +416,15 @@ class MavlinkVehicle(VehiclePort):
         for s in verdict.samples[:-1]:
             self.history.add(s)
         return True
+
+    def _reset_track(self, radar_cut_us: int) -> None:
+        """A new clock or a new vehicle: no track, no setpoint; radar before the cut goes."""
+        self.history.clear()
+        self.radar.restart(radar_cut_us)
+        self.zones.clear_live()
+        self.hold = None
+        self._epoch += 1
+        self.trigger.restart()
 
     def _on_radar(self, msg: Message) -> None:
         meas = radar_from_fields(msg.fields)

@@ -14,6 +14,7 @@ from companion.guidance import GuidanceConfig
 from companion.loop import DecisionLoop
 from companion.maths.airspeed import airspeed_setpoint
 from companion.step import DecisionStep
+from companion.testing.site import PAPER_LIMITS
 from companion.types import (
     Control,
     Decision,
@@ -21,13 +22,12 @@ from companion.types import (
     RadarMeasurement,
     TargetEstimate,
     UAVState,
-    VehicleLimits,
     Zone,
 )
 from companion.vehicle import Authority, RadarFix, Snapshot, StateSample, VehiclePort
 from companion.vehicle.port import Severity
 
-LIMITS = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
+LIMITS = PAPER_LIMITS
 UAV = UAVState(0.0, 0.0, 20.0, math.pi / 2)  # flying east at 20 m/s
 GRANTED = Authority(True)
 
@@ -112,6 +112,15 @@ def track(step: DecisionStep, port: RecordingPort, loop: DecisionLoop,
         rec = loop.cycle(sample(t_ms))
     assert rec is not None
     return rec
+
+
+def tracked_then_silent(lost_after_s: float = 3.0) -> tuple[RecordingPort, DecisionLoop]:
+    """A loop that tracked for 2 s (radar each second) and heard no radar since."""
+    port = RecordingPort()
+    step = make_step(lost_after_s=lost_after_s)
+    loop = DecisionLoop(step, port)
+    track(step, port, loop, 2000)
+    return port, loop
 
 
 class FixedDecisionStep(DecisionStep):
@@ -212,10 +221,7 @@ def test_a_failing_sink_does_not_stop_the_loop() -> None:
 
 def test_lost_target_escapes_a_zone_ahead() -> None:
     """Radar silent past lost_after_s, a zone straight ahead: AVOID, not wings level."""
-    port = RecordingPort()
-    step = make_step(lost_after_s=3.0)
-    loop = DecisionLoop(step, port)
-    track(step, port, loop, 2000)
+    port, loop = tracked_then_silent()
     port.zones = (Zone(7, 0.0, 150.0, 30.0, 60.0),)  # 150 m east, on the UAV's course
     rec = loop.cycle(sample(6000))
     assert rec.mode == Mode.AVOID and rec.notes == ("target lost: avoiding",)
@@ -225,10 +231,7 @@ def test_lost_target_escapes_a_zone_ahead() -> None:
 
 
 def test_lost_target_without_a_zone_flies_wings_level() -> None:
-    port = RecordingPort()
-    step = make_step(lost_after_s=3.0)
-    loop = DecisionLoop(step, port)
-    track(step, port, loop, 2000)
+    port, loop = tracked_then_silent()
     rec = loop.cycle(sample(6000))
     assert rec.mode == Mode.IDLE and rec.notes == ("target lost: wings level",)
     assert [c[1][0] for c in port.calls if c[0] == "bank"][-1] == 0.0
@@ -236,10 +239,7 @@ def test_lost_target_without_a_zone_flies_wings_level() -> None:
 
 
 def test_not_lost_just_before_the_limit() -> None:
-    port = RecordingPort()
-    step = make_step(lost_after_s=3.0)
-    loop = DecisionLoop(step, port)
-    track(step, port, loop, 2000)
+    _, loop = tracked_then_silent()
     rec = loop.cycle(sample(5000))  # 3.0 s of silence: stale, not lost
     assert rec.notes == ()
     assert rec.mode in (Mode.TRACK, Mode.COAST)

@@ -7,8 +7,8 @@ every field, foreign and own identities, floods) go through the real
 a decision is made on what was accepted. Invariants: nothing raises, every rejection
 has a reason, accepted input never makes the policy fail, and every command sent is
 within the configured limits and only follows an armed + GUIDED heartbeat of the
-vehicle's own autopilot. The generators are those of ``benchmarks/fuzz_soak.py``,
-whose ``--seconds N`` run is the longer soak.
+vehicle's own autopilot. The generators and the harness are in
+:mod:`companion.testing`; ``python benchmarks/fuzz_soak.py --seconds N`` is the longer soak.
 """
 
 from __future__ import annotations
@@ -16,25 +16,33 @@ from __future__ import annotations
 import asyncio
 import math
 import random
-from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from support import load_benchmark
 
 from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
 from companion.mavlink.signing import SigningConfig
+from companion.testing import frames
+from companion.testing.fake_autopilot import FakeAutopilot, FrameLink
+from companion.testing.harness import CaptureLink, Harness, check_record, make_config, soak
+from companion.testing.site import SYS
 from companion.vehicle import StateSample
 
-ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.timeout(120)
 
+VEHICLE = FakeAutopilot(FrameLink())
+BASE: list[bytes] = frames.corpus(FrameLink().codec)
 
-fz = load_benchmark("fuzz_soak")
-VEHICLE = fz.Vehicle()
-BASE: list[bytes] = fz.corpus(VEHICLE)
+
+def _valid(*steps: int, heartbeat: bool = True) -> list[bytes]:
+    """The vehicle's heartbeat and its steps at ``steps`` (ms), as frames."""
+    if heartbeat:
+        VEHICLE.heartbeat()
+    for t_ms in steps:
+        VEHICLE.step(t_ms)
+    return VEHICLE.take()
 #: What the codec may say about a frame it refuses (documented in Codec's docstring).
 CODEC_REASONS = {"bad_prefix", "truncated", "bad_incompat_flags", "unknown_id", "bad_crc",
                  "bad_payload", "unsigned", "bad_signature", "replay"}
@@ -47,12 +55,12 @@ def fast(n: int) -> settings:
 
 
 mutated = st.builds(
-    lambda i, kind, seed: fz.mutate(BASE[i], kind, random.Random(seed)),
-    st.integers(0, len(BASE) - 1), st.sampled_from(sorted(fz.MUTATIONS)), st.integers(0, 2**32))
+    lambda i, kind, seed: frames.mutate(BASE[i], kind, random.Random(seed)),
+    st.integers(0, len(BASE) - 1), st.sampled_from(sorted(frames.MUTATIONS)), st.integers(0, 2**32))
 events = st.one_of(
     st.binary(max_size=400),
     mutated,
-    st.builds(lambda seed, t: fz.random_frames(random.Random(seed), BASE, flood_max=300,
+    st.builds(lambda seed, t: frames.random_frames(random.Random(seed), BASE, flood_max=300,
                                                t_ms=t),
               st.integers(0, 2**32), st.sampled_from((0, 1000, 2000, 60_000))),
 )
@@ -110,12 +118,12 @@ def _decide(h: object) -> None:
 def test_vehicle_view_survives_fuzzed_traffic(before: list[object], after: list[object],
                                               origin_known: bool) -> None:
     overrides = {} if origin_known else {"origin": None, "mavlink.home_wait_s": 0.0}
-    h = fz.Harness(fz.make_config(**overrides))
-    valid = [VEHICLE.heartbeat(), *VEHICLE.step(0), *VEHICLE.step(1000)]
+    h = Harness(make_config(**overrides))
+    valid = _valid(0, 1000)
     for datagram in (*_datagrams(before), *valid, *_datagrams(after)):
         h.dispatch_datagram(datagram)  # must not raise
     _decide(h)
-    fz.check_record(h.service, h.violations)
+    check_record(h.service, h.violations)
     assert h.violations == []
     assert h.service.stats.faults == 0, "accepted input made the policy fail"
     assert h.service.stats.rejected["radar_filter_error"] == 0, "accepted input broke the filter"
@@ -130,23 +138,23 @@ def test_edge_values_in_every_handled_message(seed: int, n: int) -> None:
     """Well-formed frames (valid CRC) of every handled message with edge field values,
     dated at the decision instant, from the vehicle: counted or used, never fatal."""
     rng = random.Random(seed)
-    h = fz.Harness()
-    codec = Codec(fz.SYS, 1)
-    for datagram in (VEHICLE.heartbeat(), *VEHICLE.step(0)):
+    h = Harness()
+    codec = Codec(SYS, 1)
+    for datagram in _valid(0):
         h.dispatch_datagram(datagram)
     for _ in range(n):
-        name = rng.choice(fz.HANDLED)
-        comp, fields = fz.templates()[name]
-        edited = fz.edge_fields(name, fz.timed(name, fields, 1000), rng, rng.randint(1, 3))
+        name = rng.choice(frames.HANDLED)
+        comp, fields = frames.templates()[name]
+        edited = frames.edge_fields(name, frames.timed(name, fields, 1000), rng, rng.randint(1, 3))
         try:
             frame = codec.encode(name, edited, component_id=comp)
         except Exception:  # a value the packer refuses (pymavlink's own checks)
             continue
         h.dispatch_datagram(frame)
-    for datagram in VEHICLE.step(1000):
+    for datagram in _valid(1000, heartbeat=False):
         h.dispatch_datagram(datagram)
     _decide(h)
-    fz.check_record(h.service, h.violations)
+    check_record(h.service, h.violations)
     assert h.violations == []
     assert h.service.stats.faults == 0
     assert h.service.stats.rejected["radar_filter_error"] == 0
@@ -159,7 +167,7 @@ def test_edge_values_in_every_handled_message(seed: int, n: int) -> None:
 def test_running_service_soak_short(seed: int, signing: bool) -> None:
     """A few seconds of the soak: the service never dies, never commands outside the
     limits, and obeys the real vehicle again as soon as the garbage stops."""
-    result = asyncio.run(fz.soak(3.0, seed, signing=signing, flood_max=1000))
+    result = asyncio.run(soak(3.0, seed, signing=signing, flood_max=1000))
     assert result.crashed is None
     assert result.violations == []
     assert result.live
@@ -195,23 +203,23 @@ def test_sim_autopilot_survives_fuzzed_commands(seed: int, n: int) -> None:
 
     rng = random.Random(seed)
     scenario = load_scenario("reference").model_copy(update={"duration_s": 5.0})
-    link = fz.CaptureLink(Codec(1, 1))
+    link = CaptureLink(Codec(1, 1))
     runner = SimRunner(scenario, 0, link, RunOptions(fence=True))
     codec = Codec(1, 191)
     t = 0.0
     for _ in range(n):
         name = rng.choice(SIM_INPUTS)
-        payload = fz.structured_payload(name, rng)
-        fields = fz.field_names(name)
+        payload = frames.structured_payload(name, rng)
+        fields = frames.field_names(name)
         if rng.random() < 0.7:  # aim it at the sim (target_system 1, component 1)
             for f in ("target_system", "target_component"):
                 if f in fields:
-                    payload = fz.set_field(name, payload, f, 1)
+                    payload = frames.set_field(name, payload, f, 1)
         if "command" in fields and rng.random() < 0.8:  # one the sim knows
-            payload = fz.set_field(name, payload, "command", rng.choice(SIM_COMMANDS))
+            payload = frames.set_field(name, payload, "command", rng.choice(SIM_COMMANDS))
         if name == "SET_ATTITUDE_TARGET" and rng.random() < 0.5:
-            payload = fz.set_field(name, payload, "type_mask", 0xC6)
-        frame = fz.build_frame(fz.message_id(name), payload, sysid=1, compid=191)
+            payload = frames.set_field(name, payload, "type_mask", 0xC6)
+        frame = frames.build_frame(frames.message_id(name), payload, sysid=1, compid=191)
         for msg in codec.decode(frame):
             if msg.name == "SET_ATTITUDE_TARGET":
                 runner._on_attitude_target(msg)

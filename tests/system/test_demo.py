@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -15,8 +14,9 @@ pytest.importorskip("sim_autopilot.runner")
 
 from companion.decision_log import read_decisions
 from companion.demo import DemoOptions, plot_trajectory, run_demo, sim_command
+from companion.testing.processes import child_env
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
@@ -64,8 +64,7 @@ async def test_run_demo_in_process(tmp_path: Path) -> None:
 @pytest.mark.timeout(120)
 def test_demo_command_end_to_end(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+    env = child_env()
     res = subprocess.run(
         [sys.executable, "-m", "companion", "demo", "--scenario",
          str(short_scenario(tmp_path, 8.0)), "--policy", "constrained", "--seed", "5",

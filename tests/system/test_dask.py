@@ -7,15 +7,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from support import short_scenario
 
+from companion.testing.processes import child_env
+from companion.testing.site import short_scenario
 from sim_autopilot.campaign import run_campaign, run_tasks, tasks_for
 from sim_autopilot.scenario import Scenario, parse_scenario
 
 distributed = pytest.importorskip("distributed")
 pytest.importorskip("dask")
-
-REPO = Path(__file__).resolve().parents[1]
 
 SCENARIO: dict[str, Any] = short_scenario("dask_short", 15, obstacle=(-10, 190))
 POLICIES = ["none", "hierarchical"]
@@ -31,7 +30,7 @@ def scenario() -> Scenario:
 def cluster() -> Any:
     # spawned workers must import the project from this checkout
     old = os.environ.get("PYTHONPATH")
-    os.environ["PYTHONPATH"] = os.pathsep.join([str(REPO), *([old] if old else [])])
+    os.environ["PYTHONPATH"] = child_env()["PYTHONPATH"]
     try:
         with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                       dashboard_address=None) as c:

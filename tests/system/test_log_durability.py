@@ -23,81 +23,25 @@ import os
 import random
 import signal
 import struct
-import subprocess
-import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import pytest
-import yaml
 
-from companion.config import load_config, nested_overrides
-from companion.demo import free_udp_port, scenario_overrides
+from companion.config import load_config
 from companion.mavlink.codec import Codec
 from companion.mavlink.tlog import read_tlog
-from sim_autopilot.scenario import load_scenario
+from companion.testing.processes import ProcessLoop
 
-ROOT = Path(__file__).resolve().parent.parent
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(120)]
 
 
-def _env() -> dict[str, str]:
-    e = dict(os.environ)
-    e["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), e.get("PYTHONPATH")) if p)
-    return e
-
-
-class Loop:
-    """The sim (udpin, lockstep) and, unless ``companion=False``, the companion process."""
-
-    def __init__(self, tmp: Path, steps: int, *, log_dir: Path | None, companion: bool = True,
-                 decision_timeout: float = 5.0) -> None:
-        scenario = load_scenario("reference").model_copy(update={"duration_s": float(steps)})
-        scn = tmp / "short.yaml"
-        scn.write_text(yaml.safe_dump(scenario.model_dump()))
-        self.overrides = {**scenario_overrides(scenario), "guidance.policy": "hierarchical"}
-        self.field = tmp / "field.yaml"
-        self.field.write_text(yaml.safe_dump(nested_overrides(self.overrides)))
-        self.tmp = tmp
-        self.port = free_udp_port()
-        self.summary = tmp / "summary.json"
-        self.sim_log = open(tmp / "sim.log", "wb")  # noqa: SIM115
-        self.comp_log = open(tmp / "companion.log", "wb")  # noqa: SIM115
-        self.sim = subprocess.Popen(
-            [sys.executable, "-m", "sim_autopilot", "--mavlink", f"udpin:127.0.0.1:{self.port}",
-             "--scenario", str(scn), "--seed", "2", "--summary", str(self.summary),
-             "--lockstep", "--decision-timeout", str(decision_timeout), "--connect-timeout",
-             "40", "--settle-time", "0.5"],
-            stdout=self.sim_log, stderr=subprocess.STDOUT, env=_env(), cwd=tmp)
-        self.companion: subprocess.Popen[bytes] | None = None
-        if companion:
-            args = ["--log-dir", str(log_dir)] if log_dir is not None else []
-            self.companion = subprocess.Popen(
-                [sys.executable, "-m", "companion", "--mavlink", f"udpout:127.0.0.1:{self.port}",
-                 "--config", str(self.field), *args],
-                stdout=self.comp_log, stderr=subprocess.STDOUT, env=_env(), cwd=tmp)
-
-    def sim_summary(self, timeout: float) -> dict[str, Any]:
-        assert self.sim.wait(timeout) == 0, (self.tmp / "sim.log").read_text()[-3000:]
-        return dict(json.loads(self.summary.read_text()))
-
-    def close(self) -> None:
-        for p in (self.sim, self.companion):
-            if p is not None and p.poll() is None:
-                p.kill()
-                p.wait(10)
-        self.sim_log.close()
-        self.comp_log.close()
-
-
-@pytest.fixture
-def loops() -> Iterator[list[Loop]]:
-    made: list[Loop] = []
-    yield made
-    for loop in made:
-        loop.close()
+def _loop(tmp: Path, steps: int, *, log_dir: Path | None, companion: bool = True,
+          decision_timeout: float = 5.0) -> ProcessLoop:
+    """The sim (lockstep, seed 2, ``steps`` s of the reference) and the companion."""
+    return ProcessLoop(tmp, duration_s=steps, seed=2, companion=companion, log_dir=log_dir,
+                       sim_args=["--decision-timeout", str(decision_timeout),
+                                 "--connect-timeout", "40", "--settle-time", "0.5"])
 
 
 def _tlog_records(path: Path) -> tuple[list[bytes], bytes]:
@@ -121,8 +65,9 @@ def _tlog_records(path: Path) -> tuple[list[bytes], bytes]:
     return out, data[pos:]
 
 
-def test_decision_log_and_tlog_survive_sigkill(tmp_path: Path, loops: list[Loop]) -> None:
-    loop = Loop(tmp_path, 30, log_dir=tmp_path / "logs", decision_timeout=0.3)
+def test_decision_log_and_tlog_survive_sigkill(tmp_path: Path,
+                                               loops: list[ProcessLoop]) -> None:
+    loop = _loop(tmp_path, 30, log_dir=tmp_path / "logs", decision_timeout=0.3)
     loops.append(loop)
     assert loop.companion is not None
     deadline = time.monotonic() + 60
@@ -133,7 +78,7 @@ def test_decision_log_and_tlog_survive_sigkill(tmp_path: Path, loops: list[Loop]
             decisions = runs[0]
             break
         time.sleep(0.01)
-    assert decisions is not None, (tmp_path / "companion.log").read_text()[-3000:]
+    assert decisions is not None, loop.log("companion")
     time.sleep(random.Random(7).uniform(0.0, 0.04))  # somewhere inside a cycle
     loop.companion.send_signal(signal.SIGKILL)  # mid-run, no chance to flush or close
     assert loop.companion.wait(10) == -signal.SIGKILL
@@ -173,10 +118,11 @@ def test_decision_log_and_tlog_survive_sigkill(tmp_path: Path, loops: list[Loop]
     assert logged <= sent and len(sent - logged) <= 1
 
 
-def test_unwritable_log_dir_warns_and_flying_goes_on(tmp_path: Path, loops: list[Loop]) -> None:
+def test_unwritable_log_dir_warns_and_flying_goes_on(tmp_path: Path,
+                                                     loops: list[ProcessLoop]) -> None:
     blocker = tmp_path / "not-a-dir"
     blocker.write_text("a regular file where the log directory's parent should be\n")
-    loop = Loop(tmp_path, 8, log_dir=blocker / "logs")
+    loop = _loop(tmp_path, 8, log_dir=blocker / "logs")
     loops.append(loop)
     summary = loop.sim_summary(60)
     assert loop.companion is not None
@@ -192,7 +138,8 @@ def test_unwritable_log_dir_warns_and_flying_goes_on(tmp_path: Path, loops: list
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
-async def test_full_disk_warns_and_flying_goes_on(tmp_path: Path, loops: list[Loop],
+async def test_full_disk_warns_and_flying_goes_on(tmp_path: Path,
+                                                  loops: list[ProcessLoop],
                                                   monkeypatch: pytest.MonkeyPatch,
                                                   caplog: pytest.LogCaptureFixture) -> None:
     """Writes to /dev/full fail with ENOSPC: the companion (in-process) warns once per
@@ -203,7 +150,7 @@ async def test_full_disk_warns_and_flying_goes_on(tmp_path: Path, loops: list[Lo
     monkeypatch.setattr(dl, "DECISIONS_FILE", "/dev/full")  # run_dir / "/dev/full"
     monkeypatch.setattr(dl, "TLOG_FILE", "/dev/full")
     steps = 6
-    loop = Loop(tmp_path, steps, log_dir=None, companion=False)
+    loop = _loop(tmp_path, steps, log_dir=None, companion=False)
     loops.append(loop)
     config = load_config(None, {**loop.overrides, "mavlink.url": f"udpout:127.0.0.1:{loop.port}",
                                 "logging.dir": str(tmp_path / "logs")})

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -22,8 +21,9 @@ from companion.config import (
 )
 from companion.errors import ConfigError
 from companion.guidance import ConstrainedParams, GuidanceConfig, PenaltyParams
+from companion.testing.processes import child_env
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "field-config.yaml"
 DOC = ROOT / "docs" / "field-config.md"
 
@@ -74,6 +74,7 @@ def test_doc_names_every_key() -> None:
                                                     "tracker", "obstacles", "setpoints",
                                                     "logging", "mavlink.signing",
                                                     "guidance.penalty",
+                                                    "guidance.hierarchical",
                                                     "guidance.constrained"}]
     assert missing == []
 
@@ -83,7 +84,7 @@ def test_guidance_config_carries_the_settings(tmp_path: Path) -> None:
 vehicle: {speed_min: 15, speed_max: 25, accel_max: 2, bank_max_deg: 30}
 radar: {sigma_r: 0.02, sigma_phi: 0.0002}
 guidance: {policy: constrained, decision_period_s: 0.5, horizon: 4, sensor_range_m: 800,
-           penalty: {alpha: 2.0}, constrained: {margin_m: 25}}
+           margin_m: 25, penalty: {alpha: 2.0}, constrained: {subpoints: 2}}
 tracker: {accel_noise: 0.8, stale_after_s: 3}
 """)
     g = load_config(path, {}).guidance_config()
@@ -93,7 +94,8 @@ tracker: {accel_noise: 0.8, stale_after_s: 3}
     assert (g.radar.sigma_r, g.radar.sigma_phi, g.tracker.accel_noise) == (0.02, 0.0002, 0.8)
     assert g.tracker.stale_after_s == 3
     assert g.params["penalty"] == PenaltyParams(alpha=2.0)
-    assert g.params["constrained"] == ConstrainedParams(margin_m=25)
+    assert g.margin == 25.0
+    assert g.params["constrained"] == ConstrainedParams(subpoints=2)
 
 
 def test_doc_settings_tables_are_generated_from_the_models() -> None:
@@ -105,8 +107,7 @@ def test_doc_settings_tables_are_generated_from_the_models() -> None:
 
 
 def test_markdown_command_prints_the_tables(tmp_path: Path) -> None:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+    env = child_env()
     res = subprocess.run([sys.executable, "-m", "companion.config", "--markdown"], cwd=tmp_path,
                          env=env, capture_output=True, text=True, timeout=60)
     assert res.returncode == 0 and res.stdout == settings_markdown()
@@ -202,8 +203,7 @@ def test_config_is_frozen() -> None:
 
 
 def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+    env = child_env()
     return subprocess.run([sys.executable, "-m", "companion", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=60)
 

@@ -21,6 +21,7 @@ from companion.guidance.policies import (
     PenaltyPolicy,
     TrackingPolicy,
     escape_control,
+    look_ahead,
 )
 from companion.guidance.problem import DecisionProblem, build_avoidance, build_problem
 from companion.maths.models import uav_step
@@ -45,10 +46,10 @@ TEST_PENALTY = PenaltyParams(alpha=4.0, c1=1.0, c2=4.0, scale=150.0)
 
 
 def make_problem(uav: UAVState, tgt_pos, zones, tgt_vel=(0.0, 0.0), t=0.0,
-                 horizon=H, radar=None) -> DecisionProblem:
+                 horizon=H, radar=None, margin=0.0) -> DecisionProblem:
     est = TargetEstimate(t, np.array([*tgt_pos, *tgt_vel], float), np.eye(4) * 25.0)
     return build_problem(t, uav, est, zones, dt=DT, horizon=horizon, limits=LIM,
-                         radar=radar or RadarModel())
+                         radar=radar or RadarModel(), margin=margin)
 
 
 def waypoints(uav: UAVState, plan: np.ndarray) -> np.ndarray:
@@ -366,11 +367,11 @@ def test_penalty_policy_modes_and_limits():
 def test_constrained_keeps_every_waypoint_outside_grown_zone():
     zone = Zone(1, 250.0, 0.0, 50.0, 100.0)
     margin = 15.0
-    pb = make_problem(NORTH, (600.0, 0.0), [zone])  # the target lies beyond the zone
+    pb = make_problem(NORTH, (600.0, 0.0), [zone], margin=margin)  # target beyond the zone
     blind = TrackingPolicy().decide(pb)
     wp_blind = waypoints(NORTH, blind.plan)
     assert np.min(np.hypot(*(wp_blind[2:] - [250.0, 0.0]).T)) < 100.0  # the blind plan enters
-    d = ConstrainedPolicy(ConstrainedParams(margin_m=margin)).decide(pb)
+    d = ConstrainedPolicy().decide(pb)
     assert_within_limits(d)
     wp = waypoints(NORTH, d.plan)
     dist = np.hypot(*(wp[2:] - [250.0, 0.0]).T)
@@ -381,8 +382,8 @@ def test_constrained_keeps_every_waypoint_outside_grown_zone():
 def test_constrained_ellipse_waypoints_outside_grown_ellipse():
     zone = Zone(1, 260.0, 0.0, 60.0, 160.0, minor_ratio=0.4, orientation=math.pi / 2)
     margin = 15.0
-    pb = make_problem(NORTH, (600.0, 0.0), [zone])
-    d = ConstrainedPolicy(ConstrainedParams(margin_m=margin)).decide(pb)
+    pb = make_problem(NORTH, (600.0, 0.0), [zone], margin=margin)
+    d = ConstrainedPolicy().decide(pb)
     assert_within_limits(d)
     wp = waypoints(NORTH, d.plan)[2:]
     rel = wp - [260.0, 0.0]
@@ -395,8 +396,9 @@ def test_constrained_moving_zone_all_waypoints_clear():
     # 250 - 90 = 160 m to the grown boundary: within the 180 m reach
     zone = Zone(1, 0.0, 250.0, 40.0, 80.0, vel_north=0.0, vel_east=-10.0)
     margin = 10.0
-    pb = make_problem(UAVState(0.0, 0.0, 20.0, math.pi / 2), (0.0, 700.0), [zone])
-    d = ConstrainedPolicy(ConstrainedParams(margin_m=margin)).decide(pb)
+    pb = make_problem(UAVState(0.0, 0.0, 20.0, math.pi / 2), (0.0, 700.0), [zone],
+                      margin=margin)
+    d = ConstrainedPolicy().decide(pb)
     wp = waypoints(pb.uav, d.plan)
     for i in range(2, H + 2):
         assert math.hypot(*(wp[i] - centre_at(zone, i * DT))) >= 80.0 + margin - 0.05
@@ -407,7 +409,7 @@ def test_constrained_fast_approaching_zone_is_respected():
     # grown boundary is 340 - 115 = 225 m away, so _relevant() drops it.
     zone = Zone(1, 340.0, 0.0, 60.0, 100.0, vel_north=-30.0)
     margin = 15.0
-    pb = make_problem(NORTH, (700.0, 0.0), [zone])
+    pb = make_problem(NORTH, (700.0, 0.0), [zone], margin=margin)
 
     def clearance(plan):
         wp = waypoints(NORTH, plan)
@@ -417,7 +419,7 @@ def test_constrained_fast_approaching_zone_is_respected():
     # a feasible plan exists: full right bank throughout
     hard_right = np.vstack([np.zeros(H), np.full(H, LIM.bank_max)])
     assert clearance(hard_right) > 0.0
-    d = ConstrainedPolicy(ConstrainedParams(margin_m=margin)).decide(pb)
+    d = ConstrainedPolicy().decide(pb)
     assert clearance(d.plan) >= -0.05
 
 
@@ -428,9 +430,13 @@ def test_constrained_falls_back_to_escape_when_infeasible():
     d = ConstrainedPolicy().decide(pb)
     assert d.mode == AVOID and d.threats == (1,)
     assert_within_limits(d)
-    z_esc, dist = escape_control(pb, pb.zones[0])
+    z_esc, clearance = look_ahead(pb)  # the constrained policy's escape by default
     assert d.control == Control(z_esc[0], z_esc[H])
-    assert d.objective == pytest.approx(dist)
+    assert d.objective == pytest.approx(clearance)
+    paper = ConstrainedPolicy(ConstrainedParams(escape="two-step")).decide(pb)
+    z_two, dist = escape_control(pb, pb.zones[0])
+    assert paper.control == Control(z_two[0], z_two[H])
+    assert paper.objective == pytest.approx(dist)
 
 
 def test_constrained_tracks_when_no_zone_is_reachable():
@@ -447,7 +453,8 @@ def test_constrained_constraint_jacobian_vs_finite_differences():
     pol = ConstrainedPolicy()
     z = np.concatenate([np.full(H, 0.4), np.linspace(-0.3, 0.3, H)])
     vals, jac = pol.constraints(pb, list(pb.zones), z)
-    assert vals.shape == (H,) and jac.shape == (H, 2 * H)
+    n = H + (H + 1) * pol.params.subpoints  # waypoints 2..H+1, then the arc points
+    assert vals.shape == (n,) and jac.shape == (n, 2 * H)
     num = np.zeros_like(jac)
     for k in range(z.size):
         zp, zm = z.copy(), z.copy()

@@ -4,7 +4,6 @@ and a smoke run of the decision-time benchmark script."""
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -12,11 +11,12 @@ from typing import Any
 
 import pytest
 import yaml
-from support import short_scenario
 
+from companion.testing.processes import child_env
+from companion.testing.site import short_scenario
 from sim_autopilot.cli import main
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 SHORT: dict[str, Any] = short_scenario("cli_short", 8)
 
@@ -30,10 +30,7 @@ def write_scenario(tmp_path: Path, name: str = "short.yaml", **changes: Any) -> 
 
 def run_module(args: list[str], cwd: Path, timeout: float = 60.0,
                module: bool = True) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(
-        [str(REPO), *([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])])
-    env["MPLBACKEND"] = "Agg"
+    env = {**child_env(), "MPLBACKEND": "Agg"}
     cmd = [sys.executable, "-m", "sim_autopilot", *args] if module else [sys.executable, *args]
     return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True,
                           timeout=timeout, check=False)

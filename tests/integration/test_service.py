@@ -7,145 +7,32 @@ radar and zones as the sim would; the tests check what the service answers.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import io
 import itertools
 import json
 import logging
 import math
-from collections.abc import AsyncIterator, Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 
-from companion.config import FieldConfig, load_config
 from companion.decision_log import DecisionLog, DecisionRecord, read_decisions
-from companion.frames import LocalFrame
 from companion.mavlink import constants as mc
 from companion.mavlink import messages as wire
 from companion.mavlink.messages import quaternion_bank
-from companion.mavlink.transports import Link, Message, VirtualBus
+from companion.mavlink.transports import VirtualBus
 from companion.service import CompanionService
 from companion.status import StatusLine, format_status
-from companion.types import Control, Decision, RadarMeasurement, UAVState, Zone
+from companion.testing.fake_autopilot import attitude, fly, named, statustext
+from companion.testing.frames import templates
+from companion.testing.harness import on_bus as running
+from companion.testing.site import ALT, FRAME
+from companion.testing.site import field_config as make_config
+from companion.types import Control, Decision, UAVState, Zone
 
-ORIGIN = {"lat_deg": 47.397742, "lon_deg": 8.545594, "alt_m": 488.0}
-FRAME = LocalFrame(ORIGIN["lat_deg"], ORIGIN["lon_deg"], ORIGIN["alt_m"])
-ALT = 120.0
-WAIT = 5.0  # s: the longest any single expected message may take
 pytestmark = pytest.mark.timeout(60)
-
-
-def make_config(**overrides: Any) -> FieldConfig:
-    return load_config(None, {"origin": ORIGIN, **overrides})
-
-
-class FakeAutopilot:
-    """The vehicle's end of the bus: autopilot component 1, radar 25, obstacle sensor 26."""
-
-    def __init__(self, link: Link) -> None:
-        self.link = link
-        self.received: list[Message] = []
-        self._returned: set[int] = set()
-
-    def heartbeat(self, *, armed: bool = True, mode: int = mc.PLANE_MODE_GUIDED) -> None:
-        base = mc.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mc.MAV_MODE_FLAG_SAFETY_ARMED if armed
-                                                       else 0)
-        self.link.send("HEARTBEAT", type=mc.MAV_TYPE_FIXED_WING,
-                       autopilot=mc.MAV_AUTOPILOT_ARDUPILOTMEGA, base_mode=base,
-                       custom_mode=mode, system_status=mc.MAV_STATE_ACTIVE, mavlink_version=3)
-
-    def position(self, t_ms: int, uav: UAVState) -> None:
-        self.link.send("GLOBAL_POSITION_INT", **wire.global_position_int(uav, FRAME, t_ms, ALT))
-
-    def radar(self, t_ms: int, uav: UAVState, target: tuple[float, float],
-              **fields: Any) -> None:
-        dn, de = target[0] - uav.north, target[1] - uav.east
-        m = RadarMeasurement(t_ms * 1e-3, math.hypot(dn, de), math.atan2(de, dn))
-        self.link.send_as(mc.RADAR_COMPONENT_ID, "RADAR_TARGET_MEASUREMENT",
-                          **{**wire.radar_target_measurement(m), **fields})
-
-    def zone(self, t_ms: int, zone: Zone, *, active: bool = True) -> None:
-        fields = wire.no_fly_zone(zone, FRAME, t_ms * 1e-3)
-        fields["flags"] = 1 if active else 0
-        self.link.send_as(mc.OBSTACLE_SENSOR_COMPONENT_ID, "NO_FLY_ZONE", **fields)
-
-    def step(self, t_ms: int, uav: UAVState, target: tuple[float, float] | None) -> None:
-        """One lockstep step: the radar first, then the position of the same instant."""
-        if target is not None:
-            self.radar(t_ms, uav, target)
-        self.position(t_ms, uav)
-
-    async def expect(self, pred: Callable[[Message], bool], timeout: float = WAIT) -> Message:
-        """The first message satisfying ``pred`` not yet returned by ``expect``: one
-        already received, else the next to arrive (all are kept in ``received``)."""
-        for msg in self.received:
-            if id(msg) not in self._returned and pred(msg):
-                self._returned.add(id(msg))
-                return msg
-
-        async def loop() -> Message:
-            while True:
-                msg = await self.link.recv()
-                self.received.append(msg)
-                if pred(msg):
-                    self._returned.add(id(msg))
-                    return msg
-        return await asyncio.wait_for(loop(), timeout)
-
-    async def drain(self, duration: float) -> list[Message]:
-        """Everything arriving within ``duration`` seconds."""
-        return [m for _, m in await self.drain_timed(duration)]
-
-    async def drain_timed(self, duration: float) -> list[tuple[float, Message]]:
-        """Like :meth:`drain`, with each message's arrival time (event-loop clock)."""
-        loop = asyncio.get_running_loop()
-        out: list[tuple[float, Message]] = []
-        with contextlib.suppress(asyncio.TimeoutError):
-            async with asyncio.timeout(duration):
-                while True:
-                    msg = await self.link.recv()
-                    self.received.append(msg)
-                    out.append((loop.time(), msg))
-        return out
-
-
-def named(name: str, **want: Any) -> Callable[[Message], bool]:
-    return lambda m: m.name == name and all(m.get(k) == v for k, v in want.items())
-
-
-def attitude(t_ms: int) -> Callable[[Message], bool]:
-    return named("SET_ATTITUDE_TARGET", time_boot_ms=t_ms)
-
-
-def statustext(prefix: str) -> Callable[[Message], bool]:
-    return lambda m: m.name == "STATUSTEXT" and str(m["text"]).startswith(prefix)
-
-
 UAV0 = UAVState(-200.0, -100.0, 20.0, math.pi / 2)
-TARGET = (0.0, 0.0)
-
-
-def fly(uav: UAVState, dt: float) -> UAVState:
-    """Straight-line flight (the tests do not need the service's bank applied)."""
-    return UAVState(uav.north + uav.speed * dt * math.cos(uav.course),
-                    uav.east + uav.speed * dt * math.sin(uav.course), uav.speed, uav.course)
-
-
-@contextlib.asynccontextmanager
-async def running(config: FieldConfig, sinks: tuple[Any, ...] = ()
-                  ) -> AsyncIterator[tuple[CompanionService, FakeAutopilot]]:
-    bus = VirtualBus((1, mc.MAV_COMP_ID_ONBOARD_COMPUTER), (1, mc.MAV_COMP_ID_AUTOPILOT1))
-    service = CompanionService(config, bus.a, sinks=sinks)
-    fake = FakeAutopilot(bus.b)
-    task = asyncio.create_task(service.run())
-    try:
-        yield service, fake
-    finally:
-        service.stop()
-        await asyncio.wait_for(task, WAIT)
 
 
 # -- identity, streams, the decision outputs ------------------------------------------
@@ -160,7 +47,7 @@ async def test_guided_armed_decision_outputs() -> None:
         assert (hb.src_system, hb.src_component) == (1, 191)
         ap.heartbeat()
         await ap.expect(statustext("policy=hierarchical"))
-        ap.step(0, UAV0, TARGET)
+        ap.step(0, UAV0)
         att = await ap.expect(attitude(0))
         msgs = ap.received
         names = [m.name for m in msgs]
@@ -190,7 +77,7 @@ async def test_guided_armed_decision_outputs() -> None:
         await ap.expect(statustext("TRACK"))
         # A position between instants decides nothing; the one reaching 1 s does.
         ap.position(500, fly(UAV0, 0.5))
-        ap.step(1000, fly(UAV0, 1.0), TARGET)
+        ap.step(1000, fly(UAV0, 1.0))
         await ap.expect(attitude(1000))
         assert service.stats.decisions == 2
         assert not [m for m in ap.received if m.name == "SET_ATTITUDE_TARGET"
@@ -200,7 +87,7 @@ async def test_guided_armed_decision_outputs() -> None:
 async def test_messages_before_the_first_heartbeat_are_not_lost() -> None:
     """The lockstep sim may publish step 0 before its first heartbeat arrives."""
     async with running(make_config()) as (service, ap):
-        ap.step(0, UAV0, TARGET)
+        ap.step(0, UAV0)
         await asyncio.sleep(0.05)
         ap.heartbeat()
         await ap.expect(attitude(0))
@@ -216,7 +103,7 @@ async def test_nothing_commanded_unless_guided_and_armed(armed: bool, mode: int,
     async with running(make_config()) as (service, ap):
         ap.heartbeat(armed=armed, mode=mode)
         for k in range(3):
-            ap.step(k * 1000, fly(UAV0, k), TARGET)
+            ap.step(k * 1000, fly(UAV0, k))
             await ap.expect(named("FOLLOW_TARGET", timestamp=k * 1000))
         await ap.expect(statustext(f"IDLE: {reason}"))
         await ap.drain(0.3)
@@ -224,7 +111,7 @@ async def test_nothing_commanded_unless_guided_and_armed(armed: bool, mode: int,
         assert service.stats.decisions == 3 and service.stats.commands == 0
         # Switching to GUIDED and arming starts the commanding.
         ap.heartbeat()
-        ap.step(3000, fly(UAV0, 3), TARGET)
+        ap.step(3000, fly(UAV0, 3))
         await ap.expect(attitude(3000))
 
 
@@ -234,7 +121,7 @@ async def test_controls_are_clamped_to_the_limits() -> None:
         wild = Decision(Control(50.0, 3.0), "TRACK", 0.0, np.zeros((2, cfg.guidance.horizon)))
         service.step.core.decide = lambda t, uav, zones: wild  # type: ignore[method-assign]
         ap.heartbeat()
-        ap.step(0, UAV0, TARGET)
+        ap.step(0, UAV0)
         att = await ap.expect(attitude(0))
         speed = next(m for m in ap.received if m.name == "COMMAND_INT")
         assert quaternion_bank(att["q"]) == pytest.approx(math.radians(20.0), abs=1e-6)
@@ -248,7 +135,7 @@ async def test_bank_never_beyond_limits_over_a_run() -> None:
         ap.heartbeat()
         uav = UAVState(50.0, 0.0, 20.0, 0.0)  # flying away from the target: hard turns
         for k in range(6):
-            ap.step(k * 1000, uav, TARGET)
+            ap.step(k * 1000, uav)
             att = await ap.expect(attitude(k * 1000))
             assert abs(quaternion_bank(att["q"])) <= math.radians(25.0) + 1e-6
             uav = fly(uav, 1.0)
@@ -257,16 +144,16 @@ async def test_bank_never_beyond_limits_over_a_run() -> None:
 async def test_bad_input_is_counted_not_fatal() -> None:
     async with running(make_config()) as (service, ap):
         ap.heartbeat()
-        ap.radar(0, UAV0, TARGET, flags=0)
-        ap.radar(0, UAV0, TARGET, range=math.nan)
-        ap.radar(0, UAV0, TARGET, range=-5.0)
+        ap.radar(0, UAV0, flags=0)
+        ap.radar(0, UAV0, range=math.nan)
+        ap.radar(0, UAV0, range=-5.0)
         ap.link.send_as(mc.RADAR_COMPONENT_ID, "RADAR_TARGET_MEASUREMENT", flags=1)  # no fields
         ap.link.send("GLOBAL_POSITION_INT", time_boot_ms=0, lat=10**10, lon=0, alt=0, vx=0,
                      vy=0, hdg=0)
         ap.link.send_as(mc.OBSTACLE_SENSOR_COMPONENT_ID, "NO_FLY_ZONE",
                         **{**wire.no_fly_zone(Zone(1, 0, 0, 80, 150), FRAME, 0.0),
                            "radius_nofly": 500.0})
-        ap.step(0, UAV0, TARGET)
+        ap.step(0, UAV0)
         await ap.expect(attitude(0))
         rej = service.stats.rejected
         assert rej["radar_invalid_flag"] == 1
@@ -283,7 +170,7 @@ async def test_other_systems_are_rejected_and_counted() -> None:
         ap.heartbeat()
         await ap.expect(statustext("policy="))
         ap.link.system_id = 7  # another vehicle on the same link
-        ap.step(0, UAV0, TARGET)
+        ap.step(0, UAV0)
         ap.heartbeat()
         ap.link.system_id = 1
         await ap.drain(0.2)
@@ -297,9 +184,9 @@ async def test_other_systems_are_rejected_and_counted() -> None:
 async def test_mode_changes_are_announced() -> None:
     async with running(make_config()) as (_, ap):
         ap.heartbeat()
-        ap.step(0, UAV0, None)
+        ap.step(0, UAV0, radar=False)
         await ap.expect(statustext("COAST: no track yet"))
-        ap.step(1000, fly(UAV0, 1), TARGET)
+        ap.step(1000, fly(UAV0, 1))
         await ap.expect(statustext("TRACK"))
         texts = [m["text"] for m in ap.received if m.name == "STATUSTEXT"]
         assert texts.count("TRACK") == 1
@@ -310,11 +197,11 @@ async def test_lost_target_flies_wings_level() -> None:
     async with running(cfg) as (service, ap):
         ap.heartbeat()
         uav = UAV0
-        ap.step(0, uav, TARGET)
+        ap.step(0, uav)
         await ap.expect(attitude(0))
         for k in range(1, 4):
             uav = fly(uav, 1.0)
-            ap.step(k * 1000, uav, None)
+            ap.step(k * 1000, uav, radar=False)
             await ap.expect(attitude(k * 1000))
         texts = [m["text"] for m in ap.received if m.name == "STATUSTEXT"]
         assert "COAST: radar stale" in texts
@@ -330,7 +217,7 @@ async def test_bank_resent_between_decisions_then_released() -> None:
     cfg = make_config(**{"setpoints.bank_resend_hz": 10.0, "setpoints.max_hold_s": 0.3})
     async with running(cfg) as (_, ap):
         ap.heartbeat()
-        ap.step(0, UAV0, TARGET)
+        ap.step(0, UAV0)
         await ap.expect(attitude(0))
         t0 = asyncio.get_running_loop().time()
         window = await ap.drain_timed(0.6)
@@ -349,13 +236,13 @@ async def test_link_loss_stops_commanding_and_recovers() -> None:
     cfg = make_config(**{"mavlink.link_timeout_s": 0.4})
     async with running(cfg) as (service, ap):
         ap.heartbeat()
-        ap.step(0, UAV0, TARGET)
+        ap.step(0, UAV0)
         await ap.expect(attitude(0))
         await ap.drain(0.8)  # no heartbeat: the link is declared lost
         assert service.stats.link_losses == 1
         quiet = await ap.drain(0.3)
         assert not [m for m in quiet if m.name == "SET_ATTITUDE_TARGET"]
-        ap.step(1000, fly(UAV0, 1), TARGET)  # positions without heartbeat: no command
+        ap.step(1000, fly(UAV0, 1))  # positions without heartbeat: no command
         await ap.expect(named("FOLLOW_TARGET", timestamp=1000))
         await ap.drain(0.1)
         assert not [m for m in ap.received if m.name == "SET_ATTITUDE_TARGET"
@@ -365,7 +252,7 @@ async def test_link_loss_stops_commanding_and_recovers() -> None:
         await ap.drain(0.1)
         texts = [m["text"] for m in ap.received if m.name == "STATUSTEXT"]
         assert texts.count("policy=hierarchical") == 3  # at start, on connect, on restore
-        ap.step(2000, fly(UAV0, 2), TARGET)
+        ap.step(2000, fly(UAV0, 2))
         await ap.expect(attitude(2000))
 
 
@@ -378,7 +265,7 @@ async def test_zones_kept_dropped_and_expired() -> None:
         ap.heartbeat()
         ap.zone(0, Zone(3, 100.0, 200.0, 80.0, 150.0))
         ap.zone(0, Zone(4, -300.0, 200.0, 50.0, 90.0))
-        ap.step(0, UAV0, TARGET)
+        ap.step(0, UAV0)
         await ap.expect(attitude(0))
         rec = service.last_record
         assert rec is not None and sorted(z.zone_id for z in rec.zones) == [3, 4]
@@ -386,11 +273,11 @@ async def test_zones_kept_dropped_and_expired() -> None:
         assert (z3.north, z3.east) == (pytest.approx(100.0, abs=0.05),
                                        pytest.approx(200.0, abs=0.05))
         ap.zone(1000, Zone(4, -300.0, 200.0, 50.0, 90.0), active=False)
-        ap.step(1000, fly(UAV0, 1), TARGET)
+        ap.step(1000, fly(UAV0, 1))
         await ap.expect(attitude(1000))
         assert [z.zone_id for z in service.last_record.zones] == [3]  # type: ignore[union-attr]
         for k in (2, 3, 4):
-            ap.step(k * 1000, fly(UAV0, k), TARGET)
+            ap.step(k * 1000, fly(UAV0, k))
             await ap.expect(attitude(k * 1000))
         assert service.last_record.zones == ()  # type: ignore[union-attr]
 
@@ -400,17 +287,12 @@ async def test_adsb_traffic_becomes_a_moving_zone() -> None:
                          "obstacles.adsb_danger_radius_m": 250.0})
     async with running(cfg) as (service, ap):
         ap.heartbeat()
-        ap.step(0, UAV0, TARGET)
+        ap.step(0, UAV0)
         await ap.expect(attitude(0))
-        lat, lon, _ = FRAME.to_geodetic(300.0, 0.0)
-        ap.link.send("ADSB_VEHICLE", ICAO_address=0xABCDEF, lat=round(lat * 1e7),
-                     lon=round(lon * 1e7), altitude_type=0, altitude=600_000, heading=9000,
-                     hor_velocity=4000, ver_velocity=0, callsign="TEST", emitter_type=1,
-                     tslc=0, flags=1 | 4 | 8, squawk=1200)
-        ap.link.send("ADSB_VEHICLE", ICAO_address=1, lat=0, lon=0, altitude_type=0,
-                     altitude=0, heading=0, hor_velocity=0, ver_velocity=0, callsign="X",
-                     emitter_type=1, tslc=0, flags=0, squawk=0)
-        ap.step(1000, fly(UAV0, 1), TARGET)
+        adsb = templates()["ADSB_VEHICLE"][1]  # 300 m north, 40 m/s east
+        ap.send("ADSB_VEHICLE", adsb)
+        ap.send("ADSB_VEHICLE", {**adsb, "ICAO_address": 1, "lat": 0, "lon": 0, "flags": 0})
+        ap.step(1000, fly(UAV0, 1))
         await ap.expect(attitude(1000))
         (zone,) = service.last_record.zones  # type: ignore[union-attr]
         assert (zone.r_nofly, zone.r_danger) == (100.0, 250.0)
@@ -430,19 +312,11 @@ async def test_fence_exclusion_circles_downloaded_as_static_zones() -> None:
     ]
     async with running(cfg) as (service, ap):
         ap.heartbeat()
-        req = await ap.expect(named("MISSION_REQUEST_LIST"))
+        req, *asks, ack = await ap.serve_fence(items)
         assert req["mission_type"] == mc.MAV_MISSION_TYPE_FENCE
-        ap.link.send("MISSION_COUNT", target_system=1, target_component=191, count=2,
-                     mission_type=1)
-        for seq, item in enumerate(items):
-            ask = await ap.expect(named("MISSION_REQUEST_INT"))
-            assert ask["seq"] == seq and ask["mission_type"] == 1
-            ap.link.send("MISSION_ITEM_INT", target_system=1, target_component=191, seq=seq,
-                         frame=mc.MAV_FRAME_GLOBAL, current=0, autocontinue=0, param2=0.0,
-                         param3=0.0, param4=0.0, z=0.0, mission_type=1, **item)
-        ack = await ap.expect(named("MISSION_ACK"))
+        assert [(a["seq"], a["mission_type"]) for a in asks] == [(0, 1), (1, 1)]
         assert ack["type"] == mc.MAV_MISSION_ACCEPTED and ack["mission_type"] == 1
-        ap.step(0, UAV0, TARGET)
+        ap.step(0, UAV0)
         await ap.expect(attitude(0))
         (zone,) = service.last_record.zones  # type: ignore[union-attr]
         assert (zone.r_nofly, zone.r_danger) == (120.0, 160.0)
@@ -466,7 +340,7 @@ async def test_decision_log_written_every_cycle(tmp_path: Path) -> None:
     async with running(make_config(), sinks=(dlog,)) as (_, ap):
         ap.heartbeat()
         ap.zone(0, Zone(3, 100.0, 200.0, 80.0, 150.0))
-        ap.step(0, UAV0, TARGET)
+        ap.step(0, UAV0)
         await ap.expect(attitude(0))
         assert dlog.decisions_path is not None
         rows = read_decisions(dlog.decisions_path)  # flushed: readable while running

@@ -10,11 +10,13 @@ from typing import Any
 
 import numpy as np
 import pytest
-from support import short_scenario
 
 from companion.guidance import GuidanceConfig, RadarModel
+from companion.testing.site import short_scenario as scenario_dict
 from sim_autopilot.campaign import (
+    COMPARED_METRICS,
     PER_RUN_KEYS,
+    guidance_margin,
     run_campaign,
     run_tasks,
     summarise,
@@ -23,17 +25,19 @@ from sim_autopilot.campaign import (
 )
 from sim_autopilot.inprocess import RunResult, guidance_config_for, metrics_close, run_one
 from sim_autopilot.scenario import Scenario, load_scenario, parse_scenario
+from sim_autopilot.world import bank_reversals
 
 # A 25 s scenario in which the UAV's natural track crosses a small zone (the
 # unconstrained policy enters it; the avoiding ones must not), with randomized starts.
-SHORT: dict[str, Any] = short_scenario(
+SHORT: dict[str, Any] = scenario_dict(
     "short", 25, description="25 s, a small zone on the UAV's way"
 )
 POLICIES = ["none", "hierarchical"]
 RUNS = 2
 SEED = 11
 COMPARED = ("mean_distance_error_m", "danger_waypoints", "nofly_waypoints",
-            "min_nofly_clearance_m")
+            "min_nofly_clearance_m", "min_danger_clearance_m", "mode_switches",
+            "bank_reversals", "position_nees_mean")
 
 
 def short_scenario(duration_s: float | None = None) -> Scenario:
@@ -41,15 +45,23 @@ def short_scenario(duration_s: float | None = None) -> Scenario:
     return sc if duration_s is None else sc.model_copy(update={"duration_s": duration_s})
 
 
+def same_value(x: Any, y: Any) -> bool:
+    """Equal, with NaN (or JSON's null for it) equal to itself."""
+    def norm(v: Any) -> Any:
+        return "nan" if v is None or (isinstance(v, float) and math.isnan(v)) else v
+    return bool(norm(x) == norm(y))
+
+
 def same_run(a: RunResult, b: RunResult) -> None:
     """Identical flights (decision times aside)."""
     assert (a.policy, a.run, a.seed) == (b.policy, b.run, b.seed)
     for key in COMPARED:
-        assert a.metrics[key] == b.metrics[key], key
+        assert same_value(a.metrics[key], b.metrics[key]), key
     assert a.waypoints == b.waypoints
     assert a.estimates == b.estimates
     assert a.distance_errors == b.distance_errors
     assert a.modes == b.modes
+    np.testing.assert_array_equal(a.banks, b.banks)
 
 
 # -- run_one ------------------------------------------------------------------------
@@ -73,6 +85,7 @@ def test_run_one_result_shape() -> None:
     assert (r.run, r.seed, r.policy) == (7, 0, "none")
     assert set(r.metrics) == set(PER_RUN_KEYS)
     assert len(r.waypoints) == len(r.targets) == len(r.decision_times) == len(r.modes) == n
+    assert len(r.banks) == n
     assert 0 < len(r.estimates) == len(r.distance_errors) == len(r.times) <= n
     assert all(t >= 0 for t in r.decision_times)
     assert r.metrics["mean_distance_error_m"] == pytest.approx(np.mean(r.distance_errors))
@@ -81,6 +94,26 @@ def test_run_one_result_shape() -> None:
     assert len(r.zones) == 1 and r.zones[0]["r_nofly"] == 25
     # on this short run the tracker has converged to metres, not hundreds of metres
     assert r.metrics["mean_distance_error_m"] < 20.0
+
+
+def test_run_one_decision_metrics() -> None:
+    sc = short_scenario()
+    r = run_one(sc, "hierarchical", 2)
+    m = r.metrics
+    # one circle: the danger clearance is the no-fly clearance less the radii's difference
+    zone = SHORT["obstacles"][0]
+    assert m["min_danger_clearance_m"] == pytest.approx(
+        m["min_nofly_clearance_m"] - (zone["r_danger"] - zone["r_nofly"]), abs=1e-9)
+    if m["danger_waypoints"] > 0:  # a waypoint inside implies a negative continuous minimum
+        assert m["min_danger_clearance_m"] < 0
+    sent = [b for b in r.banks if not math.isnan(b)]
+    assert m["bank_reversals"] == bank_reversals(sent)
+    assert isinstance(m["mode_switches"], int) and m["mode_switches"] >= 0
+    assert m["position_nees_mean"] > 0 and math.isfinite(m["position_nees_mean"])
+    blind = run_one(sc, "none", 2).metrics
+    assert blind["mode_switches"] == 0  # tracking only: TRACK throughout
+    # a run shorter than the NEES start-up transient has no NEES
+    assert math.isnan(run_one(short_scenario(10.0), "none", 2).metrics["position_nees_mean"])
 
 
 def test_common_random_numbers_pair_the_policies() -> None:
@@ -158,15 +191,22 @@ def _is_float(x: Any) -> bool:
 
 
 TOP = {"scenario": str, "runs": _is_int, "seed": _is_int, "horizon": _is_int,
-       "decision_period_s": _is_float, "policies": dict}
+       "decision_period_s": _is_float, "margin_m": _is_float, "policies": dict,
+       "comparisons": list}
 POLICY_KEYS = {"mean_distance_error_m": _is_float, "mean_decision_time_s": _is_float,
                "p99_decision_time_s": _is_float, "danger_waypoints_total": _is_int,
                "danger_waypoints_mean": _is_float, "nofly_waypoints_total": _is_int,
                "runs_with_nofly": _is_int, "min_nofly_clearance_m": _is_float,
+               "min_danger_clearance_m": _is_float, "mode_switches_mean": _is_float,
+               "bank_reversals_mean": _is_float, "position_nees_mean": _is_float,
                "per_run": list}
 PER_RUN = {"run": _is_int, "seed": _is_int, "mean_distance_error_m": _is_float,
            "mean_decision_time_s": _is_float, "danger_waypoints": _is_int,
-           "nofly_waypoints": _is_int, "min_nofly_clearance_m": _is_float}
+           "nofly_waypoints": _is_int, "min_nofly_clearance_m": _is_float,
+           "min_danger_clearance_m": _is_float, "mode_switches": _is_int,
+           "bank_reversals": _is_int, "position_nees_mean": _is_float}
+COMPARISON = {"a": str, "b": str, "metric": str, "n": _is_int, "mean_diff": _is_float,
+              "ci_low": _is_float, "ci_high": _is_float, "p_value": _is_float}
 
 
 def _check(obj: dict[str, Any], spec: dict[str, Any], where: str) -> None:
@@ -192,6 +232,23 @@ def test_summary_json_matches_the_design_schema_exactly(
         for i, entry in enumerate(pol["per_run"]):
             _check(entry, PER_RUN, f"{name}.per_run.{i}")
             assert entry["run"] == i and entry["seed"] == SEED + i
+    assert doc["margin_m"] == guidance_margin(guidance_config_for(short_scenario(), POLICIES[0]))
+    assert [(c["a"], c["b"], c["metric"]) for c in doc["comparisons"]] == [
+        ("none", "hierarchical", m) for m in COMPARED_METRICS]
+    for i, c in enumerate(doc["comparisons"]):
+        _check(c, COMPARISON, f"comparisons.{i}")
+
+
+def test_comparisons_are_paired_by_run(campaign: tuple[Path, dict[str, Any]]) -> None:
+    _, doc = campaign
+    for c in doc["comparisons"]:
+        a = doc["policies"][c["a"]]["per_run"]
+        b = doc["policies"][c["b"]]["per_run"]
+        d = [x[c["metric"]] - y[c["metric"]] for x, y in zip(a, b, strict=True)]
+        assert c["n"] == RUNS
+        assert c["mean_diff"] == pytest.approx(np.mean(d))
+        assert c["ci_low"] <= c["mean_diff"] <= c["ci_high"]
+        assert 0.0 <= c["p_value"] <= 1.0
 
 
 def test_summary_aggregates_agree_with_the_per_run_entries(
@@ -207,6 +264,13 @@ def test_summary_aggregates_agree_with_the_per_run_entries(
         assert pol["nofly_waypoints_total"] == sum(p["nofly_waypoints"] for p in per)
         assert pol["runs_with_nofly"] == sum(p["nofly_waypoints"] > 0 for p in per)
         assert pol["min_nofly_clearance_m"] == min(p["min_nofly_clearance_m"] for p in per)
+        assert pol["min_danger_clearance_m"] == min(p["min_danger_clearance_m"] for p in per)
+        assert pol["mode_switches_mean"] == pytest.approx(
+            np.mean([p["mode_switches"] for p in per]))
+        assert pol["bank_reversals_mean"] == pytest.approx(
+            np.mean([p["bank_reversals"] for p in per]))
+        assert pol["position_nees_mean"] == pytest.approx(
+            np.mean([p["position_nees_mean"] for p in per]))
         assert pol["p99_decision_time_s"] >= min(p["mean_decision_time_s"] for p in per)
     assert doc["policies"]["none"]["danger_waypoints_total"] > 0
     assert doc["policies"]["none"]["runs_with_nofly"] >= 1
@@ -222,7 +286,7 @@ def test_run_i_uses_seed_s_plus_i_for_every_policy(
     direct = run_one(short_scenario(), "hierarchical", SEED + 1)
     entry = doc["policies"]["hierarchical"]["per_run"][1]
     for key in COMPARED:
-        assert entry[key] == direct.metrics[key], key
+        assert same_value(entry[key], direct.metrics[key]), key
 
 
 def test_tasks_for_pairs_every_policy_with_seed_s_plus_i() -> None:
@@ -259,6 +323,14 @@ def test_table_md_has_a_row_per_run_plus_mean_and_std(
         assert float(body["1"][col]) == pytest.approx(per[0]["mean_distance_error_m"], abs=1e-4)
     for p in POLICIES:  # the per-policy footer
         assert any(ln.startswith(f"| {p} |") for ln in rows)
+    assert "min danger clearance (m)" in text and "bank reversals / run" in text
+    assert f"Safety margin of the avoidance policies: {doc['margin_m']:.1f} m." in text
+    paired = [r for r in rows if r.startswith("| none - hierarchical |")]
+    assert len(paired) == len(COMPARED_METRICS)
+    for row, c in zip(paired, doc["comparisons"], strict=True):
+        cells = [x.strip() for x in row.strip("|").split("|")]
+        assert cells[1] == c["metric"] and int(cells[2]) == c["n"]
+        assert float(cells[3]) == pytest.approx(c["mean_diff"], rel=1e-3, abs=1e-9)
 
 
 def test_runs_csv_has_a_header_and_a_row_per_policy_and_run(
@@ -283,7 +355,7 @@ def test_runs_csv_has_a_header_and_a_row_per_policy_and_run(
 
 
 @pytest.mark.parametrize("name", ["trajectories.png", "trajectories_worst.png",
-                                  "distance_error.png", "decision_time.png"])
+                                  "distance_error.png", "decision_time.png", "bank.png"])
 def test_campaign_writes_the_figures(campaign: tuple[Path, dict[str, Any]], name: str) -> None:
     out, _ = campaign
     data = (out / name).read_bytes()
@@ -304,23 +376,26 @@ def test_results_identical_with_one_and_two_workers(
     for r in serial:
         entry = doc["policies"][r.policy]["per_run"][r.run]
         for key in COMPARED:
-            assert entry[key] == r.metrics[key], (r.policy, r.run, key)
+            assert same_value(entry[key], r.metrics[key]), (r.policy, r.run, key)
 
 
 def _result(policy: str, run: int, err: float, danger: int, nofly: int, clear: float,
-            times: list[float]) -> RunResult:
+            times: list[float], switches: int = 0, reversals: int = 0,
+            nees: float = 2.0) -> RunResult:
     return RunResult(run, 100 + run, policy, {
         "mean_distance_error_m": err, "mean_decision_time_s": float(np.mean(times)),
         "danger_waypoints": danger, "nofly_waypoints": nofly, "min_nofly_clearance_m": clear,
+        "min_danger_clearance_m": clear - 10.0, "mode_switches": switches,
+        "bank_reversals": reversals, "position_nees_mean": nees,
     }, decision_times=times)
 
 
 def test_summarise_aggregates_by_hand() -> None:
     results = [
-        _result("penalty", 1, 3.0, 4, 0, 12.0, [0.1, 0.3]),
-        _result("penalty", 0, 1.0, 2, 1, -5.0, [0.2, 0.2]),
+        _result("penalty", 1, 3.0, 4, 0, 12.0, [0.1, 0.3], 3, 5, 4.0),
+        _result("penalty", 0, 1.0, 2, 1, -5.0, [0.2, 0.2], 1, 2, math.nan),
         _result("constrained", 0, 2.0, 0, 0, 30.0, [0.05]),
-        _result("constrained", 1, 4.0, 0, 0, 25.0, [0.05]),
+        _result("constrained", 1, 4.0, 0, 0, 25.0, [0.05], 2, 1, 3.0),
     ]
     cfg = GuidanceConfig(horizon=7, decision_period=0.5)
     doc = summarise(short_scenario(), results, 2, 100, cfg)
@@ -334,11 +409,35 @@ def test_summarise_aggregates_by_hand() -> None:
     assert (pen["danger_waypoints_total"], pen["danger_waypoints_mean"]) == (6, 3.0)
     assert (pen["nofly_waypoints_total"], pen["runs_with_nofly"]) == (1, 1)
     assert pen["min_nofly_clearance_m"] == -5.0
+    assert pen["min_danger_clearance_m"] == -15.0
+    assert (pen["mode_switches_mean"], pen["bank_reversals_mean"]) == (2.0, 3.5)
+    assert pen["position_nees_mean"] == 4.0  # the run without a NEES is left out
     con = doc["policies"]["constrained"]
     assert (con["danger_waypoints_total"], con["runs_with_nofly"]) == (0, 0)
     assert con["min_nofly_clearance_m"] == 25.0
+    assert con["position_nees_mean"] == 2.5
+    assert doc["margin_m"] == guidance_margin(cfg)
+    # penalty - constrained, paired by run: errors (1 - 2, 3 - 4), danger (2 - 0, 4 - 0)
+    comps = {c["metric"]: c for c in doc["comparisons"]}
+    assert set(comps) == set(COMPARED_METRICS)
+    assert all((c["a"], c["b"], c["n"]) == ("penalty", "constrained", 2) for c in comps.values())
+    assert comps["mean_distance_error_m"]["mean_diff"] == -1.0
+    assert comps["mean_distance_error_m"]["ci_low"] == comps["mean_distance_error_m"][
+        "ci_high"] == -1.0  # the same difference in both runs
+    assert comps["danger_waypoints"]["mean_diff"] == 3.0
+    assert comps["danger_waypoints"]["p_value"] == pytest.approx(0.5)  # 2 / 2^2, exact
+    assert comps["nofly_waypoints"]["mean_diff"] == 0.5
+    assert comps["min_danger_clearance_m"]["mean_diff"] == pytest.approx(
+        ((-15.0 - 20.0) + (2.0 - 15.0)) / 2)
     md = table_markdown(doc)
     assert "| 1 |" in md and "| 2 |" in md and "| **mean** |" in md and "| **std** |" in md
+    assert "| penalty - constrained | danger_waypoints | 2 | 3 | [2, 4] | 0.5 |" in md
+
+
+def test_guidance_margin_reads_the_configured_margin() -> None:
+    """``guidance.margin_m``, the one margin every avoidance policy keeps."""
+    assert guidance_margin(GuidanceConfig(margin=7.5)) == 7.5
+    assert guidance_margin(GuidanceConfig(margin=0.0)) == 0.0
 
 
 def test_summary_json_is_strict_json_without_obstacles(tmp_path: Path) -> None:

@@ -1,0 +1,17 @@
+"""Test doubles and harnesses, shared by the tests and the benchmarks.
+
+Part of the package (like httpx's ``MockTransport`` or python-can's virtual bus) so
+that tests and benchmarks import them by name; nothing else in :mod:`companion`
+imports this package.
+
+* :mod:`~companion.testing.site`: the test site (origin, ids), a short scenario, a config
+* :mod:`~companion.testing.fake_autopilot`: :class:`FakeAutopilot`, the vehicle's end
+  of a link (a :class:`~companion.mavlink.transports.VirtualBus` or a :class:`FrameLink`)
+* :mod:`~companion.testing.frames`: frame builders and mutators, the fuzz corpus, floods
+* :mod:`~companion.testing.harness`: the companion over a capturing link, its commands
+  checked as they are sent, and the fuzz soak
+* :mod:`~companion.testing.faultproxy`: the UDP fault proxy
+* :mod:`~companion.testing.rig`: the sim and the companion as processes behind the
+  proxy, and the fault cases
+* :mod:`~companion.testing.processes`: the sim and the companion as processes
+"""
