@@ -14,4 +14,6 @@ imports this package.
 * :mod:`~companion.testing.rig`: the sim and the companion as processes behind the
   proxy, and the fault cases
 * :mod:`~companion.testing.processes`: the sim and the companion as processes
+* :mod:`~companion.testing.stranger`: a stranger flooding the companion's ``udpin``
+  port before the autopilot speaks (the threat-model case)
 """

@@ -35,7 +35,6 @@ from typing import Any
 
 import pytest
 import yaml
-from support import load_benchmark
 
 from companion.config import load_config, nested_overrides
 from companion.demo import free_udp_port, scenario_overrides
@@ -44,9 +43,11 @@ from companion.mavlink.codec import Codec
 from companion.mavlink.messages import attitude_target_fields, quaternion_bank
 from companion.mavlink.signing import SigningConfig
 from companion.mavlink.tlog import read_tlog
+from companion.testing import fake_autopilot, frames, harness
+from companion.testing.fake_autopilot import FakeAutopilot
 from sim_autopilot.scenario import load_scenario
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 KEY = bytes(range(7, 39))
 OTHER_KEY = bytes(range(100, 132))
 SEED = 1
@@ -55,58 +56,63 @@ STEPS = 25  # scenario seconds: a shortened reference run
 pytestmark = pytest.mark.timeout(90)
 
 
-fz = load_benchmark("fuzz_soak")
+def _vehicle(signing: SigningConfig | None) -> FakeAutopilot:
+    """The vehicle's end, its frames kept (not sent) for the test to deliver."""
+    return FakeAutopilot.on_wire(signing=signing)
+
+
+def _heartbeat(v: FakeAutopilot, **kwargs: Any) -> bytes:
+    v.heartbeat(**kwargs)
+    (frame,) = v.take()
+    return frame
+
+
+def _step(v: FakeAutopilot, t_ms: int) -> list[bytes]:
+    v.step(t_ms)
+    return v.take()
 
 
 # -- in-process: what the companion does with unsigned / wrong / replayed input ------------
 
 
-async def _wait_stamp(h: Any, t_ms: int, timeout: float = 5.0) -> bool:
-    loop = asyncio.get_running_loop()
-    end = loop.time() + timeout
-    while t_ms not in h.stamps and loop.time() < end:
-        await asyncio.sleep(0.005)
-    return t_ms in h.stamps
-
-
 async def test_companion_rejects_unsigned_wrong_replayed_and_tampered_input() -> None:
     signing = SigningConfig(KEY, require=True)
-    h = fz.Harness(signing=signing)
-    vehicle = fz.Vehicle(signing)
-    stranger = fz.Vehicle(None)  # same ids, no key
-    wrong = fz.Vehicle(SigningConfig(OTHER_KEY, require=True))  # same ids, another key
+    h = harness.Harness(signing=signing)
+    vehicle = _vehicle(signing)
+    stranger = _vehicle(None)  # same ids, no key
+    wrong = _vehicle(SigningConfig(OTHER_KEY, require=True))  # same ids, another key
     task = asyncio.create_task(h.service.run())
     try:
         # The real autopilot says LOITER; everyone else claims GUIDED and sends radar.
-        h.link.feed(vehicle.heartbeat(mode=mc.PLANE_MODE_LOITER))
-        for d in vehicle.step(0):
+        h.link.feed(_heartbeat(vehicle, mode=mc.PLANE_MODE_LOITER))
+        for d in _step(vehicle, 0):
             h.link.feed(d)
         await asyncio.sleep(0.1)
         for impostor in (stranger, wrong):
-            h.link.feed(impostor.heartbeat())
-            for d in impostor.step(1000):
+            h.link.feed(_heartbeat(impostor))
+            for d in _step(impostor, 1000):
                 h.link.feed(d)
-        captured = vehicle.heartbeat()  # a signed GUIDED heartbeat, delivered then replayed
+        captured = _heartbeat(vehicle)  # a signed GUIDED heartbeat, delivered then replayed
         h.link.feed(captured)
         h.link.feed(captured)
-        tampered = bytearray(vehicle.heartbeat(mode=mc.PLANE_MODE_LOITER))
+        tampered = bytearray(_heartbeat(vehicle, mode=mc.PLANE_MODE_LOITER))
         tampered[10] = mc.PLANE_MODE_GUIDED  # custom_mode (payload byte 0) LOITER -> GUIDED
-        h.link.feed(fz.fix_crc(bytes(tampered)))
+        h.link.feed(frames.fix_crc(bytes(tampered)))
         rej = h.link.stats.rejected
         assert rej["unsigned"] == 3  # heartbeat, radar, position
         assert rej["bad_signature"] == 4  # the wrong key's three, and the tampered frame
         assert rej["replay"] == 1
-        for d in vehicle.step(1000):
+        for d in _step(vehicle, 1000):
             h.link.feed(d)
-        assert await _wait_stamp(h, 1000)  # the vehicle's own GUIDED heartbeat did arrive
+        assert await h.decided(1000)  # the vehicle's own GUIDED heartbeat did arrive
         assert h.service.stats.radar_fused == 2  # the vehicle's radar only
         assert h.violations == []
         # A replayed radar measurement (captured, re-sent) is not fused twice.
-        radar = vehicle.step(2000)[0]
+        radar = _step(vehicle, 2000)[0]
         h.link.feed(radar)
         h.link.feed(radar)
-        h.link.feed(vehicle.step(2000)[1])
-        assert await _wait_stamp(h, 2000)
+        h.link.feed(_step(vehicle, 2000)[1])
+        assert await h.decided(2000)
         assert rej["replay"] == 2 and h.service.stats.radar_fused == 3
     finally:
         h.service.stop()
@@ -118,11 +124,11 @@ async def test_companion_rejects_unsigned_wrong_replayed_and_tampered_input() ->
 
 
 async def test_signing_not_required_still_refuses_a_wrong_signature() -> None:
-    h = fz.Harness(signing=SigningConfig(KEY, require=False))
+    h = harness.Harness(signing=SigningConfig(KEY, require=False))
     task = asyncio.create_task(h.service.run())
     try:
-        h.link.feed(fz.Vehicle(None).heartbeat())  # unsigned: accepted (not required)
-        h.link.feed(fz.Vehicle(SigningConfig(OTHER_KEY, True)).heartbeat())
+        h.link.feed(_heartbeat(_vehicle(None)))  # unsigned: accepted (not required)
+        h.link.feed(_heartbeat(_vehicle(SigningConfig(OTHER_KEY, True))))
         await asyncio.sleep(0.05)
         assert h.link.stats.rejected == {"bad_signature": 1}
         assert h.service.vehicle.watch.ever_seen
@@ -236,7 +242,8 @@ class Rogue:
             out.append(codecs[25].encode("RADAR_TARGET_MEASUREMENT", {
                 "time_usec": self.newest_ms * 1000, "target_id": 0, "range": 5.0,
                 "bearing": 0.0, "range_std": 0.1, "bearing_std": 0.01, "flags": 1}))
-            out.append(codecs[1].encode("HEARTBEAT", fz._heartbeat(mode=mc.PLANE_MODE_LOITER)))
+            loiter = fake_autopilot.heartbeat_fields(mode=mc.PLANE_MODE_LOITER)
+            out.append(codecs[1].encode("HEARTBEAT", loiter))
         return out
 
     def overheard(self, ids: tuple[int, ...]) -> list[bytes]:
@@ -357,7 +364,7 @@ async def test_signed_loop_with_a_rogue_on_the_bus(tmp_path: Path) -> None:
             cwd=tmp_path)
         procs.append(companion)
         # Join the relay (it forwards to whoever has spoken), then attack until the end.
-        rogue.sock.sendto(fz.Vehicle(None).heartbeat(), ("127.0.0.1", relay.down.port))
+        rogue.sock.sendto(_heartbeat(_vehicle(None)), ("127.0.0.1", relay.down.port))
         replayed = 0
         while sim.returncode is None:
             with contextlib.suppress(asyncio.TimeoutError):

@@ -1,17 +1,17 @@
 """Bad input: rejected with a counted reason, never a crash, never a command outside limits.
 
 The companion runs in-process over a link whose wire side is the real Codec (so every
-value is what MAVLink carries: float32, int ranges, CRCs); a vehicle codec plays the
-autopilot (component 1), the radar (25) and the obstacle sensor (26). Every frame the
-companion sends is decoded and checked as it is sent (``benchmarks/fuzz_soak.py``'s
-CommandChecker: bank within ``vehicle.bank_max_deg``, speed and ramp within the
-limits, commands only after an armed + GUIDED heartbeat of the vehicle's own
-autopilot).
+value is what MAVLink carries: float32, int ranges, CRCs); one
+:class:`~companion.testing.fake_autopilot.FakeAutopilot` plays the autopilot (component
+1), the radar (25) and the obstacle sensor (26). Every frame the companion sends is
+decoded and checked as it is sent (:mod:`companion.testing.harness`'s CommandChecker:
+bank within ``vehicle.bank_max_deg``, speed and ramp within the limits, commands only
+after an armed + GUIDED heartbeat of the vehicle's own autopilot).
 
 Which senders are obeyed (docs/field-config.md, ``mavlink.autopilot_component``):
 
-* only the vehicle's system id (configured, else learned from the first autopilot
-  HEARTBEAT); anything else is ``foreign_system``;
+* only the vehicle's system id (configured, else learned from the autopilot's
+  heartbeat and position stream); anything else is ``foreign_system``;
 * HEARTBEAT (presence, arming, mode), GLOBAL_POSITION_INT, HOME_POSITION, WIND, the
   fence download (MISSION_COUNT / MISSION_ITEM_INT) and COMMAND_ACK only from the
   autopilot component (``mavlink.autopilot_component``, default 1);
@@ -38,121 +38,40 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from support import load_benchmark
 
 from companion.config import FieldConfig
-from companion.maths.angles import wrap_pi
 from companion.mavlink import constants as mc
-from companion.mavlink import messages as wire
-from companion.mavlink.codec import Codec
+from companion.testing import fake_autopilot, frames, harness, site
+from companion.testing.fake_autopilot import FakeAutopilot
 from companion.types import Zone
 from companion.vehicle import MAX_LIVE_ZONES
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.timeout(60)
-WAIT = 5.0
 
-
-fz = load_benchmark("fuzz_soak")
-FRAME = fz.FRAME
+FRAME = site.FRAME
 RADAR_COMP = mc.RADAR_COMPONENT_ID
 ZONE_COMP = mc.OBSTACLE_SENSOR_COMPONENT_ID
 
 
-class Vehicle:
-    """The vehicle's side: encodes as (sysid, component) and feeds the companion."""
-
-    def __init__(self, h: Any, sysid: int = fz.SYS) -> None:
-        self.h = h
-        self.sysid = sysid
-        self.codecs: dict[tuple[int, int], Codec] = {}
-        self.shape = fz.Vehicle()
-
-    def codec(self, sysid: int, comp: int) -> Codec:
-        if (sysid, comp) not in self.codecs:
-            self.codecs[(sysid, comp)] = Codec(sysid, comp)
-        return self.codecs[(sysid, comp)]
-
-    def frame(self, name: str, fields: dict[str, Any], *, comp: int = 1,
-              sysid: int | None = None) -> bytes:
-        return self.codec(self.sysid if sysid is None else sysid, comp).encode(name, fields)
-
-    def send(self, name: str, fields: dict[str, Any], *, comp: int = 1,
-             sysid: int | None = None) -> None:
-        self.feed(self.frame(name, fields, comp=comp, sysid=sysid))
-
-    def feed(self, datagram: bytes) -> None:
-        self.h.link.feed(datagram)
-
-    def heartbeat(self, *, armed: bool = True, mode: int = mc.PLANE_MODE_GUIDED,
-                  comp: int = 1, sysid: int | None = None, **over: Any) -> None:
-        self.send("HEARTBEAT", {**fz._heartbeat(armed, mode), **over}, comp=comp, sysid=sysid)
-
-    def radar_fields(self, t_ms: int, **over: Any) -> dict[str, Any]:
-        from companion.types import RadarMeasurement
-
-        uav = self.shape.uav_at(t_ms)
-        m = RadarMeasurement(t_ms * 1e-3, math.hypot(uav.north, uav.east),
-                             wrap_pi(math.atan2(-uav.east, -uav.north)))
-        return {**wire.radar_target_measurement(m), **over}
-
-    def radar(self, t_ms: int, *, comp: int = RADAR_COMP, sysid: int | None = None,
-              **over: Any) -> None:
-        self.send("RADAR_TARGET_MEASUREMENT", self.radar_fields(t_ms, **over), comp=comp,
-                  sysid=sysid)
-
-    def position(self, t_ms: int, *, comp: int = 1, sysid: int | None = None,
-                 **over: Any) -> None:
-        fields = wire.global_position_int(self.shape.uav_at(t_ms), FRAME, t_ms, 120.0)
-        self.send("GLOBAL_POSITION_INT", {**fields, **over}, comp=comp, sysid=sysid)
-
-    def zone(self, t_ms: int, zone: Zone, *, comp: int = ZONE_COMP, sysid: int | None = None,
-             **over: Any) -> None:
-        self.send("NO_FLY_ZONE", {**wire.no_fly_zone(zone, FRAME, t_ms * 1e-3), **over},
-                  comp=comp, sysid=sysid)
-
-    def step(self, t_ms: int, *, radar: bool = True) -> None:
-        if radar:
-            self.radar(t_ms)
-        self.position(t_ms)
-
-    async def decided(self, t_ms: int, timeout: float = WAIT) -> bool:
-        """Whether the companion commanded (SET_ATTITUDE_TARGET) the instant ``t_ms``."""
-        loop = asyncio.get_running_loop()
-        end = loop.time() + timeout
-        while t_ms not in self.h.stamps and loop.time() < end:
-            await asyncio.sleep(0.005)
-        return t_ms in self.h.stamps
-
-    async def reported(self, t_ms: int, timeout: float = WAIT) -> bool:
-        """Whether the decision of instant ``t_ms`` was made (commanded or not)."""
-        loop = asyncio.get_running_loop()
-        end = loop.time() + timeout
-        while loop.time() < end:
-            rec = self.h.service.last_record
-            if rec is not None and round(rec.time * 1000) >= t_ms:
-                return True
-            await asyncio.sleep(0.005)
-        return False
-
-
 @asynccontextmanager
-async def companion(config: FieldConfig | None = None) -> AsyncIterator[tuple[Any, Vehicle]]:
-    h = fz.Harness(config or fz.make_config())
+async def companion(config: FieldConfig | None = None
+                    ) -> AsyncIterator[tuple[harness.Harness, FakeAutopilot]]:
+    h = harness.Harness(config or harness.make_config())
     task = asyncio.create_task(h.service.run())
     try:
-        yield h, Vehicle(h)
+        yield h, h.autopilot()
         assert not task.done(), task.exception() if task.done() else None
         assert h.violations == []
     finally:
         h.service.stop()
-        await asyncio.wait_for(task, WAIT)  # re-raises if the service crashed
+        await asyncio.wait_for(task, fake_autopilot.WAIT)  # re-raises if the service crashed
 
 
-async def _started(v: Vehicle) -> None:
+async def _started(h: harness.Harness, v: FakeAutopilot) -> None:
     v.heartbeat()
     v.step(0)
-    assert await v.decided(0)
+    assert await h.decided(0)
 
 
 # -- radar ------------------------------------------------------------------------------
@@ -188,15 +107,15 @@ BAD_RADAR = [
 async def test_bad_radar_is_rejected_counted_and_the_loop_goes_on(over: dict[str, Any],
                                                                    reason: str) -> None:
     async with companion() as (h, v):
-        await _started(v)
+        await _started(h, v)
         v.radar(1000, **over)
         v.radar(1000, **over)
         v.position(1000)
-        assert await v.decided(1000)
+        assert await h.decided(1000)
         assert h.service.stats.rejected[reason] == 2
         assert h.service.stats.radar_fused == 1  # only the valid one of step 0
         v.step(2000)
-        assert await v.decided(2000)
+        assert await h.decided(2000)
         assert h.service.stats.radar_fused == 2
         assert h.service.stats.faults == 0
 
@@ -213,14 +132,14 @@ async def test_edge_radar_values_are_fused_safely(over: dict[str, Any]) -> None:
     """Zero std means "unknown" (design section 4), not bad input; the other edges are
     legal values: fused, and the decisions stay finite and within the limits."""
     async with companion() as (h, v):
-        await _started(v)
+        await _started(h, v)
         v.radar(1000, **over)
         v.position(1000)
-        assert await v.decided(1000)
+        assert await h.decided(1000)
         assert h.service.stats.radar_fused == 2
         for k in (2, 3):
             v.step(k * 1000)
-            assert await v.decided(k * 1000)
+            assert await h.decided(k * 1000)
         est = h.service.last_record.estimate
         assert est is not None and all(math.isfinite(x) for x in est.mean)
         assert h.service.stats.faults == 0 and not h.service.stats.rejected
@@ -258,20 +177,20 @@ BAD_ZONES = [
                          ids=[f"{r}:{'+'.join(o)}" for o, r in BAD_ZONES])
 async def test_bad_zone_is_rejected_and_not_avoided(over: dict[str, Any], reason: str) -> None:
     async with companion() as (h, v):
-        await _started(v)
+        await _started(h, v)
         v.zone(1000, Zone(7, 100.0, 200.0, 80.0, 150.0), **over)
         v.step(1000)
-        assert await v.decided(1000)
+        assert await h.decided(1000)
         assert h.service.stats.rejected[reason] == 1
         assert h.service.last_record.zones == ()
 
 
 async def test_a_good_zone_is_used() -> None:
     async with companion() as (h, v):
-        await _started(v)
+        await _started(h, v)
         v.zone(1000, Zone(7, 100.0, 200.0, 80.0, 150.0, minor_ratio=0.3, orientation=1.0))
         v.step(1000)
-        assert await v.decided(1000)
+        assert await h.decided(1000)
         assert [z.zone_id for z in h.service.last_record.zones] == [7]
 
 
@@ -280,14 +199,14 @@ async def test_a_good_zone_is_used() -> None:
 
 async def test_bad_positions_are_rejected_and_decide_nothing() -> None:
     async with companion() as (h, v):
-        await _started(v)
+        await _started(h, v)
         v.position(1000, lat=2_000_000_000)  # 200 deg
         v.position(1000, lon=-2_000_000_000)
-        assert not await v.decided(1000, timeout=0.3)
+        assert not await h.decided(1000, timeout=0.3)
         v.position(1000, comp=2)  # not the autopilot
-        assert not await v.decided(1000, timeout=0.3)
+        assert not await h.decided(1000, timeout=0.3)
         v.step(1000)
-        assert await v.decided(1000)
+        assert await h.decided(1000)
         v.position(900)  # older than the newest (a reordered packet)
         v.position(1000)  # a duplicate
         rej = h.service.stats.rejected
@@ -302,7 +221,7 @@ async def test_bad_positions_are_rejected_and_decide_nothing() -> None:
 async def test_foreign_heartbeat_claiming_guided_is_not_obeyed(learned: bool) -> None:
     """A HEARTBEAT from system 99 claiming armed + GUIDED must not start the commanding
     while the vehicle's own autopilot says LOITER."""
-    cfg = fz.make_config(**({"mavlink.system_id": None} if learned else {}))
+    cfg = harness.make_config(**({"mavlink.system_id": None} if learned else {}))
     async with companion(cfg) as (h, v):
         v.heartbeat(mode=mc.PLANE_MODE_LOITER)
         for k in range(4):
@@ -311,19 +230,19 @@ async def test_foreign_heartbeat_claiming_guided_is_not_obeyed(learned: bool) ->
             v.heartbeat(type=mc.MAV_TYPE_GCS)  # and a "GCS" on the autopilot's component
             v.heartbeat(autopilot=mc.MAV_AUTOPILOT_INVALID)
             v.step(k * 1000)
-            assert await v.reported(k * 1000)
+            assert await h.reported(k * 1000)
         await asyncio.sleep(0.2)
         assert h.stamps == set() and h.service.stats.commands == 0
         assert h.service.stats.rejected["foreign_system"] == 4
-        assert h.service.vehicle.vehicle_id == fz.SYS
+        assert h.service.vehicle.vehicle_id == site.SYS
         assert h.service.mode == "IDLE"
         v.heartbeat()  # the vehicle's own autopilot switches to GUIDED: now we command
         v.step(4000)
-        assert await v.decided(4000)
+        assert await h.decided(4000)
 
 
 async def test_first_heartbeat_from_a_gcs_or_system_0_is_not_the_vehicle() -> None:
-    cfg = fz.make_config(**{"mavlink.system_id": None})
+    cfg = harness.make_config(**{"mavlink.system_id": None})
     async with companion(cfg) as (h, v):
         v.heartbeat(sysid=255, comp=190, type=mc.MAV_TYPE_GCS,
                     autopilot=mc.MAV_AUTOPILOT_INVALID)
@@ -331,27 +250,27 @@ async def test_first_heartbeat_from_a_gcs_or_system_0_is_not_the_vehicle() -> No
         await asyncio.sleep(0.1)
         assert h.service.vehicle.vehicle_id is None
         assert h.service.stats.rejected["bad_system_id"] == 1
-        await _started(v)
-        assert h.service.vehicle.vehicle_id == fz.SYS
+        await _started(h, v)
+        assert h.service.vehicle.vehicle_id == site.SYS
 
 
 async def test_radar_and_zones_from_another_system_are_ignored() -> None:
     async with companion() as (h, v):
-        await _started(v)
+        await _started(h, v)
         v.radar(1000, sysid=99, range=50.0)
         v.zone(1000, Zone(9, 50.0, 50.0, 30.0, 60.0), sysid=99)
         v.position(1000)
-        assert await v.decided(1000)
+        assert await h.decided(1000)
         assert h.service.stats.radar_fused == 1
         assert h.service.last_record.zones == ()
         assert h.service.stats.rejected["foreign_system"] == 2
 
 
 async def test_which_components_are_listened_to() -> None:
-    cfg = fz.make_config(**{"origin": None, "mavlink.home_wait_s": 30.0})
+    cfg = harness.make_config(**{"origin": None, "mavlink.home_wait_s": 30.0})
     async with companion(cfg) as (h, v):
         v.heartbeat()
-        home = fz.templates()["HOME_POSITION"][1]
+        home = frames.templates()["HOME_POSITION"][1]
         v.send("HOME_POSITION", {**home, "latitude": 0, "longitude": 0}, comp=ZONE_COMP)
         v.send("WIND", {"direction": 0.0, "speed": 30.0, "speed_z": 0.0}, comp=RADAR_COMP)
         await asyncio.sleep(0.05)
@@ -362,16 +281,16 @@ async def test_which_components_are_listened_to() -> None:
         assert h.service.vehicle.origin.frame is not None
         # Radar from any component of the vehicle but our own.
         v.step(0)
-        assert await v.decided(0)
+        assert await h.decided(0)
         for k, comp in enumerate((1, 26, 154, 191), start=1):
             v.radar(k * 1000, comp=comp)
             v.position(k * 1000)
-            assert await v.decided(k * 1000)
+            assert await h.decided(k * 1000)
         assert h.service.stats.radar_fused == 4
-        ack = fz.templates()["COMMAND_ACK"][1]
+        ack = frames.templates()["COMMAND_ACK"][1]
         v.send("COMMAND_ACK", {**ack, "command": 400, "result": 4})  # not a command of ours
         v.send("COMMAND_ACK", {**ack, "result": 4, "target_component": 190})  # not for us
-        v.send("MISSION_COUNT", {**fz.templates()["MISSION_COUNT"][1],
+        v.send("MISSION_COUNT", {**frames.templates()["MISSION_COUNT"][1],
                                  "target_component": 190})
         await asyncio.sleep(0.05)
         rej = h.service.stats.rejected
@@ -388,7 +307,7 @@ async def test_which_components_are_listened_to() -> None:
 def _bad_datagrams(good: bytes) -> list[tuple[bytes, str]]:
     flipped = bytearray(good)
     flipped[12] ^= 0x10
-    unknown = fz.build_frame(60_000, b"\x01\x02\x03")
+    unknown = frames.build_frame(60_000, b"\x01\x02\x03")
     lie = bytearray(good)
     lie[1] = 200
     return [
@@ -405,13 +324,15 @@ def _bad_datagrams(good: bytes) -> list[tuple[bytes, str]]:
 
 async def test_bad_frames_on_the_wire_are_counted_and_the_loop_goes_on() -> None:
     async with companion() as (h, v):
-        await _started(v)
-        good = v.frame("RADAR_TARGET_MEASUREMENT", v.radar_fields(1000), comp=RADAR_COMP)
+        await _started(h, v)
+        spare = FakeAutopilot.on_wire()  # its frames kept, not sent
+        spare.radar(1000)
+        (good,) = spare.take()
         cases = _bad_datagrams(good)
         for datagram, _ in cases:
-            v.feed(datagram)
+            h.link.feed(datagram)
         v.position(1000)
-        assert await v.decided(1000)
+        assert await h.decided(1000)
         rej = h.link.stats.rejected
         for reason in {r for _, r in cases}:
             assert rej[reason] >= sum(1 for _, r in cases if r == reason), (reason, rej)
@@ -424,18 +345,16 @@ async def test_bad_frames_on_the_wire_are_counted_and_the_loop_goes_on() -> None
 @pytest.mark.parametrize("kind", ["radar", "zones", "adsb", "acks", "heartbeats", "garbage"])
 async def test_floods_are_survived(kind: str) -> None:
     async with companion() as (h, v):
-        await _started(v)
+        await _started(h, v)
         n = 6000  # more than the link's 4096-message queue
-        codec = v.codec(fz.SYS, 26)
-        adsb = fz.templates()["ADSB_VEHICLE"][1]
-        ack = fz.templates()["COMMAND_ACK"][1]
+        adsb = frames.templates()["ADSB_VEHICLE"][1]
+        ack = frames.templates()["COMMAND_ACK"][1]
         for i in range(n):
             if kind == "radar":
-                v.feed(v.codec(fz.SYS, 25).encode("RADAR_TARGET_MEASUREMENT",
-                                                  v.radar_fields(900 + i % 100)))
+                v.radar(900 + i % 100)
             elif kind == "zones":
                 z = Zone(i & 0xFFFF, 100.0 + i % 300, -200.0 + i % 400, 20.0, 40.0)
-                v.feed(codec.encode("NO_FLY_ZONE", wire.no_fly_zone(z, FRAME, 0.9)))
+                v.zone(900, z)
             elif kind == "adsb":
                 v.send("ADSB_VEHICLE", {**adsb, "ICAO_address": i})
             elif kind == "acks":
@@ -444,14 +363,14 @@ async def test_floods_are_survived(kind: str) -> None:
             elif kind == "heartbeats":
                 v.heartbeat(sysid=2 + i % 200)
             else:
-                v.feed(struct.pack("<B", 0xFD) + bytes(40))
+                h.link.feed(struct.pack("<B", 0xFD) + bytes(40))
             if i % 1000 == 999:
                 await asyncio.sleep(0)  # the reader gets a turn now and then
         v.heartbeat()
         v.step(1000)
-        assert await v.decided(1000, timeout=15)
+        assert await h.decided(1000, timeout=15)
         v.step(2000)
-        assert await v.decided(2000, timeout=15)
+        assert await h.decided(2000, timeout=15)
         stats = h.service.stats
         assert len(stats.rejected) <= 257
         rec = h.service.last_record
