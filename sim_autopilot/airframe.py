@@ -2,41 +2,60 @@
 ArduPlane-like GUIDED mode machine.
 
 Both the MAVLink runner and the in-process campaign advance time through
-:class:`GuidedAirframe`, so a setpoint has the same effect on either path.
+:class:`GuidedAirframe`, so a setpoint has the same effect on either path, and both
+build the machine with :func:`mode_machine_for`: ArduPlane's parameter defaults with the
+scenario's overrides on top (:meth:`Scenario.autopilot_overrides`, :mod:`sim_autopilot.params`).
 """
 
 from __future__ import annotations
 
-from sim_autopilot.modes import GuidedModeMachine, ModeLimits
+from companion.mavlink.messages import f32
+from sim_autopilot.modes import GuidedModeMachine
+from sim_autopilot.navigation import NavState
+from sim_autopilot.params import autopilot_params
 from sim_autopilot.world import World
 
 _EPS = 1e-9
 
 
-def mode_machine_for(world: World, cruise_airspeed: float) -> GuidedModeMachine:
-    """A GUIDED mode machine with the world's vehicle limits, flying at its current speed."""
-    lim = world.limits
-    return GuidedModeMachine(
-        ModeLimits(
-            roll_limit=lim.bank_max,
-            airspeed_min=lim.speed_min,
-            airspeed_max=lim.speed_max,
-            airspeed_cruise=cruise_airspeed,
-            accel_max=lim.accel_max,
-        ),
-        initial_airspeed=world.vehicle.speed,
+def mode_machine_for(
+    world: World, initial_airspeed: float | None = None, *, system_id: int = 1
+) -> GuidedModeMachine:
+    """The GUIDED mode machine of ``world``'s vehicle.
+
+    Parameters: ArduPlane's defaults, the simulator's own (``SIM_ROLL_TC``,
+    ``SIM_ACCEL_MAX`` from the airframe; ``SYSID_THISMAV``), then the scenario's
+    ``autopilot_params``. ``initial_airspeed`` is the airspeed demand the sim starts
+    with (the speed it was flying when it "entered" GUIDED; None = AIRSPEED_CRUISE);
+    the first mode change resets it to AIRSPEED_CRUISE, as ``Mode::enter()`` does.
+    """
+    params = autopilot_params(
+        world.scenario.autopilot_overrides(),
+        SYSID_THISMAV=system_id,
+        SIM_ROLL_TC=world.vehicle.roll_time_constant,
+        SIM_ACCEL_MAX=world.limits.accel_max,
     )
+    return GuidedModeMachine(params, frame=world.scenario.origin.frame,
+                             initial_airspeed=initial_airspeed)
+
+
+def nav_state(world: World) -> NavState:
+    """What the autopilot's navigation sees of the world's vehicle (no wind yet: the
+    airspeed is the ground speed; altitude: the scenario's, above home)."""
+    v = world.vehicle
+    return NavState(v.north, v.east, v.course, v.speed, world.scenario.uav.altitude_m)
 
 
 class GuidedAirframe:
-    """Integrates the world, re-evaluating the GUIDED demands at the mode's own events."""
+    """Integrates the world, re-evaluating the GUIDED demands at the mode's own events
+    (forced-roll expiry; the 10 Hz navigation and fence ticks while they run)."""
 
     def __init__(self, world: World, modes: GuidedModeMachine) -> None:
         self.world = world
         self.modes = modes
 
     def advance_to(self, t_end: float) -> None:
-        """Integrate to ``t_end``, splitting at the forced-roll timeout if it falls inside."""
+        """Integrate to ``t_end``, splitting at the mode machine's events inside it."""
         world = self.world
         while world.time < t_end - _EPS:
             self.apply_setpoint()
@@ -47,10 +66,14 @@ class GuidedAirframe:
         self.apply_setpoint()
 
     def apply_setpoint(self) -> None:
-        sp = self.modes.update(self.world.time, self.world.vehicle.speed)
-        self.world.vehicle.command_bank(sp.bank)
+        sp = self.modes.update(self.world.time, nav_state(self.world))
+        vehicle = self.world.vehicle
+        roll_tc = self.modes.params.value("SIM_ROLL_TC")
+        if roll_tc != f32(vehicle.roll_time_constant):  # changed by PARAM_SET
+            vehicle.roll_time_constant = max(0.0, roll_tc)
+        vehicle.command_bank(sp.bank)
         # No wind in the simulated world: the airspeed demand is the ground-speed demand.
-        self.world.vehicle.command_speed(sp.airspeed, sp.accel)
+        vehicle.command_speed(sp.airspeed, sp.accel)
 
     def on_segment(self) -> None:
         """Hook called after each integrated segment (the runner records truth here)."""

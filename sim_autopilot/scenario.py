@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from companion.errors import ConfigError
 from companion.frames import LocalFrame
 from companion.types import VehicleLimits, Zone
+from sim_autopilot.params import ParamError, validate_overrides
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -137,6 +138,9 @@ class Scenario(BaseModel):
     obstacle_detection_range_m: float = Field(gt=0)
     obstacles: list[Obstacle] = Field(default_factory=list)
     randomize: Randomize = Field(default_factory=Randomize)
+    #: ArduPlane parameters overriding the sim autopilot's defaults (design section 10);
+    #: absent: the paper's vehicle (see :meth:`autopilot_overrides`).
+    autopilot_params: dict[str, float] | None = None
 
     @field_validator("obstacles")
     @classmethod
@@ -144,6 +148,33 @@ class Scenario(BaseModel):
         if len(v) > 1000:
             raise ValueError("at most 1000 obstacles")
         return v
+
+    @field_validator("autopilot_params", mode="before")
+    @classmethod
+    def _known_params(cls, v: Any) -> Any:
+        if v is None:
+            return None
+        if not isinstance(v, dict):
+            raise ValueError("must be a mapping of ArduPlane parameter names to values")
+        if not all(isinstance(k, str) for k in v):
+            raise ValueError("parameter names must be strings")
+        return validate_overrides(v)
+
+
+    def autopilot_overrides(self) -> dict[str, float]:
+        """The ArduPlane parameters the sim flies with, over ArduPlane's defaults.
+
+        Given: ``autopilot_params``. Absent (design section 10: absent = the paper's
+        model): the scenario's own vehicle, i.e. AIRSPEED_MIN/MAX and ROLL_LIMIT_DEG from
+        ``uav.limits``, cruise at the start speed, and no stall prevention (model (1)
+        has none), so a scenario written before these keys flies as it always did.
+        """
+        if self.autopilot_params is not None:
+            return dict(self.autopilot_params)
+        lim = self.uav.limits
+        return {"AIRSPEED_MIN": lim.speed_min, "AIRSPEED_MAX": lim.speed_max,
+                "AIRSPEED_CRUISE": min(max(self.uav.speed, lim.speed_min), lim.speed_max),
+                "ROLL_LIMIT_DEG": lim.bank_max_deg, "STALL_PREVENTION": 0.0}
 
 
 def bundled_scenarios() -> list[str]:
@@ -181,7 +212,11 @@ def parse_scenario(data: Any, source: str) -> Scenario:
     except ValidationError as exc:
         err = exc.errors()[0]
         key = ".".join(str(x) for x in err["loc"]) or "(top)"
-        raise ConfigError(err["msg"], source=source, key=key) from None
+        msg = err["msg"]
+        cause = (err.get("ctx") or {}).get("error")
+        if isinstance(cause, ParamError):  # name the parameter: autopilot_params.NAME
+            key, msg = f"{key}.{cause.param_name}", str(cause)
+        raise ConfigError(msg, source=source, key=key) from None
 
 
 def load_scenario(spec: str | Path) -> Scenario:

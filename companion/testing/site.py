@@ -38,6 +38,9 @@ def short_scenario(name: str, duration_s: float, obstacle: tuple[float, float] =
     north, east = obstacle
     return {
         "name": name,
+        # the sim autopilot flies the vehicle's envelope, as the bundled scenarios do
+        "autopilot_params": {"AIRSPEED_MIN": 12, "AIRSPEED_MAX": 30, "AIRSPEED_CRUISE": 20,
+                             "ROLL_LIMIT_DEG": 35, "STALL_PREVENTION": 0},
         **extra,
         "duration_s": duration_s,
         "origin": dict(ORIGIN),

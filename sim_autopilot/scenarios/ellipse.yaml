@@ -26,3 +26,14 @@ obstacles:
 randomize:
   uav_position_std_m: 50
   obstacle_position_std_m: 50
+# The sim autopilot's ArduPlane parameters, matching the vehicle above (paper model (1)):
+# the airspeed envelope is uav.limits.speed_min..speed_max, the roll limit bank_max_deg,
+# the cruise airspeed the start speed. STALL_PREVENTION is 0 because model (1) has no
+# stall prevention: with ArduPlane's default (1) the bank would be capped by the load
+# factor at low airspeed (25 deg at AIRSPEED_MIN), which the paper's vehicle never is.
+autopilot_params:
+  AIRSPEED_MIN: 12
+  AIRSPEED_MAX: 30
+  AIRSPEED_CRUISE: 20
+  ROLL_LIMIT_DEG: 35
+  STALL_PREVENTION: 0

@@ -19,7 +19,6 @@ from pathlib import Path
 
 import pytest
 
-from companion.maths.models import G
 from companion.mavlink import constants as mc
 from companion.testing.faultproxy import TO_CLIENT, TO_SERVER
 from companion.testing.rig import (
@@ -34,10 +33,6 @@ from companion.testing.rig import (
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(90)]
 T = 1.0  # the decision period of the scenarios and the companion, s
-
-
-def _loiter_bank_deg(speed: float, roll_limit_deg: float = 35.0) -> float:
-    return min(math.degrees(math.atan(speed * speed / (G * 60.0))), roll_limit_deg)
 
 
 async def test_link_lost_stops_commanding_then_statustext_and_resume(tmp_path: Path) -> None:
@@ -107,23 +102,35 @@ async def test_companion_sigkill_autopilot_loiters_restart_resumes(tmp_path: Pat
     rig, s = out.finished()
     clock = rig.sim_clock()
     t_kill = out.checks["t_kill"]
-    # The autopilot: the forced roll dropped 3 s after the last setpoint, then a loiter
-    # at the bank of a WP_LOITER_RAD turn until the new companion commands.
+    # The autopilot: the forced roll dropped 3 s after the last setpoint, then ArduPlane's
+    # own navigation (update_loiter) back towards the guided waypoint, where GUIDED was
+    # entered (the start), until the new companion commands.
     last_old = max(t for t, _ in rig.messages(TO_SERVER, mc.MSG_ID_SET_ATTITUDE_TARGET, session=0))
     assert last_old <= t_kill + 0.1
     first_new = first(rig.messages(TO_SERVER, mc.MSG_ID_SET_ATTITUDE_TARGET, session=1))
     assert first_new is not None
     dropped_at, resumed_at = clock(last_old) + 3.0, clock(first_new[0])
     assert resumed_at - dropped_at > 3.0, "the test must see the loiter"
-    speeds = {m["time_boot_ms"]: math.hypot(m["vx"], m["vy"]) * 0.01
+    frame = rig.scenario.origin.frame
+    states = {m["time_boot_ms"]: m
               for _, m in rig.messages(TO_CLIENT, mc.MSG_ID_GLOBAL_POSITION_INT, delivered=None)}
+    start = states[min(states)]
+    wp_n, wp_e, _ = frame.to_ned(start["lat"] * 1e-7, start["lon"] * 1e-7)
     loiter = [(m["time_boot_ms"], math.degrees(m["roll"]))
               for _, m in rig.messages(TO_CLIENT, mc.MSG_ID_ATTITUDE, delivered=None)
               if dropped_at + 0.5 <= m["time_boot_ms"] * 1e-3 <= resumed_at - 0.5]
     assert len(loiter) > 10
+    turning_back = 0
     for t_ms, roll in loiter:
-        v = speeds.get(t_ms) or speeds[min(speeds, key=lambda k: abs(k - t_ms))]
-        assert roll == pytest.approx(_loiter_bank_deg(v), abs=0.5)
+        m = states.get(t_ms) or states[min(states, key=lambda k: abs(k - t_ms))]
+        n, e, _ = frame.to_ned(m["lat"] * 1e-7, m["lon"] * 1e-7)
+        error = math.remainder(math.atan2(wp_e - e, wp_n - n) - math.atan2(m["vy"], m["vx"]),
+                               2 * math.pi)
+        assert abs(roll) <= 35.0 + 0.5  # ROLL_LIMIT_DEG of the scenario
+        if math.radians(45) < abs(error) < math.radians(160):  # banking towards the point
+            assert math.copysign(1.0, roll) == math.copysign(1.0, error), (t_ms, roll, error)
+            turning_back += 1
+    assert turning_back > 0
     assert s["guided_timeouts"] >= 1
     # The sim re-locked onto the restarted companion (a new source port) once the old
     # one had been silent for 3 s; the new one commands, and tracks, within two

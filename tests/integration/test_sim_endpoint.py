@@ -15,8 +15,8 @@ from companion.mavlink import constants as mav
 from companion.mavlink.codec import Codec
 from companion.mavlink.messages import attitude_target_fields, uav_state_from_global_position
 from companion.mavlink.transports import Link, Message, VirtualBus
+from sim_autopilot.airframe import mode_machine_for, nav_state
 from sim_autopilot.endpoint import SimEndpoint
-from sim_autopilot.modes import GuidedModeMachine, ModeLimits
 from sim_autopilot.runner import RunOptions, SimRunner
 from sim_autopilot.scenario import Scenario, load_scenario
 from sim_autopilot.world import World
@@ -36,12 +36,7 @@ class Rig:
 
     def __init__(self, scenario: Scenario) -> None:
         self.world = World(scenario, seed=1)
-        lim = self.world.limits
-        self.modes = GuidedModeMachine(
-            ModeLimits(lim.bank_max, lim.speed_min, lim.speed_max, scenario.uav.speed,
-                       accel_max=lim.accel_max),
-            initial_airspeed=scenario.uav.speed,
-        )
+        self.modes = mode_machine_for(self.world, scenario.uav.speed)
         bus = VirtualBus((SYS, mav.MAV_COMP_ID_AUTOPILOT1), GCS)
         self.sim: Link = bus.a
         self.gcs: Link = bus.b
@@ -106,9 +101,9 @@ def test_set_message_interval_changes_and_stops_streams(scenario: Scenario) -> N
     command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_GLOBAL_POSITION_INT, 100_000)
     command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_ATTITUDE, -1)
     command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 100_000)
-    acks = rig.drain()
+    acks = [m for m in rig.drain() if m.name == "COMMAND_ACK"]
     assert [a["result"] for a in acks] == [mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_ACCEPTED,
-                                          mav.MAV_RESULT_DENIED]
+                                          mav.MAV_RESULT_FAILED]
     assert all(a["command"] == mav.MAV_CMD_SET_MESSAGE_INTERVAL for a in acks)
     assert acks[0]["target_system"] == GCS[0] and acks[0]["target_component"] == GCS[1]
     msgs = names(rig.run_streams(1.0))
@@ -158,6 +153,9 @@ def test_autopilot_version_and_home_on_request(scenario: Scenario) -> None:
 
 def test_mode_change_by_command_and_set_mode(scenario: Scenario) -> None:
     rig = Rig(scenario)
+    command(rig, mav.MAV_CMD_DO_SET_MODE, 0, mav.PLANE_MODE_LOITER)  # no custom-mode flag
+    (ack,) = rig.drain()
+    assert ack["result"] == mav.MAV_RESULT_DENIED and rig.modes.mode == mav.PLANE_MODE_GUIDED
     command(rig, mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
             mav.PLANE_MODE_LOITER)
     rig.ep.send_heartbeat()
@@ -178,16 +176,17 @@ def test_guided_change_speed_via_command_int(scenario: Scenario) -> None:
     rig.tell("COMMAND_INT", **base, param1=1.0, param2=25.0, param3=2.0)
     ok, denied = rig.drain()
     assert ok["result"] == mav.MAV_RESULT_ACCEPTED and denied["result"] == mav.MAV_RESULT_DENIED
-    assert rig.modes.update(0.0, 20.0).airspeed == 25.0
+    assert rig.modes.update(0.0, nav_state(rig.world)).airspeed == 25.0
 
 
 def test_attitude_target_only_for_us(scenario: Scenario) -> None:
     rig = Rig(scenario)
     fields = {**attitude_target_fields(0.3, 0), "target_system": SYS, "target_component": 1}
     rig.tell("SET_ATTITUDE_TARGET", **{**fields, "target_system": 42})
-    assert rig.modes.update(0.0, 20.0).bank == 0.0
+    assert not rig.modes.forced_roll_active  # still ArduPlane's own navigation
+    assert rig.modes.update(0.0, nav_state(rig.world)).loitering
     rig.tell("SET_ATTITUDE_TARGET", **fields)
-    assert rig.modes.update(0.0, 20.0).bank == pytest.approx(0.3, abs=1e-6)
+    assert rig.modes.update(0.0, nav_state(rig.world)).bank == pytest.approx(0.3, abs=1e-6)
     assert rig.drain() == []  # no ACK for a setpoint message
 
 
@@ -389,7 +388,7 @@ async def test_stale_setpoints_are_dropped(scenario: Scenario) -> None:
             {"target_system": SYS, "target_component": 1, **attitude_target_fields(bank, ms)},
         ))
     assert runner.modes.rejected["attitude_stale"] == 1
-    assert runner.modes.update(0.0, 20.0).bank == pytest.approx(0.2, abs=1e-6)
+    assert runner.modes.update(0.0, nav_state(runner.world)).bank == pytest.approx(0.2, abs=1e-6)
 
 
 async def test_lockstep_over_signed_udp(scenario: Scenario, tmp_path: Path) -> None:

@@ -149,6 +149,19 @@ CASES: list[tuple[str, Any, str]] = [
     ("latitude out of range", lambda d: d["origin"].update(lat_deg=95), "origin.lat_deg"),
     ("minor ratio above 1", lambda d: d["obstacles"][0].update(minor_ratio=1.5),
      "obstacles.0.minor_ratio"),
+    ("older ArduPlane parameter name",
+     lambda d: d["autopilot_params"].update(ARSPD_FBW_MIN=12), "autopilot_params.ARSPD_FBW_MIN"),
+    ("unknown ArduPlane parameter",
+     lambda d: d["autopilot_params"].update(NOT_A_PARAM=1), "autopilot_params.NOT_A_PARAM"),
+    ("parameter out of range",
+     lambda d: d["autopilot_params"].update(AIRSPEED_MAX=500), "autopilot_params.AIRSPEED_MAX"),
+    ("fractional integer parameter",
+     lambda d: d["autopilot_params"].update(WP_LOITER_RAD=60.5),
+     "autopilot_params.WP_LOITER_RAD"),
+    ("parameter not a number",
+     lambda d: d["autopilot_params"].update(FENCE_ACTION="guided"),
+     "autopilot_params.FENCE_ACTION"),
+    ("parameters not a mapping", lambda d: d.update(autopilot_params=[1, 2]), "autopilot_params"),
 ]
 
 
@@ -228,3 +241,39 @@ def test_non_utf8_file_is_a_config_error_not_a_crash(tmp_path: Path) -> None:
 def test_nan_coordinate_is_rejected(tmp_path: Path) -> None:
     p = write(tmp_path, _mutated(lambda d: d["uav"].update(north=float("nan"))), "nan.yaml")
     assert_one_line_naming(config_error(p), p, "uav.north")
+
+
+def test_bundled_scenarios_match_their_vehicle_in_autopilot_params() -> None:
+    """The paper's scenarios give the sim autopilot their own envelope (and no stall
+    prevention, which model (1) does not have), so the campaign reproduces."""
+    for name in ("reference", "crossing", "corridor", "ellipse"):
+        sc = load_scenario(name)
+        lim = sc.uav.limits
+        assert sc.autopilot_params == {
+            "AIRSPEED_MIN": lim.speed_min, "AIRSPEED_MAX": lim.speed_max,
+            "AIRSPEED_CRUISE": sc.uav.speed, "ROLL_LIMIT_DEG": lim.bank_max_deg,
+            "STALL_PREVENTION": 0.0}, name
+
+
+def test_autopilot_params_are_optional(tmp_path: Path) -> None:
+    """Absent, the sim flies the scenario's own vehicle (design section 10: absent = the
+    paper's model), which is what the bundled scenarios spell out."""
+    data = reference_dict()
+    data.pop("autopilot_params")
+    sc = load_scenario(write(tmp_path, data))
+    assert sc.autopilot_params is None
+    assert sc.autopilot_overrides() == load_scenario("reference").autopilot_params
+
+
+def test_a_bad_parameter_exits_2_naming_file_and_key(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from sim_autopilot.cli import main
+
+    data = reference_dict()
+    data["autopilot_params"]["ARSPD_FBW_MAX"] = 30
+    p = write(tmp_path, data, name="oldnames.yaml")
+    assert main(["--scenario", str(p), "--mavlink", "udpout:127.0.0.1:9"]) == 2
+    text = caplog.text + capsys.readouterr().err
+    assert "oldnames.yaml" in text and "autopilot_params.ARSPD_FBW_MAX" in text
+    assert "AIRSPEED_MAX" in text

@@ -2,7 +2,8 @@
 
 Runs both as processes: the sim (``python -m sim_autopilot``) sends to
 MAVProxy's ``udpin`` port; MAVProxy must see the vehicle armed in GUIDED, read a
-position near the scenario origin, a parameter and the fence.
+position near the scenario origin, ArduPlane's parameters (a scenario override among
+them) and the fence.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import yaml
 
 from sim_autopilot.scenario import load_scenario
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def mavproxy_path() -> str | None:
@@ -89,6 +90,7 @@ def test_mavproxy_sees_guided_and_position(tmp_path: Path) -> None:
     scenario = load_scenario("reference")
     data = scenario.model_dump()
     data["duration_s"] = 14.0
+    data["autopilot_params"]["AIRSPEED_MAX"] = 27  # a scenario override, served as ArduPlane's
     scn_file = tmp_path / "short.yaml"
     scn_file.write_text(yaml.safe_dump(data))
     port = free_udp_port()
@@ -129,6 +131,13 @@ def test_mavproxy_sees_guided_and_position(tmp_path: Path) -> None:
         gcs.stdin.write("param show ROLL_LIMIT_DEG\n")
         gcs.stdin.flush()
         assert out.wait_for(r"ROLL_LIMIT_DEG\s+35", 15), out.text
+        gcs.stdin.write("param show AIRSPEED_MAX\n")
+        gcs.stdin.flush()
+        assert out.wait_for(r"AIRSPEED_MAX\s+27", 15), out.text
+        gcs.stdin.write("param show FENCE_ACTION\n")
+        gcs.stdin.flush()
+        assert out.wait_for(r"FENCE_ACTION\s+1", 15), out.text  # ArduPlane's default: RTL
+        assert "ARSPD_FBW_MAX" not in out.text  # only today's names exist
 
         _, err = sim.communicate(timeout=40)
         assert sim.returncode == 0, err

@@ -1,0 +1,105 @@
+"""The simulated ArduPlane's mission protocol: the fence it serves, and nothing else.
+
+With ``--fence`` the static obstacles are the vehicle's loaded fence: one
+``MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION`` of radius r_nofly (the semi-major axis for an
+ellipse) per static zone, downloadable with MISSION_REQUEST_LIST / MISSION_REQUEST(_INT)
+(mission_type FENCE) as ``MissionItemProtocol_Fence`` serves it, and the same circles are
+what the vehicle's own fence checks (:class:`sim_autopilot.fence.SimFence`). Missions and
+rally points are empty; uploads are refused (MAV_MISSION_UNSUPPORTED).
+
+Without ``--fence`` the fence list is empty: a fenced zone is known to the companion from
+the start, before its obstacle sensor reports it, which is a different experiment from
+the paper's (and from the campaign's).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from companion.frames import LocalFrame
+from companion.mavlink import constants as mav
+from companion.mavlink.messages import f32
+from companion.mavlink.transports.base import Link, Message
+from companion.types import Zone
+from sim_autopilot.fence import ExclusionCircle
+
+
+def static_zones(zones: list[Zone]) -> list[Zone]:
+    return [z for z in zones if z.vel_north == 0.0 and z.vel_east == 0.0]
+
+
+def exclusion_circles(zones: list[Zone]) -> list[ExclusionCircle]:
+    """The fence the vehicle loads: the static zones' no-fly circles, as served."""
+    return [ExclusionCircle(z.north, z.east, f32(z.r_nofly)) for z in static_zones(zones)]
+
+
+def fence_items(zones: list[Zone], frame: LocalFrame) -> list[dict[str, Any]]:
+    """MISSION_ITEM_INT fields (less targets and seq) of the fence."""
+    items: list[dict[str, Any]] = []
+    for zone in static_zones(zones):
+        lat, lon, _ = frame.to_geodetic(zone.north, zone.east)
+        items.append({
+            "frame": mav.MAV_FRAME_GLOBAL,
+            "command": mav.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+            "current": 0,
+            "autocontinue": 0,
+            "param1": f32(zone.r_nofly),
+            "param2": 0.0,  # inclusion group (unused for exclusions)
+            "param3": 0.0,
+            "param4": 0.0,
+            "x": round(lat * 1e7),
+            "y": round(lon * 1e7),
+            "z": 0.0,
+        })
+    return items
+
+
+class MissionServer:
+    """Answers the mission protocol for one endpoint (``items`` = the fence's items)."""
+
+    HANDLED = frozenset({"MISSION_REQUEST_LIST", "MISSION_REQUEST_INT", "MISSION_REQUEST",
+                         "MISSION_COUNT", "MISSION_CLEAR_ALL"})
+
+    def __init__(self, link: Link, items: list[dict[str, Any]]) -> None:
+        self.link = link
+        self.items = items
+
+    def _list(self, mission_type: int) -> list[dict[str, Any]] | None:
+        if mission_type == mav.MAV_MISSION_TYPE_FENCE:
+            return self.items
+        if mission_type in (mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_RALLY):
+            return []
+        return None
+
+    def handle(self, msg: Message) -> None:
+        """One of :data:`HANDLED`, already addressed to this vehicle."""
+        mission_type = int(msg.get("mission_type", 0))
+        if msg.name in ("MISSION_COUNT", "MISSION_CLEAR_ALL"):
+            self._ack(msg, mav.MAV_MISSION_UNSUPPORTED, mission_type)
+            return
+        items = self._list(mission_type)
+        if msg.name == "MISSION_REQUEST_LIST":
+            if items is None:
+                self._ack(msg, mav.MAV_MISSION_UNSUPPORTED, mission_type)
+                return
+            self.link.send("MISSION_COUNT", target_system=msg.src_system,
+                           target_component=msg.src_component, count=len(items),
+                           mission_type=mission_type)
+            return
+        seq = int(msg["seq"])
+        if items is None or not 0 <= seq < len(items):
+            self._ack(msg, mav.MAV_MISSION_INVALID_SEQUENCE, mission_type)
+            return
+        item = dict(items[seq])
+        name = "MISSION_ITEM_INT"
+        if msg.name == "MISSION_REQUEST":  # the deprecated float form asks for MISSION_ITEM
+            name = "MISSION_ITEM"
+            item["x"] = item["x"] * 1e-7
+            item["y"] = item["y"] * 1e-7
+        self.link.send(name, target_system=msg.src_system, target_component=msg.src_component,
+                       seq=seq, mission_type=mission_type, **item)
+
+    def _ack(self, msg: Message, result: int, mission_type: int) -> None:
+        self.link.send("MISSION_ACK", target_system=msg.src_system,
+                       target_component=msg.src_component, type=result,
+                       mission_type=mission_type)

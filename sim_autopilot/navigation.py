@@ -1,0 +1,102 @@
+"""ArduPlane's own lateral navigation, simplified: loiter about a point, and the stall cap.
+
+* :func:`loiter_bank` plays ``Plane::update_loiter()`` -> ``AP_L1_Control::update_loiter()``
+  as GUIDED (once the 3 s forced roll lapses), LOITER and RTL fly it: head for the
+  point, then circle it at the loiter radius in the loiter direction. Not the L1
+  controller itself but a vector field with the same outcome: the desired course
+  points at the centre from far away and turns tangent on the circle; the bank is the
+  circle's steady bank plus a course-error correction, clamped to the roll limit.
+  ``set_guided_WP()`` turns cross-tracking off in GUIDED, so ArduPlane too flies
+  straight at the point rather than along a track.
+* :func:`load_factor_roll_limit` is ``Plane::update_load_factor()`` (STALL_PREVENTION):
+  the bank is capped so that the load factor ``1/sqrt(cos(bank))`` stays below
+  ``airspeed / AIRSPEED_MIN``, never below 25 deg, and 25 deg at or below AIRSPEED_MIN.
+
+Pure functions of the vehicle state (local NED metres, course clockwise from north).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion.maths.angles import wrap_pi
+from companion.maths.models import G, clamp
+
+#: ArduPlane runs ``navigate()`` (and so ``update_loiter()``) at 10 Hz.
+NAV_PERIOD_S = 0.1
+#: Gain of the vector field's approach angle (how sharply it converges on the circle).
+_FIELD_GAIN = 1.5
+#: Course-error gain (1/s) of the turn-rate demand.
+_COURSE_GAIN = 0.6
+#: ``update_load_factor()``'s floor: 25 degrees of bank are always allowed.
+STALL_MIN_BANK = math.radians(25.0)
+
+
+@dataclass(frozen=True, slots=True)
+class NavState:
+    """What the autopilot knows of its vehicle: position, course, speeds, altitude."""
+
+    north: float
+    east: float
+    course: float
+    speed: float  # ground speed, m/s
+    altitude: float = 0.0  # m above home
+    airspeed: float | None = None  # None = no wind, the ground speed
+
+    @property
+    def air(self) -> float:
+        return self.speed if self.airspeed is None else self.airspeed
+
+
+@dataclass(frozen=True, slots=True)
+class Waypoint:
+    """ArduPlane's ``next_WP_loc``: a point (NED m), altitude above home, loiter sense."""
+
+    north: float
+    east: float
+    altitude: float
+    ccw: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class LoiterPoint:
+    """A point to fly to and circle: centre, radius (m), direction (+1 = clockwise)."""
+
+    north: float
+    east: float
+    altitude: float  # m above home
+    radius: float
+    direction: int = 1
+
+    def distance(self, state: NavState) -> float:
+        return math.hypot(state.north - self.north, state.east - self.east)
+
+
+def loiter_bank(state: NavState, point: LoiterPoint) -> float:
+    """Bank demand (rad, unclamped) that flies to ``point`` and circles it."""
+    radius = max(point.radius, 1.0)
+    dn, de = state.north - point.north, state.east - point.east
+    dist = math.hypot(dn, de)
+    v = max(state.speed, 1.0)
+    direction = 1 if point.direction >= 0 else -1
+    if dist < 1e-6:
+        desired = state.course  # at the centre: any course leads out to the circle
+    else:
+        gamma = math.atan2(de, dn)  # bearing of the vehicle from the centre
+        approach = math.atan(_FIELD_GAIN * (dist - radius) / radius)
+        desired = gamma + direction * (0.5 * math.pi + approach)
+    error = wrap_pi(desired - state.course)
+    # Feed forward the circle's turn rate near the circle, none far from it.
+    near = clamp(2.0 - dist / radius, 0.0, 1.0)
+    rate = near * direction * v / radius + _COURSE_GAIN * error
+    return math.atan(v * rate / G)
+
+
+def load_factor_roll_limit(airspeed: float, airspeed_min: float, roll_limit: float) -> float:
+    """``update_load_factor()``'s bank limit at ``airspeed`` (rad, at most ``roll_limit``)."""
+    max_load_factor = airspeed / max(airspeed_min, 1.0)
+    if max_load_factor <= 1.0:
+        return min(roll_limit, STALL_MIN_BANK)
+    cap = max(math.acos(min(1.0, (1.0 / max_load_factor) ** 2)), STALL_MIN_BANK)
+    return min(roll_limit, cap)

@@ -1,0 +1,266 @@
+"""The sim autopilot's MAVLink answers as ArduPlane gives them: streams, parameters,
+DO_REPOSITION, the fence's reports, the navigation reports (over a VirtualBus)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from companion.mavlink import constants as mav
+from companion.mavlink.codec import Codec
+from companion.mavlink.transports import Link, Message, VirtualBus
+from sim_autopilot.airframe import GuidedAirframe, mode_machine_for, nav_state
+from sim_autopilot.endpoint import SimEndpoint
+from sim_autopilot.scenario import Scenario, load_scenario
+from sim_autopilot.world import World
+
+SYS = 1
+GCS = (255, 190)
+CODEC = Codec(9, 9)  # to check every message the sim sends is wire-valid
+
+
+@pytest.fixture
+def scenario() -> Scenario:
+    return load_scenario("reference")
+
+
+class Rig:
+    """World + modes + endpoint (fence served) on a VirtualBus; the test is the GCS."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.world = World(scenario, seed=1)
+        self.modes = mode_machine_for(self.world, scenario.uav.speed)
+        bus = VirtualBus((SYS, mav.MAV_COMP_ID_AUTOPILOT1), GCS)
+        self.sim: Link = bus.a
+        self.gcs: Link = bus.b
+        self.ep = SimEndpoint(self.sim, self.world, self.modes, fence=True)
+
+    def tell(self, name: str, **fields: Any) -> None:
+        self.ep.handle(Message(name, fields, src_system=GCS[0], src_component=GCS[1]))
+
+    def drain(self) -> list[Message]:
+        out = []
+        inbox = self.gcs._inbox  # type: ignore[attr-defined]
+        while not inbox.empty():
+            msg = inbox.get_nowait()
+            CODEC.roundtrip(msg.name, msg.fields)  # raises if not encodable
+            out.append(msg)
+        return out
+
+    def run_streams(self, seconds: float) -> list[Message]:
+        for _ in range(round(seconds / self.world.physics_dt)):
+            self.ep.poll_streams()
+            self.world.advance(self.world.physics_dt)
+        return self.drain()
+
+
+def command(rig: Rig, cmd: int, *params: float) -> None:
+    p = [*params, *[0.0] * (7 - len(params))]
+    rig.tell("COMMAND_LONG", target_system=SYS, target_component=1, command=cmd,
+             confirmation=0, **{f"param{i + 1}": float(v) for i, v in enumerate(p)})
+
+
+def names(msgs: list[Message]) -> list[str]:
+    return [m.name for m in msgs]
+
+
+def with_params(scenario: Scenario, **params: float) -> Scenario:
+    """The scenario with ``autopilot_params`` replaced (validated as a file would be)."""
+    data = scenario.model_dump()
+    data["autopilot_params"] = params
+    return Scenario.model_validate(data)
+
+
+def statustexts(msgs: list[Message]) -> list[str]:
+    return [m["text"] for m in msgs if m.name == "STATUSTEXT"]
+
+
+def command_int(rig: Rig, cmd: int, frame: int, *params: float, x: int = 0, y: int = 0,
+                z: float = 0.0) -> None:
+    p = [*params, *[0.0] * (4 - len(params))]
+    rig.tell("COMMAND_INT", target_system=SYS, target_component=1, frame=frame, command=cmd,
+             current=0, autocontinue=0, **{f"param{i + 1}": float(v) for i, v in enumerate(p)},
+             x=x, y=y, z=z)
+
+
+def test_message_intervals_as_arduplane_maps_them(scenario: Scenario) -> None:
+    rig = Rig(scenario)
+    command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_HEARTBEAT, 500_000)
+    command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_WIND, 200_000)
+    command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 27, 200_000)  # RAW_IMU: mapped, no sensor
+    command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 253, 200_000)  # STATUSTEXT: no stream
+    msgs = rig.drain()
+    acks = [m["result"] for m in msgs if m.name == "COMMAND_ACK"]
+    assert acks == [mav.MAV_RESULT_ACCEPTED] * 3 + [mav.MAV_RESULT_FAILED]
+    assert statustexts(msgs) == ["No ap_message for mavlink id (253)"]
+    text = next(m for m in msgs if m.name == "STATUSTEXT")
+    assert text["severity"] == mav.MAV_SEVERITY_INFO
+    streamed = rig.run_streams(1.0)
+    winds = [m for m in streamed if m.name == "WIND"]
+    assert len(winds) == 5 and names(streamed).count("HEARTBEAT") == 2
+    assert winds[0]["speed"] == 0.0 and winds[0]["speed_z"] == 0.0  # the world has no wind
+
+
+def test_get_and_request_message_of_unmapped_ids(scenario: Scenario) -> None:
+    rig = Rig(scenario)
+    command(rig, mav.MAV_CMD_GET_MESSAGE_INTERVAL, 9999)
+    command(rig, mav.MAV_CMD_GET_MESSAGE_INTERVAL, mav.MSG_ID_WIND)
+    command(rig, mav.MAV_CMD_REQUEST_MESSAGE, 9999)
+    command(rig, mav.MAV_CMD_REQUEST_MESSAGE, mav.MSG_ID_WIND)
+    msgs = rig.drain()
+    intervals = [m["interval_us"] for m in msgs if m.name == "MESSAGE_INTERVAL"]
+    assert intervals == [0, -1]  # 0 = not available, -1 = not streamed
+    acks = [m["result"] for m in msgs if m.name == "COMMAND_ACK"]
+    assert acks == [mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_FAILED,
+                    mav.MAV_RESULT_ACCEPTED]
+    assert "WIND" in names(msgs)
+
+
+def test_parameters_have_arduplane_names_defaults_and_types(scenario: Scenario) -> None:
+    rig = Rig(with_params(scenario))  # no overrides: ArduPlane's defaults
+    rig.tell("PARAM_REQUEST_LIST", target_system=SYS, target_component=1)
+    params = {p["param_id"]: p for p in rig.drain()}
+    for name, value in {"AIRSPEED_MIN": 9, "AIRSPEED_MAX": 22, "AIRSPEED_CRUISE": 12,
+                        "ROLL_LIMIT_DEG": 45, "STALL_PREVENTION": 1, "WP_LOITER_RAD": 60,
+                        "FENCE_ENABLE": 0, "FENCE_ACTION": 1, "FENCE_RADIUS": 300,
+                        "FENCE_ALT_MAX": 100, "FENCE_TYPE": 4, "Q_ENABLE": 0,
+                        "SYSID_THISMAV": SYS}.items():
+        assert params[name]["param_value"] == value, name
+    assert params["AIRSPEED_MAX"]["param_type"] == 4  # AP_Int16 -> MAV_PARAM_TYPE_INT16
+    assert params["ROLL_LIMIT_DEG"]["param_type"] == mav.MAV_PARAM_TYPE_REAL32
+    assert "Q_GUIDED_MODE" not in params  # the Q_ group is hidden while Q_ENABLE is 0
+    assert not {"ARSPD_FBW_MIN", "ARSPD_FBW_MAX", "LIM_ROLL_CD"} & set(params)
+    for old in ("ARSPD_FBW_MIN", "ARSPD_FBW_MAX"):  # a firmware of today has no such names
+        rig.tell("PARAM_REQUEST_READ", target_system=SYS, target_component=1,
+                 param_id=old, param_index=-1)
+        rig.tell("PARAM_SET", target_system=SYS, target_component=1, param_id=old,
+                 param_value=30.0, param_type=mav.MAV_PARAM_TYPE_REAL32)
+    assert rig.drain() == []
+    # ArduPlane's AIRSPEED_MAX (22) refuses the paper's 25 m/s
+    command(rig, mav.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 25.0, 1.0)
+    (ack,) = rig.drain()
+    assert ack["result"] == mav.MAV_RESULT_FAILED
+
+
+def test_scenario_overrides_are_served_and_enforced(scenario: Scenario) -> None:
+    rig = Rig(with_params(scenario, AIRSPEED_MAX=25, Q_ENABLE=1, Q_GUIDED_MODE=1))
+    rig.tell("PARAM_REQUEST_READ", target_system=SYS, target_component=1,
+             param_id="AIRSPEED_MAX", param_index=-1)
+    rig.tell("PARAM_REQUEST_READ", target_system=SYS, target_component=1,
+             param_id="Q_GUIDED_MODE", param_index=-1)
+    amax, qgm = rig.drain()
+    assert amax["param_value"] == 25 and qgm["param_value"] == 1
+    command(rig, mav.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 27.0, 1.0)
+    rig.tell("PARAM_SET", target_system=SYS, target_component=1, param_id="AIRSPEED_MAX",
+             param_value=28.0, param_type=4)
+    command(rig, mav.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 27.0, 1.0)
+    failed, echo, accepted = rig.drain()
+    assert failed["result"] == mav.MAV_RESULT_FAILED and echo["param_value"] == 28
+    assert accepted["result"] == mav.MAV_RESULT_ACCEPTED
+
+
+def test_guided_change_speed_unsupported_without_the_slew_build(scenario: Scenario) -> None:
+    rig = Rig(with_params(scenario, SIM_GUIDED_SLEW=0))
+    command(rig, mav.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 20.0, 1.0)
+    command(rig, mav.MAV_CMD_DO_CHANGE_SPEED, 0, 20.0, -1.0)
+    msgs = rig.drain()
+    unsupported, accepted = (m for m in msgs if m.name == "COMMAND_ACK")
+    assert unsupported["result"] == mav.MAV_RESULT_UNSUPPORTED
+    assert accepted["result"] == mav.MAV_RESULT_ACCEPTED
+    assert statustexts(msgs) == ["Set airspeed 20 m/s"]  # Plane::do_change_speed()
+
+
+def test_do_reposition_over_command_int_and_command_long(scenario: Scenario) -> None:
+    from companion.mavlink.messages import do_reposition_fields
+
+    rig = Rig(scenario)
+    frame = scenario.origin.frame
+    f = do_reposition_fields(frame, 300.0, -200.0, frame.alt_m + 150.0, radius=80.0)
+    command_int(rig, mav.MAV_CMD_DO_REPOSITION, f["frame"], f["param1"], f["param2"],
+                f["param3"], f["param4"], x=f["x"], y=f["y"], z=f["z"])
+    (ack,) = rig.drain()
+    assert ack["command"] == mav.MAV_CMD_DO_REPOSITION and ack["result"] == 0
+    wp = rig.modes.waypoint
+    assert wp is not None and wp.north == pytest.approx(300.0, abs=0.05)
+    assert wp.altitude == pytest.approx(150.0, abs=1e-3)
+    lat, lon, _ = frame.to_geodetic(-500.0, 100.0)
+    command(rig, mav.MAV_CMD_DO_REPOSITION, -1, 0, 0, 0, lat, lon, frame.alt_m + 100.0)
+    (ack,) = rig.drain()
+    assert ack["result"] == 0 and rig.modes.waypoint is not None
+    assert rig.modes.waypoint.north == pytest.approx(-500.0, abs=2.0)  # float32 lat/lon
+
+
+def fenced_rig(scenario: Scenario, **params: float) -> Rig:
+    """The UAV starts 50 m inside the reference obstacle's no-fly circle, fence enabled."""
+    data = scenario.model_dump()
+    data["randomize"] = {"uav_position_std_m": 0.0, "obstacle_position_std_m": 0.0}
+    data["uav"].update(north=0.0, east=1150.0)
+    data["autopilot_params"] = {**data["autopilot_params"], "FENCE_ENABLE": 1, **params}
+    return Rig(Scenario.model_validate(data))
+
+
+def test_do_reposition_refused_inside_an_exclusion_circle(scenario: Scenario) -> None:
+    from companion.mavlink.messages import do_reposition_fields
+
+    rig = fenced_rig(scenario)
+    frame = scenario.origin.frame
+    for east, result in ((1210.0, mav.MAV_RESULT_FAILED), (600.0, mav.MAV_RESULT_ACCEPTED)):
+        f = do_reposition_fields(frame, 0.0, east, frame.alt_m + 120.0)
+        command_int(rig, mav.MAV_CMD_DO_REPOSITION, f["frame"], f["param1"], 0, 0, 0,
+                    x=f["x"], y=f["y"], z=f["z"])
+        ack = next(m for m in rig.drain() if m.name == "COMMAND_ACK")
+        assert ack["result"] == result, east
+
+
+def test_fence_breach_action_guided_fence_status_and_heartbeat(scenario: Scenario) -> None:
+    """FENCE_ACTION 6 (GUIDED): in LOITER inside an exclusion circle the vehicle switches
+    to GUIDED towards home; FENCE_STATUS reports the breach (pushed at once, and streamed
+    on request), SYS_STATUS flags the geofence, the heartbeat says GUIDED. Its
+    system_status stays ACTIVE: ArduPlane's any_failsafe_triggered() has no fence in it."""
+    rig = fenced_rig(scenario, FENCE_ACTION=6)
+    command(rig, mav.MAV_CMD_DO_SET_MODE, 1, mav.PLANE_MODE_LOITER)
+    command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_FENCE_STATUS, 500_000)
+    rig.drain()
+    GuidedAirframe(rig.world, rig.modes).advance_to(0.3)
+    rig.ep.poll_streams()
+    rig.ep.send_heartbeat()
+    msgs = rig.drain()
+    assert "Polygon fence breached" in statustexts(msgs)
+    status = next(m for m in msgs if m.name == "FENCE_STATUS")
+    assert status["breach_status"] == 1 and status["breach_count"] == 1
+    assert status["breach_type"] == 3  # FENCE_BREACH_BOUNDARY
+    sys_status = next(m for m in msgs if m.name == "SYS_STATUS")
+    assert sys_status["onboard_control_sensors_present"] & mav.MAV_SYS_STATUS_GEOFENCE
+    assert not sys_status["onboard_control_sensors_health"] & mav.MAV_SYS_STATUS_GEOFENCE
+    hb = next(m for m in msgs if m.name == "HEARTBEAT")
+    assert hb["custom_mode"] == mav.PLANE_MODE_GUIDED
+    assert hb["system_status"] == mav.MAV_STATE_ACTIVE
+    wp = rig.modes.waypoint
+    assert wp is not None and (wp.north, wp.east) == (0.0, 0.0)  # home: no return point
+    assert names(rig.run_streams(1.0)).count("FENCE_STATUS") == 1  # every 0.5 s
+
+
+def test_no_fence_status_while_the_fence_is_disabled(scenario: Scenario) -> None:
+    rig = Rig(scenario)
+    command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_FENCE_STATUS, 200_000)
+    rig.drain()
+    assert "FENCE_STATUS" not in names(rig.run_streams(1.0))
+
+
+def test_nav_controller_output_and_position_target_report_the_demands(
+        scenario: Scenario) -> None:
+    rig = Rig(scenario)
+    rig.modes.update(0.0, nav_state(rig.world))
+    command_int(rig, 43001, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, 0, 0, 2.0, z=150.0)
+    (ack,) = rig.drain()
+    assert ack["result"] == mav.MAV_RESULT_ACCEPTED
+    rig.ep.send_message(62)
+    rig.ep.send_message(87)
+    nav, target = rig.drain()
+    assert nav["alt_error"] == pytest.approx(30.0)  # 150 demanded, flying at 120
+    assert nav["wp_dist"] == 0
+    start = rig.world.uav
+    lat, lon, alt = scenario.origin.frame.to_geodetic(start.north, start.east, -120.0)
+    assert target["lat_int"] == round(lat * 1e7) and target["lon_int"] == round(lon * 1e7)
+    assert target["alt"] == pytest.approx(alt)
