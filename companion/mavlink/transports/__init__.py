@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 
 from companion.mavlink.signing import SigningConfig
-from companion.mavlink.transports.base import Link, LinkStats, MavlinkLink, Message
+from companion.mavlink.transports.base import Link, LinkStats, MavlinkLink, Message, OpenOptions
 from companion.mavlink.transports.serial import SerialLink
 from companion.mavlink.transports.tcp import TcpLink
 from companion.mavlink.transports.udp import UdpLink
@@ -23,6 +23,7 @@ __all__ = [
     "LinkStats",
     "MavlinkLink",
     "Message",
+    "OpenOptions",
     "SerialLink",
     "TcpLink",
     "UdpLink",
@@ -61,5 +62,5 @@ async def open_link(
     """
     address = parse_url(url)
     transport = TRANSPORTS[address.scheme]
-    return await transport.open(url, address, system_id, component_id,
-                                signing=signing, tlog_path=tlog_path)
+    return await transport.open(url, address,
+                                OpenOptions(system_id, component_id, signing, tlog_path))

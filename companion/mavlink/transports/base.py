@@ -65,6 +65,16 @@ class LinkStats:
         self.rejected[reason] += 1
 
 
+@dataclass(frozen=True, slots=True)
+class OpenOptions:
+    """How to open a link: the identity it speaks as, signing, and an optional tlog."""
+
+    system_id: int
+    component_id: int
+    signing: SigningConfig | None = None
+    tlog_path: str | os.PathLike[str] | None = None
+
+
 class Link(ABC):
     """An async MAVLink endpoint with a fixed own identity (system, component)."""
 
@@ -95,16 +105,7 @@ class Link(ABC):
         self.system_id = system_id
 
     @classmethod
-    async def open(
-        cls,
-        url: str,
-        address: LinkAddress,
-        system_id: int,
-        component_id: int,
-        *,
-        signing: SigningConfig | None = None,
-        tlog_path: str | os.PathLike[str] | None = None,
-    ) -> Link:
+    async def open(cls, url: str, address: LinkAddress, options: OpenOptions) -> Link:
         """Open ``address`` (parsed from ``url``) as this transport: the factory
         :func:`~companion.mavlink.transports.open_link` calls."""
         raise LinkError(f"{url}: {cls.__name__} cannot be opened from a URL")
@@ -138,31 +139,23 @@ class MavlinkLink(Link):
         self._closed = False
 
     @classmethod
-    async def open(
-        cls,
-        url: str,
-        address: LinkAddress,
-        system_id: int,
-        component_id: int,
-        *,
-        signing: SigningConfig | None = None,
-        tlog_path: str | os.PathLike[str] | None = None,
-    ) -> Self:
+    async def open(cls, url: str, address: LinkAddress, options: OpenOptions) -> Self:
         """A codec for (system, component) with ``signing``, a tlog if asked, and the
         transport opened by the subclass's ``_from_address``."""
         # Imported here: the codec and the tlog import Message from this package.
         from companion.mavlink.codec import Codec
         from companion.mavlink.tlog import TlogWriter
 
-        codec = Codec(system_id, component_id, signing)
-        tlog = TlogWriter(tlog_path) if tlog_path is not None else None
+        codec = Codec(options.system_id, options.component_id, options.signing)
+        tlog = TlogWriter(options.tlog_path) if options.tlog_path is not None else None
         try:
             link = await cls._from_address(url, address, codec, tlog)
         except BaseException:
             if tlog is not None:
                 tlog.close()
             raise
-        log.info("opened MAVLink link %s as %d/%d", url, system_id, component_id)
+        log.info("opened MAVLink link %s as %d/%d", url, options.system_id,
+                 options.component_id)
         return link
 
     @classmethod
@@ -207,6 +200,11 @@ class MavlinkLink(Link):
     def _accept(self, data: bytes, *, stream: bool) -> int:
         """Decode ``data``, log and queue what is accepted; return how many were."""
         frames = self.codec.feed_frames(data) if stream else self.codec.decode_frames(data)
+        self._deliver(frames)
+        return len(frames)
+
+    def _deliver(self, frames: list[tuple[Message, bytes]]) -> None:
+        """Log and queue accepted frames (the oldest queued is dropped when full)."""
         for msg, raw in frames:
             if self._tlog is not None:
                 self._tlog.write(raw)
@@ -214,7 +212,6 @@ class MavlinkLink(Link):
                 self._queue.get_nowait()
                 self.stats.reject("overflow")
             self._queue.put_nowait(msg)
-        return len(frames)
 
     def _mark_closed(self) -> None:
         if not self._closed:

@@ -190,14 +190,6 @@ class UdpLink(MavlinkLink):
 
     # -- receiving ---------------------------------------------------------------------
 
-    def _deliver(self, frames: list[tuple[Message, bytes]]) -> None:
-        for msg, raw in frames:
-            if self._tlog is not None:
-                self._tlog.write(raw)
-            if self._queue.full():
-                self._queue.get_nowait()
-                self.stats.reject("overflow")
-            self._queue.put_nowait(msg)
 
     def _on_identified(self, data: bytes, addr: Address) -> None:
         """A datagram while an identity book chooses the peer."""

@@ -9,12 +9,10 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import os
 from typing import Any
 
 from companion.errors import ConfigError
-from companion.mavlink.signing import SigningConfig
-from companion.mavlink.transports.base import Link, Message
+from companion.mavlink.transports.base import Link, Message, OpenOptions
 from companion.mavlink.urls import LinkAddress
 
 log = logging.getLogger(__name__)
@@ -49,33 +47,24 @@ class VirtualLink(Link):
         self._outbox = outbox
 
     @classmethod
-    async def open(
-        cls,
-        url: str,
-        address: LinkAddress,
-        system_id: int,
-        component_id: int,
-        *,
-        signing: SigningConfig | None = None,
-        tlog_path: str | os.PathLike[str] | None = None,
-    ) -> Link:
+    async def open(cls, url: str, address: LinkAddress, options: OpenOptions) -> Link:
         """End ``a`` of a new bus named ``address.name``, or end ``b`` of the waiting one.
 
         No frames cross the bus, so there is nothing to sign (refused rather than
         silently unsigned) and nothing to log in a tlog (ignored).
         """
-        if signing is not None:
+        if options.signing is not None:
             raise ConfigError(f"{url}: a virtual link carries no frames to sign",
                               key="mavlink.signing")
-        if tlog_path is not None:
+        if options.tlog_path is not None:
             log.debug("%s: a virtual link writes no tlog", url)
         bus = _waiting.pop(address.name, None)
         if bus is None:
-            bus = VirtualBus((system_id, component_id), (0, 0))
+            bus = VirtualBus((options.system_id, options.component_id), (0, 0))
             _waiting[address.name] = bus
             return bus.a
-        bus.b.set_system_id(system_id)
-        bus.b.component_id = component_id
+        bus.b.set_system_id(options.system_id)
+        bus.b.component_id = options.component_id
         return bus.b
 
     async def recv(self) -> Message:
