@@ -334,49 +334,27 @@ async def run_sim(
     scenario: Scenario | str | os.PathLike[str],
     seed: int,
     url: str,
+    options: RunOptions | None = None,
     *,
-    lockstep: bool = False,
-    speedup: float = 1.0,
-    summary_path: str | os.PathLike[str] | None = None,
     signing: Any = None,
     tlog_path: str | os.PathLike[str] | None = None,
     system_id: int = 1,
-    decision_period: float = 1.0,
-    decision_timeout: float = 5.0,
-    connect_timeout: float = 60.0,
-    settle_time: float = 1.0,
-    physics_rate_hz: float = 50.0,
-    roll_time_constant: float = 0.0,
-    fence: bool = False,
-    wait_for_peer: bool = False,
 ) -> dict[str, Any]:
     """Open ``url`` as the autopilot (``system_id``/1), fly ``scenario`` to its end.
 
     ``signing`` is a :class:`companion.mavlink.signing.SigningConfig` or None. Returns the
-    run summary (also written to ``summary_path`` if given).
+    run summary (also written to ``options.summary_path`` if given).
     """
     from companion.mavlink.transports import open_link
 
+    opts = options or RunOptions()
     scn = scenario if isinstance(scenario, Scenario) else load_scenario(os.fspath(scenario))
-    options = RunOptions(
-        lockstep=lockstep,
-        speedup=speedup,
-        decision_period=decision_period,
-        decision_timeout=decision_timeout,
-        connect_timeout=connect_timeout,
-        settle_time=settle_time,
-        physics_rate_hz=physics_rate_hz,
-        roll_time_constant=roll_time_constant,
-        fence=fence,
-        summary_path=summary_path,
-        wait_for_peer=wait_for_peer,
-    )
     link = await open_link(url, system_id, mav.MAV_COMP_ID_AUTOPILOT1, signing=signing,
                            tlog_path=tlog_path)
     try:
-        runner = SimRunner(scn, seed, link, options)
+        runner = SimRunner(scn, seed, link, opts)
         log.info("sim-autopilot: %s seed %d on %s (%s)", scn.name, seed, url,
-                 "lockstep" if lockstep else f"real time x{speedup:g}")
+                 "lockstep" if opts.lockstep else f"real time x{opts.speedup:g}")
         return await runner.run()
     finally:
         await link.close()
@@ -439,16 +417,14 @@ def run_from_args(args: argparse.Namespace) -> int:
             raise ConfigError("must be 1..255", key="--system-id")
         if not (args.speedup > 0 and math.isfinite(args.speedup)):
             raise ConfigError("must be a positive number", key="--speedup")
-        coro = run_sim(
-            scenario, args.seed, args.mavlink,
+        options = RunOptions(
             lockstep=args.lockstep, speedup=args.speedup, summary_path=args.summary,
-            signing=signing, tlog_path=args.tlog, system_id=args.system_id,
             decision_period=args.decision_period, decision_timeout=args.decision_timeout,
             connect_timeout=args.connect_timeout, settle_time=args.settle_time,
-            physics_rate_hz=args.physics_rate,
-            roll_time_constant=args.roll_time_constant, fence=args.fence,
-            wait_for_peer=args.wait_for_peer,
-        )
+            physics_rate_hz=args.physics_rate, roll_time_constant=args.roll_time_constant,
+            fence=args.fence, wait_for_peer=args.wait_for_peer)
+        coro = run_sim(scenario, args.seed, args.mavlink, options, signing=signing,
+                       tlog_path=args.tlog, system_id=args.system_id)
     except ConfigError as exc:
         log.error("sim-autopilot: %s", exc)
         return 2

@@ -413,8 +413,9 @@ async def test_lockstep_over_signed_udp(scenario: Scenario, tmp_path: Path) -> N
     task = asyncio.create_task(companion_side())
     try:
         summary = await asyncio.wait_for(
-            run_sim(scn, 5, f"udpout:127.0.0.1:{port}", lockstep=True, signing=signing,
-                    connect_timeout=10, tlog_path=tmp_path / "sim.tlog"),
+            run_sim(scn, 5, f"udpout:127.0.0.1:{port}",
+                    RunOptions(lockstep=True, connect_timeout=10), signing=signing,
+                    tlog_path=tmp_path / "sim.tlog"),
             30,
         )
     finally:
