@@ -12,18 +12,14 @@ import pytest
 import yaml
 
 from companion.mavlink import constants as mav
-from companion.mavlink.codec import Codec
 from companion.mavlink.messages import attitude_target_fields, uav_state_from_global_position
 from companion.mavlink.transports import Link, Message, VirtualBus
-from sim_autopilot.airframe import mode_machine_for, nav_state
-from sim_autopilot.endpoint import SimEndpoint
+from companion.testing.sim_rig import GCS, SimRig
+from sim_autopilot.airframe import nav_state
 from sim_autopilot.runner import RunOptions, SimRunner
 from sim_autopilot.scenario import Scenario, load_scenario
-from sim_autopilot.world import World
 
 SYS = 1
-GCS = (255, 190)
-CODEC = Codec(9, 9)  # to check every message the sim sends is wire-valid
 
 
 @pytest.fixture
@@ -31,41 +27,10 @@ def scenario() -> Scenario:
     return load_scenario("reference")
 
 
-class Rig:
-    """World + modes + endpoint on one end of a VirtualBus; the test holds the other."""
-
-    def __init__(self, scenario: Scenario) -> None:
-        self.world = World(scenario, seed=1)
-        self.modes = mode_machine_for(self.world, scenario.uav.speed)
-        bus = VirtualBus((SYS, mav.MAV_COMP_ID_AUTOPILOT1), GCS)
-        self.sim: Link = bus.a
-        self.gcs: Link = bus.b
-        self.ep = SimEndpoint(self.sim, self.world, self.modes, fence=True)
-
-    def tell(self, name: str, **fields: Any) -> None:
-        """Deliver a message from the GCS straight to the endpoint."""
-        self.ep.handle(Message(name, fields, src_system=GCS[0], src_component=GCS[1]))
-
-    def drain(self) -> list[Message]:
-        out = []
-        inbox = self.gcs._inbox  # type: ignore[attr-defined]
-        while not inbox.empty():
-            msg = inbox.get_nowait()
-            CODEC.roundtrip(msg.name, msg.fields)  # raises if not encodable
-            out.append(msg)
-        return out
-
-    def run_streams(self, seconds: float) -> list[Message]:
-        for _ in range(round(seconds / self.world.physics_dt)):
-            self.ep.poll_streams()
-            self.world.advance(self.world.physics_dt)
-        return self.drain()
 
 
-def command(rig: Rig, cmd: int, *params: float, target: tuple[int, int] = (SYS, 1)) -> None:
-    p = [*params, *[0.0] * (7 - len(params))]
-    rig.tell("COMMAND_LONG", target_system=target[0], target_component=target[1], command=cmd,
-             confirmation=0, **{f"param{i + 1}": float(v) for i, v in enumerate(p)})
+def command(rig: SimRig, cmd: int, *params: float, target: tuple[int, int] = (SYS, 1)) -> None:
+    rig.command(cmd, *params, target=target)
 
 
 def names(msgs: list[Message]) -> list[str]:
@@ -73,7 +38,7 @@ def names(msgs: list[Message]) -> list[str]:
 
 
 def test_heartbeat_says_fixed_wing_ardupilot_guided_armed(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     rig.ep.send_heartbeat()
     (hb,) = rig.drain()
     assert hb["type"] == mav.MAV_TYPE_FIXED_WING
@@ -85,7 +50,7 @@ def test_heartbeat_says_fixed_wing_ardupilot_guided_armed(scenario: Scenario) ->
 
 
 def test_default_streams_and_position_near_start(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     msgs = rig.run_streams(2.0)
     counts = {n: names(msgs).count(n) for n in set(names(msgs))}
     assert counts["GLOBAL_POSITION_INT"] == 8 and counts["ATTITUDE"] == 8
@@ -97,7 +62,7 @@ def test_default_streams_and_position_near_start(scenario: Scenario) -> None:
 
 
 def test_set_message_interval_changes_and_stops_streams(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_GLOBAL_POSITION_INT, 100_000)
     command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_ATTITUDE, -1)
     command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 100_000)
@@ -114,7 +79,7 @@ def test_set_message_interval_changes_and_stops_streams(scenario: Scenario) -> N
 
 
 def test_request_data_stream(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     rig.tell("REQUEST_DATA_STREAM", target_system=SYS, target_component=1,
              req_stream_id=mav.MAV_DATA_STREAM_POSITION, req_message_rate=2, start_stop=1)
     rig.tell("REQUEST_DATA_STREAM", target_system=SYS, target_component=1,
@@ -125,7 +90,7 @@ def test_request_data_stream(scenario: Scenario) -> None:
 
 
 def test_every_command_acked_and_foreign_ones_ignored(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     command(rig, 31337)
     (ack,) = rig.drain()
     assert ack["command"] == 31337 and ack["result"] == mav.MAV_RESULT_UNSUPPORTED
@@ -135,7 +100,7 @@ def test_every_command_acked_and_foreign_ones_ignored(scenario: Scenario) -> Non
 
 
 def test_autopilot_version_and_home_on_request(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     command(rig, mav.MAV_CMD_REQUEST_MESSAGE, mav.MSG_ID_AUTOPILOT_VERSION)
     command(rig, mav.MAV_CMD_REQUEST_MESSAGE, mav.MSG_ID_HOME_POSITION)
     command(rig, mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1)
@@ -152,7 +117,7 @@ def test_autopilot_version_and_home_on_request(scenario: Scenario) -> None:
 
 
 def test_mode_change_by_command_and_set_mode(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     command(rig, mav.MAV_CMD_DO_SET_MODE, 0, mav.PLANE_MODE_LOITER)  # no custom-mode flag
     (ack,) = rig.drain()
     assert ack["result"] == mav.MAV_RESULT_DENIED and rig.modes.mode == mav.PLANE_MODE_GUIDED
@@ -168,7 +133,7 @@ def test_mode_change_by_command_and_set_mode(scenario: Scenario) -> None:
 
 
 def test_guided_change_speed_via_command_int(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     base = {"target_system": SYS, "target_component": 1, "frame": 0, "command":
             mav.MAV_CMD_GUIDED_CHANGE_SPEED, "current": 0, "autocontinue": 0,
             "param4": 0.0, "x": 0, "y": 0, "z": 0.0}
@@ -180,7 +145,7 @@ def test_guided_change_speed_via_command_int(scenario: Scenario) -> None:
 
 
 def test_attitude_target_only_for_us(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     fields = {**attitude_target_fields(0.3, 0), "target_system": SYS, "target_component": 1}
     rig.tell("SET_ATTITUDE_TARGET", **{**fields, "target_system": 42})
     assert not rig.modes.forced_roll_active  # still ArduPlane's own navigation
@@ -191,7 +156,7 @@ def test_attitude_target_only_for_us(scenario: Scenario) -> None:
 
 
 def test_parameter_protocol(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     rig.tell("PARAM_REQUEST_LIST", target_system=SYS, target_component=1)
     params = rig.drain()
     table = {p["param_id"]: p["param_value"] for p in params}
@@ -220,7 +185,7 @@ def test_parameter_protocol(scenario: Scenario) -> None:
 
 
 def test_fence_download_and_empty_mission(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     fence = {"target_system": SYS, "target_component": 1,
              "mission_type": mav.MAV_MISSION_TYPE_FENCE}
     rig.tell("MISSION_REQUEST_LIST", **fence)
@@ -248,12 +213,12 @@ def test_moving_obstacles_are_not_fence_items(scenario: Scenario) -> None:
     data = scenario.model_dump()
     data["obstacles"].append({"north": 500, "east": 0, "r_nofly": 50, "r_danger": 90,
                               "vel_north": 1.0})
-    rig = Rig(Scenario.model_validate(data))
+    rig = SimRig(Scenario.model_validate(data))
     assert len(rig.ep.fence_items()) == 1
 
 
 def test_radar_and_sensor_are_separate_components(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     rig.ep.publish_radar(rig.world.radar_measurement())
     rig.ep.publish_zones(rig.world.zones)
     radar, zone = rig.drain()

@@ -67,6 +67,14 @@ class VirtualLink(Link):
         bus.b.component_id = options.component_id
         return bus.b
 
+    def take_pending(self) -> list[Message]:
+        """Every message waiting here, without waiting (for synchronous tests)."""
+        out = []
+        while not self._inbox.empty():
+            out.append(self._inbox.get_nowait())
+        self.stats.received += len(out)
+        return out
+
     async def recv(self) -> Message:
         msg = await self._inbox.get()
         self.stats.received += 1

@@ -3,21 +3,15 @@ DO_REPOSITION, the fence's reports, the navigation reports (over a VirtualBus)."
 
 from __future__ import annotations
 
-from typing import Any
-
 import pytest
 
 from companion.mavlink import constants as mav
-from companion.mavlink.codec import Codec
-from companion.mavlink.transports import Link, Message, VirtualBus
-from sim_autopilot.airframe import GuidedAirframe, mode_machine_for, nav_state
-from sim_autopilot.endpoint import SimEndpoint
+from companion.mavlink.transports import Message
+from companion.testing.sim_rig import SimRig
+from sim_autopilot.airframe import GuidedAirframe, nav_state
 from sim_autopilot.scenario import Scenario, load_scenario
-from sim_autopilot.world import World
 
 SYS = 1
-GCS = (255, 190)
-CODEC = Codec(9, 9)  # to check every message the sim sends is wire-valid
 
 
 @pytest.fixture
@@ -25,40 +19,10 @@ def scenario() -> Scenario:
     return load_scenario("reference")
 
 
-class Rig:
-    """World + modes + endpoint (fence served) on a VirtualBus; the test is the GCS."""
-
-    def __init__(self, scenario: Scenario) -> None:
-        self.world = World(scenario, seed=1)
-        self.modes = mode_machine_for(self.world, scenario.uav.speed)
-        bus = VirtualBus((SYS, mav.MAV_COMP_ID_AUTOPILOT1), GCS)
-        self.sim: Link = bus.a
-        self.gcs: Link = bus.b
-        self.ep = SimEndpoint(self.sim, self.world, self.modes, fence=True)
-
-    def tell(self, name: str, **fields: Any) -> None:
-        self.ep.handle(Message(name, fields, src_system=GCS[0], src_component=GCS[1]))
-
-    def drain(self) -> list[Message]:
-        out = []
-        inbox = self.gcs._inbox  # type: ignore[attr-defined]
-        while not inbox.empty():
-            msg = inbox.get_nowait()
-            CODEC.roundtrip(msg.name, msg.fields)  # raises if not encodable
-            out.append(msg)
-        return out
-
-    def run_streams(self, seconds: float) -> list[Message]:
-        for _ in range(round(seconds / self.world.physics_dt)):
-            self.ep.poll_streams()
-            self.world.advance(self.world.physics_dt)
-        return self.drain()
 
 
-def command(rig: Rig, cmd: int, *params: float) -> None:
-    p = [*params, *[0.0] * (7 - len(params))]
-    rig.tell("COMMAND_LONG", target_system=SYS, target_component=1, command=cmd,
-             confirmation=0, **{f"param{i + 1}": float(v) for i, v in enumerate(p)})
+def command(rig: SimRig, cmd: int, *params: float) -> None:
+    rig.command(cmd, *params)
 
 
 def names(msgs: list[Message]) -> list[str]:
@@ -76,7 +40,7 @@ def statustexts(msgs: list[Message]) -> list[str]:
     return [m["text"] for m in msgs if m.name == "STATUSTEXT"]
 
 
-def command_int(rig: Rig, cmd: int, frame: int, *params: float, x: int = 0, y: int = 0,
+def command_int(rig: SimRig, cmd: int, frame: int, *params: float, x: int = 0, y: int = 0,
                 z: float = 0.0) -> None:
     p = [*params, *[0.0] * (4 - len(params))]
     rig.tell("COMMAND_INT", target_system=SYS, target_component=1, frame=frame, command=cmd,
@@ -85,7 +49,7 @@ def command_int(rig: Rig, cmd: int, frame: int, *params: float, x: int = 0, y: i
 
 
 def test_message_intervals_as_arduplane_maps_them(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_HEARTBEAT, 500_000)
     command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_WIND, 200_000)
     command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 27, 200_000)  # RAW_IMU: mapped, no sensor
@@ -103,7 +67,7 @@ def test_message_intervals_as_arduplane_maps_them(scenario: Scenario) -> None:
 
 
 def test_get_and_request_message_of_unmapped_ids(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     command(rig, mav.MAV_CMD_GET_MESSAGE_INTERVAL, 9999)
     command(rig, mav.MAV_CMD_GET_MESSAGE_INTERVAL, mav.MSG_ID_WIND)
     command(rig, mav.MAV_CMD_REQUEST_MESSAGE, 9999)
@@ -118,7 +82,7 @@ def test_get_and_request_message_of_unmapped_ids(scenario: Scenario) -> None:
 
 
 def test_parameters_have_arduplane_names_defaults_and_types(scenario: Scenario) -> None:
-    rig = Rig(with_params(scenario))  # no overrides: ArduPlane's defaults
+    rig = SimRig(with_params(scenario))  # no overrides: ArduPlane's defaults
     rig.tell("PARAM_REQUEST_LIST", target_system=SYS, target_component=1)
     params = {p["param_id"]: p for p in rig.drain()}
     for name, value in {"AIRSPEED_MIN": 9, "AIRSPEED_MAX": 22, "AIRSPEED_CRUISE": 12,
@@ -144,7 +108,7 @@ def test_parameters_have_arduplane_names_defaults_and_types(scenario: Scenario) 
 
 
 def test_scenario_overrides_are_served_and_enforced(scenario: Scenario) -> None:
-    rig = Rig(with_params(scenario, AIRSPEED_MAX=25, Q_ENABLE=1, Q_GUIDED_MODE=1))
+    rig = SimRig(with_params(scenario, AIRSPEED_MAX=25, Q_ENABLE=1, Q_GUIDED_MODE=1))
     rig.tell("PARAM_REQUEST_READ", target_system=SYS, target_component=1,
              param_id="AIRSPEED_MAX", param_index=-1)
     rig.tell("PARAM_REQUEST_READ", target_system=SYS, target_component=1,
@@ -161,7 +125,7 @@ def test_scenario_overrides_are_served_and_enforced(scenario: Scenario) -> None:
 
 
 def test_guided_change_speed_unsupported_without_the_slew_build(scenario: Scenario) -> None:
-    rig = Rig(with_params(scenario, SIM_GUIDED_SLEW=0))
+    rig = SimRig(with_params(scenario, SIM_GUIDED_SLEW=0))
     command(rig, mav.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 20.0, 1.0)
     command(rig, mav.MAV_CMD_DO_CHANGE_SPEED, 0, 20.0, -1.0)
     msgs = rig.drain()
@@ -174,7 +138,7 @@ def test_guided_change_speed_unsupported_without_the_slew_build(scenario: Scenar
 def test_do_reposition_over_command_int_and_command_long(scenario: Scenario) -> None:
     from companion.mavlink.messages import do_reposition_fields
 
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     frame = scenario.origin.frame
     f = do_reposition_fields(frame, 300.0, -200.0, frame.alt_m + 150.0, radius=80.0)
     command_int(rig, mav.MAV_CMD_DO_REPOSITION, f["frame"], f["param1"], f["param2"],
@@ -191,13 +155,13 @@ def test_do_reposition_over_command_int_and_command_long(scenario: Scenario) -> 
     assert rig.modes.waypoint.north == pytest.approx(-500.0, abs=2.0)  # float32 lat/lon
 
 
-def fenced_rig(scenario: Scenario, **params: float) -> Rig:
+def fenced_rig(scenario: Scenario, **params: float) -> SimRig:
     """The UAV starts 50 m inside the reference obstacle's no-fly circle, fence enabled."""
     data = scenario.model_dump()
     data["randomize"] = {"uav_position_std_m": 0.0, "obstacle_position_std_m": 0.0}
     data["uav"].update(north=0.0, east=1150.0)
     data["autopilot_params"] = {**data["autopilot_params"], "FENCE_ENABLE": 1, **params}
-    return Rig(Scenario.model_validate(data))
+    return SimRig(Scenario.model_validate(data))
 
 
 def test_do_reposition_refused_inside_an_exclusion_circle(scenario: Scenario) -> None:
@@ -242,7 +206,7 @@ def test_fence_breach_action_guided_fence_status_and_heartbeat(scenario: Scenari
 
 
 def test_no_fence_status_while_the_fence_is_disabled(scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_FENCE_STATUS, 200_000)
     rig.drain()
     assert "FENCE_STATUS" not in names(rig.run_streams(1.0))
@@ -250,7 +214,7 @@ def test_no_fence_status_while_the_fence_is_disabled(scenario: Scenario) -> None
 
 def test_nav_controller_output_and_position_target_report_the_demands(
         scenario: Scenario) -> None:
-    rig = Rig(scenario)
+    rig = SimRig(scenario)
     rig.modes.update(0.0, nav_state(rig.world))
     command_int(rig, 43001, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, 0, 0, 2.0, z=150.0)
     (ack,) = rig.drain()
