@@ -10,9 +10,14 @@ from __future__ import annotations
 
 import json
 import os
+import queue
+import re
+import shutil
 import signal
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
@@ -136,3 +141,48 @@ class ProcessLoop:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+
+def mavproxy_path() -> str | None:
+    """``mavproxy.py`` on the PATH or beside this interpreter (installed by the test extra)."""
+    found = shutil.which("mavproxy.py")
+    if found:
+        return found
+    beside = Path(sys.executable).parent / "mavproxy.py"
+    return str(beside) if beside.exists() else None
+
+
+class Output:
+    """A process's stdout, read in a thread, so that waits for a line are bounded."""
+
+    def __init__(self, proc: subprocess.Popen[str]) -> None:
+        self.text = ""
+        self._chunks: queue.Queue[str] = queue.Queue()
+        assert proc.stdout is not None
+        threading.Thread(target=self._pump, args=(proc.stdout,), daemon=True).start()
+
+    def _pump(self, stream: IO[str]) -> None:
+        for chunk in iter(lambda: stream.read(1), ""):
+            self._chunks.put(chunk)
+
+    def wait_for(self, pattern: str, timeout: float, start: int = 0) -> re.Match[str] | None:
+        """The first match of ``pattern`` in the output from ``start`` on (None at timeout)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            while not self._chunks.empty():
+                self.text += self._chunks.get_nowait()
+            match = re.compile(pattern).search(self.text, start)
+            if match or time.monotonic() >= deadline:
+                return match
+            time.sleep(0.05)
+
+
+def stop(proc: subprocess.Popen[Any]) -> None:
+    """Terminate ``proc`` (kill it after 5 s) and reap it."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)

@@ -10,75 +10,24 @@ from __future__ import annotations
 
 import json
 import os
-import queue
-import re
-import shutil
 import socket
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
-from typing import IO
 
 import pytest
 import yaml
 
+from companion.testing.processes import Output, mavproxy_path, stop
 from sim_autopilot.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-def mavproxy_path() -> str | None:
-    found = shutil.which("mavproxy.py")
-    if found:
-        return found
-    beside = Path(sys.executable).parent / "mavproxy.py"
-    return str(beside) if beside.exists() else None
 
 
 def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("127.0.0.1", 0))
         return int(sock.getsockname()[1])
-
-
-class Output:
-    """Collects a process's stdout in a thread so waits can be bounded."""
-
-    def __init__(self, proc: subprocess.Popen[str]) -> None:
-        self.text = ""
-        self._lines: queue.Queue[str] = queue.Queue()
-        assert proc.stdout is not None
-        threading.Thread(target=self._pump, args=(proc.stdout,), daemon=True).start()
-
-    def _pump(self, stream: IO[str]) -> None:
-        for char in iter(lambda: stream.read(1), ""):
-            self._lines.put(char)
-
-    def wait_for(self, pattern: str, timeout: float) -> re.Match[str] | None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            match = re.search(pattern, self.text)
-            if match:
-                return match
-            try:
-                self.text += self._lines.get(timeout=0.1)
-                while not self._lines.empty():
-                    self.text += self._lines.get_nowait()
-            except queue.Empty:
-                pass
-        return re.search(pattern, self.text)
-
-
-def stop(proc: subprocess.Popen[str]) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
 
 
 @pytest.mark.sitl

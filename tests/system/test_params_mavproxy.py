@@ -12,17 +12,14 @@ roll within one decision period. The values set persist beside the field config.
 from __future__ import annotations
 
 import contextlib
-import queue
-import re
 import selectors
-import shutil
 import socket
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import pytest
 import yaml
@@ -31,53 +28,17 @@ pytest.importorskip("sim_autopilot.runner")
 
 from companion.decision_log import read_decisions
 from companion.mavlink import constants as mc
-from companion.testing.processes import LOCALHOST, ProcessLoop, child_env
+from companion.testing.processes import (
+    LOCALHOST,
+    Output,
+    ProcessLoop,
+    child_env,
+    mavproxy_path,
+    stop,
+)
 
 MSG_ID_PARAM_SET = 23
 GUID_PARAMS = 7  # GUID_ENABLE, _POLICY, _HORIZON, _MARGIN, _HYST, _SENS_RNG, _PEN_ALPHA
-
-
-def mavproxy_path() -> str | None:
-    found = shutil.which("mavproxy.py")
-    if found:
-        return found
-    beside = Path(sys.executable).parent / "mavproxy.py"
-    return str(beside) if beside.exists() else None
-
-
-class Output:
-    """A process's stdout, read in a thread, so that waits for a line are bounded."""
-
-    def __init__(self, proc: subprocess.Popen[str]) -> None:
-        self.text = ""
-        self._chunks: queue.Queue[str] = queue.Queue()
-        assert proc.stdout is not None
-        threading.Thread(target=self._pump, args=(proc.stdout,), daemon=True).start()
-
-    def _pump(self, stream: IO[str]) -> None:
-        for chunk in iter(lambda: stream.read(1), ""):
-            self._chunks.put(chunk)
-
-    def wait_for(self, pattern: str, timeout: float, start: int = 0) -> re.Match[str] | None:
-        """The first match of ``pattern`` in the output from ``start`` on."""
-        deadline = time.monotonic() + timeout
-        while True:
-            while not self._chunks.empty():
-                self.text += self._chunks.get_nowait()
-            match = re.compile(pattern).search(self.text, start)
-            if match or time.monotonic() >= deadline:
-                return match
-            time.sleep(0.05)
-
-
-def stop(proc: subprocess.Popen[Any]) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
 
 
 def msg_id(datagram: bytes) -> int | None:
