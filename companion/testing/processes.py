@@ -8,6 +8,7 @@ serve anything else that starts them.
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import queue
@@ -27,7 +28,15 @@ import yaml
 
 import companion
 from companion.config import nested_overrides
-from companion.demo import free_udp_port, scenario_overrides, sim_command
+from companion.demo import (
+    DemoOptions,
+    DemoResult,
+    free_udp_port,
+    run_demo,
+    scenario_overrides,
+    sim_command,
+)
+from companion.testing.site import short_scenario
 
 __all__ = ["LOCALHOST", "ProcessLoop", "child_env", "scenario_file", "write_field_config"]
 
@@ -186,3 +195,11 @@ def stop(proc: subprocess.Popen[Any]) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(5)
+
+
+def short_demo(directory: Path, *, seed: int, duration_s: float = 30.0) -> DemoResult:
+    """``companion demo`` on a short reference-like scenario, into ``directory/out``."""
+    scenario = directory / "short.yaml"
+    scenario.write_text(yaml.safe_dump(short_scenario("short", duration_s)))
+    return asyncio.run(run_demo(DemoOptions(scenario=str(scenario), seed=seed,
+                                            out=directory / "out", status=False)))

@@ -3,7 +3,6 @@ bad input is one line on stderr naming the file, exit 2, and what can be shown i
 
 from __future__ import annotations
 
-import asyncio
 import base64
 import re
 import shutil
@@ -12,13 +11,11 @@ import sys
 from pathlib import Path
 
 import pytest
-import yaml
 
 pytest.importorskip("sim_autopilot.runner")
 
-from companion.demo import DemoOptions, DemoResult, run_demo
-from companion.testing.processes import child_env
-from companion.testing.site import short_scenario
+from companion.demo import DemoResult
+from companion.testing.processes import child_env, short_demo
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 IMG = re.compile(r'<img src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
@@ -36,10 +33,7 @@ def report(*args: str) -> subprocess.CompletedProcess[str]:
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory: pytest.TempPathFactory) -> DemoResult:
     d = tmp_path_factory.mktemp("demo")
-    scenario = d / "short.yaml"
-    scenario.write_text(yaml.safe_dump(short_scenario("short", 30.0)))
-    result = asyncio.run(run_demo(DemoOptions(scenario=str(scenario), seed=3, out=d / "out",
-                                              status=False)))
+    result = short_demo(d, seed=3)
     assert result.exit_code == 0, (d / "out" / "sim.log").read_text()[-3000:]
     return result
 

@@ -7,19 +7,16 @@ Chromium is a declared system dependency of this test (``.ci/run`` installs Debi
 
 from __future__ import annotations
 
-import asyncio
 import re
 import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
-import yaml
 
 pytest.importorskip("sim_autopilot.runner")
 
-from companion.demo import DemoOptions, run_demo
-from companion.testing.site import short_scenario
+from companion.testing.processes import short_demo
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -37,11 +34,7 @@ def chromium() -> str:
 
 @pytest.fixture(scope="module")
 def page(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("demo")
-    scenario = d / "short.yaml"
-    scenario.write_text(yaml.safe_dump(short_scenario("short", 30.0)))
-    result = asyncio.run(run_demo(DemoOptions(scenario=str(scenario), seed=1, out=d / "out",
-                                              status=False)))
+    result = short_demo(tmp_path_factory.mktemp("demo"), seed=1)
     assert result.exit_code == 0 and result.report_path is not None
     return result.report_path
 
