@@ -36,7 +36,7 @@ from pathlib import Path
 
 from companion.mavlink import constants as mc
 from companion.testing import rig
-from companion.testing.faultproxy import Faults
+from companion.testing.faultproxy import TO_CLIENT, Faults
 from companion.testing.stranger import run_stranger
 
 
@@ -96,6 +96,27 @@ async def _stranger(d: Path, a: argparse.Namespace) -> rig.Outcome:
                               scenario=a.scenario, flood_seed=a.proxy_seed)
 
 
+async def _kill_over_zone(d: Path, a: argparse.Namespace) -> rig.Outcome:
+    """SIGKILL at 116 s of a 260 s run, when the way back to the GUIDED entry point
+    crosses the no-fly zone; never restarted: the autopilot loiters on the companion's
+    last fallback point (lockstep with a short timeout: the dead time passes quickly)."""
+    clock = rig.Clock(lockstep=True, decision_timeout_s=0.25)
+    t0 = time.monotonic()
+    async with rig.Rig(d, scenario=a.scenario, duration_s=260.0, seed=a.seed,
+                       clock=clock) as r:
+        await r.start()
+        while True:
+            pos = r.messages(TO_CLIENT, mc.MSG_ID_GLOBAL_POSITION_INT, delivered=None)
+            if pos and int(pos[-1][1]["time_boot_ms"]) >= 116_000:
+                break
+            await asyncio.sleep(0.01)
+        r.kill_companion()
+        await r.companions[0].wait()
+        summary = await r.wait_sim(timeout=260.0)
+        return rig.Outcome("companion SIGKILL over the zone", clock, summary, True,
+                           time.monotonic() - t0, rig=r)
+
+
 RADAR_ONLY = frozenset({mc.MSG_ID_RADAR_TARGET_MEASUREMENT})
 ROWS = [
     Row("clean-lockstep", "no fault (lockstep)", "clean-lockstep", _clean_lockstep),
@@ -110,6 +131,8 @@ ROWS = [
     Row("jitter", "0-200 ms jitter", "clean", _network(Faults(jitter_s=0.2))),
     Row("link-lost", "autopilot link lost 8 s (both ways)", "clean", _link),
     Row("sigkill", "companion SIGKILL at 15 s, restarted 6 s later", "clean", _kill),
+    Row("sigkill-fallback", "companion SIGKILL at 116 s of 260, not restarted", "clean-lockstep",
+        _kill_over_zone),
     Row("radar-silent", "radar silent 15-35 s", "clean-lockstep", _radar),
     Row("clock-restart", "autopilot clock restarts near 0 at 20 s", "clean-lockstep",
         _clock),

@@ -31,6 +31,7 @@ from companion.errors import ConfigError
 from companion.estimation import RadarModel, TrackerConfig
 from companion.frames import LocalFrame
 from companion.guidance import GuidanceConfig, GuidanceSection
+from companion.guidance.fallback import FallbackSettings
 from companion.types import VehicleSection, section
 
 __all__ = [
@@ -169,8 +170,24 @@ class SetpointsSection:
                                   "drops a forced roll after 3 s.")
     max_hold_s: float = Field(default=2.5, gt=0, le=10, description="Stop re-sending a setpoint "
                               "once it is older than T + this (decisions stopped, e.g. no "
-                              "positions): ArduPlane's own 3 s timeout then returns it to its "
-                              "GUIDED loiter.")
+                              "positions): ArduPlane's own 3 s timeout then hands it to its "
+                              "own navigation, which circles the guided waypoint.")
+
+
+@section
+class FallbackSection:
+    """The companion's own fallback: where ArduPlane circles once no bank is forced (the
+    companion silent or dead, or the target lost)."""
+
+    reposition: bool = Field(default=True, description="While commanding, keep ArduPlane's "
+                             "guided waypoint (MAV_CMD_DO_REPOSITION) on a safe loiter point "
+                             "near the target estimate, outside every danger zone by the "
+                             "loiter radius plus `guidance.margin_m`; on target lost, release "
+                             "the bank and loiter there. `false`: ArduPlane circles where "
+                             "GUIDED was entered, and a lost target is flown wings level.")
+    loiter_radius_m: float = Field(default=60.0, gt=0, le=5000, description="m, the loiter "
+                                   "radius sent with the point (ArduPlane's WP_LOITER_RAD "
+                                   "default).")
 
 
 @section
@@ -223,6 +240,7 @@ class FieldConfig(BaseModel):
     tracker: TrackerConfig = Field(default_factory=TrackerConfig)
     obstacles: ObstaclesSection = Field(default_factory=ObstaclesSection)
     setpoints: SetpointsSection = Field(default_factory=SetpointsSection)
+    fallback: FallbackSection = Field(default_factory=FallbackSection)
     origin: OriginSection | None = Field(default=None, description="Local NED origin `{lat_deg, "
                                          "lon_deg, alt_m}`. `null`: the autopilot's "
                                          "HOME_POSITION, else its first position. It never "
@@ -233,6 +251,20 @@ class FieldConfig(BaseModel):
         """The :class:`GuidanceConfig` the service (and an equivalent campaign) runs with."""
         return GuidanceConfig.from_settings(self.guidance, self.vehicle, self.radar, self.tracker)
 
+    def fallback_settings(self) -> FallbackSettings:
+        """The decision step's :class:`FallbackSettings`."""
+        return FallbackSettings(self.fallback.reposition, self.fallback.loiter_radius_m)
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """``text`` as YAML; a syntax error is a :class:`ConfigError` naming ``source`` and the line."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"invalid YAML{where}", source=source) from None
+
 
 def _read_yaml(path: str) -> dict[str, Any]:
     try:
@@ -240,12 +272,7 @@ def _read_yaml(path: str) -> dict[str, Any]:
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         raise ConfigError(f"cannot read: {reason}", source=path) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"invalid YAML{where}", source=path) from None
+    data = parse_yaml(text, path)
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -35,20 +35,42 @@ class DecisionSink(Protocol):
 
 
 class ModeAnnouncer:
-    """Announces each change of mode or reason (TRACK / AVOID / COAST / IDLE) once."""
+    """Announces mode changes (TRACK / AVOID / COAST / IDLE) by STATUSTEXT, and so in the
+    info log, once they are settled.
 
-    def __init__(self, port: VehiclePort) -> None:
+    A change is announced at once, except leaving AVOID: that waits until the mode has
+    been out of AVOID for ``settle`` consecutive updates (decisions), so an avoidance
+    that flickers on and off is announced once, and its end once. IDLE (nothing
+    commanded) is always announced at once, as is a new reason within a mode (at INFO
+    severity; a new mode at NOTICE). ``mode`` and ``reason`` are the latest given;
+    ``changes`` counts the changes of the given mode (the first one included), settled
+    or not: the switching itself.
+    """
+
+    def __init__(self, port: VehiclePort, settle: int = 3) -> None:
         self._port = port
+        self.settle = settle
         self.mode: Mode | None = None
         self.reason = ""
         self.changes = 0
+        self.announced: tuple[Mode, str] | None = None
+        self._out_of_avoid = 0
 
     def update(self, mode: Mode, reason: str = "") -> bool:
-        if mode == self.mode and reason == self.reason:
-            return False
-        changed = mode != self.mode
-        self.changes += int(changed)
+        """Take the mode of this update; True if a status line was sent."""
+        self.changes += int(mode != self.mode)
         self.mode, self.reason = mode, reason
+        last = self.announced
+        if last == (mode, reason):
+            self._out_of_avoid = 0
+            return False
+        if last is not None and last[0] == Mode.AVOID and mode not in (Mode.AVOID, Mode.IDLE):
+            self._out_of_avoid += 1
+            if self._out_of_avoid < self.settle:
+                return False
+        self._out_of_avoid = 0
+        changed = last is None or mode != last[0]
+        self.announced = (mode, reason)
         text = f"{mode.value}: {reason}" if reason else mode.value
         self._port.report_status(text, Severity.NOTICE if changed else Severity.INFO)
         return True
@@ -104,6 +126,8 @@ class DecisionLoop:
             self.step.stats.commands += 1
         else:
             port.release()
+        if result.reposition is not None:
+            port.reposition(*result.reposition)
         self.last_record = record
         for sink in self._sinks:
             try:

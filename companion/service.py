@@ -19,12 +19,13 @@ import logging
 import signal
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from companion.config import FieldConfig
 from companion.decision_log import DecisionLog, DecisionRecord
 from companion.errors import ConfigError
+from companion.guidance import GuidanceConfig
 from companion.loop import DecisionLoop, DecisionSink
 from companion.mavlink.transports.base import Link
 from companion.mavlink.vehicle import MavlinkVehicle
@@ -52,7 +53,9 @@ class CompanionService:
         self._period_ms = round(config.guidance.decision_period_s * 1000.0)
         self._stop = asyncio.Event()
         self.vehicle = MavlinkVehicle(config, link, self.stats, clock=clock, params=self.params)
-        self.step = DecisionStep(config.guidance_config(), stats=self.stats)
+        self._flown = config  # with the GUID_* parameters set since
+        self.step = DecisionStep(self._guidance_config(config), stats=self.stats,
+                                 fallback=config.fallback_settings())
         self.loop = DecisionLoop(self.step, self.vehicle, sinks)
 
     @property
@@ -106,6 +109,10 @@ class CompanionService:
                 self.step.reset()
             await self.vehicle.await_radar(sample.t_ms, self._period_ms)
             self._apply_params()
+            if self.vehicle.limits_changed:  # the autopilot's limits, read at start
+                self.vehicle.limits_changed = False
+                self.step.reconfigure(self._guidance_config(self._flown),
+                                      ["autopilot limits applied"])
             await self.loop.cycle_async(sample)
 
     def _apply_params(self) -> None:
@@ -114,9 +121,15 @@ class CompanionService:
         if change is None:
             return
         policy = self.step.policy_name
-        self.step.reconfigure(change.config.guidance_config(), change.notes)
+        self._flown = change.config
+        self.step.reconfigure(self._guidance_config(change.config), change.notes)
         if self.step.policy_name != policy:
             self.vehicle.report_policy(self.step.policy_name)
+
+    def _guidance_config(self, config: FieldConfig) -> GuidanceConfig:
+        """``config``'s guidance with the vehicle limits within the autopilot's."""
+        gc = config.guidance_config()
+        return replace(gc, limits=self.vehicle.autopilot_limits.intersect(gc.limits))
 
     async def _link_monitor(self) -> None:
         while True:

@@ -19,8 +19,15 @@ Safety rules, all here:
 * Without a track yet, or with a stale one, the policy's COAST applies (level, or
   steering on the prediction).
 * When the radar has been silent past ``tracker.lost_after_s`` the estimate no longer steers:
-  the collision-cone escape (17)-(19) still runs (AVOID, "target lost"), else wings
-  level (IDLE, "target lost, wings level").
+  the collision-cone escape (17)-(19) still runs (AVOID, "target lost"), else the bank
+  is released and the autopilot circles the safe point of the last estimate (IDLE,
+  "target lost, loitering"); with ``fallback.reposition`` off, wings level (IDLE,
+  "target lost, wings level").
+* The fallback (:mod:`companion.guidance.fallback`): while commanding, the autopilot's
+  guided waypoint is kept on a safe loiter point near the target estimate (the UAV
+  before a track), outside every danger zone by the loiter radius plus the margin, in
+  :attr:`StepResult.reposition` whenever it moved materially: the companion falling
+  silent leaves the aircraft circling there, not at the GUIDED entry point.
 * A solver failure never stops the loop: wings level, mode IDLE, one FAULT status.
 """
 
@@ -35,6 +42,7 @@ import numpy as np
 
 from companion.decision_log import DecisionRecord
 from companion.guidance import GuidanceConfig, GuidanceCore
+from companion.guidance.fallback import FallbackPoint, FallbackSettings
 from companion.maths.airspeed import airspeed_setpoint
 from companion.maths.models import clamp_control
 from companion.stats import ServiceStats
@@ -79,13 +87,18 @@ class StepResult:
     fault: str | None
     lost: bool
     record: DecisionRecord
+    #: A new loiter point for the autopilot (north, east m; altitude as the sample's).
+    reposition: tuple[float, float, float] | None = None
 
 
 class DecisionStep:
     """The guidance core plus the rules around it (see the module docstring)."""
 
-    def __init__(self, config: GuidanceConfig, *, stats: ServiceStats | None = None) -> None:
+    def __init__(self, config: GuidanceConfig, *, stats: ServiceStats | None = None,
+                 fallback: FallbackSettings | None = None) -> None:
         self.config = config
+        self.fallback = FallbackPoint(fallback if fallback is not None else FallbackSettings())
+        self._near: tuple[float, float] | None = None  # the last estimate's position
         self.core = GuidanceCore(config)
         self.lost_after_s = config.tracker.lost_after_s
         self.stats = stats if stats is not None else ServiceStats()
@@ -100,6 +113,7 @@ class DecisionStep:
         """Forget the track (the autopilot clock restarted)."""
         self.core.reset()
         self._last_fused_us = None
+        self._near = None
 
     def reconfigure(self, config: GuidanceConfig, notes: Sequence[str] = ()) -> None:
         """Decide with ``config`` (policy, horizon, margins...) from the next decision on,
@@ -169,7 +183,9 @@ class DecisionStep:
         self.stats.decisions += 1
         if self.track_lost(t):
             escape = self.core.avoid_only(t, state, zones)
-            note = "target lost: " + ("avoiding" if escape is not None else "wings level")
+            note = "target lost: " + ("avoiding" if escape is not None else
+                                      "loitering" if self.fallback.settings.reposition
+                                      else "wings level")
             return Proposal(snapshot, escape if escape is not None else self._level(), True,
                             (note,), None)
         try:
@@ -196,9 +212,15 @@ class DecisionStep:
         airspeed = airspeed_setpoint(uav, control.accel, lim, self.config.decision_period,
                                      snap.wind)
         estimate = self.core.estimate(t)
+        loiter = (proposal.lost and decision.mode != Mode.AVOID
+                  and self.fallback.settings.reposition)
         mode, reason = self._mode(decision, authority, proposal.lost, estimate is None)
+        if loiter and authority.may_command:
+            reason = "target lost, loitering"
         command = (Command(control.bank, airspeed, abs(control.accel))
-                   if authority.may_command else None)
+                   if authority.may_command and not loiter else None)
+        reposition = self._reposition(snap, estimate if not proposal.lost else None,
+                                      authority.may_command)
         record = DecisionRecord(
             time=t, mode=mode, policy_mode=decision.mode, commanded=command is not None,
             uav=uav, altitude_m=snap.sample.altitude_m, estimate=estimate, zones=snap.zones,
@@ -206,7 +228,21 @@ class DecisionStep:
             info_gain=decision.info_gain, decision_time_s=decision.solve_time,
             threats=decision.threats, notes=proposal.notes,
         )
-        return StepResult(command, estimate, mode, reason, proposal.fault, proposal.lost, record)
+        return StepResult(command, estimate, mode, reason, proposal.fault, proposal.lost, record,
+                          reposition)
+
+    def _reposition(self, snap: Snapshot, estimate: TargetEstimate | None,
+                    may_command: bool) -> tuple[float, float, float] | None:
+        """The fallback loiter point to send now, if any (see the module docstring)."""
+        if estimate is not None:
+            self._near = (float(estimate.position[0]), float(estimate.position[1]))
+        if not may_command:
+            self.fallback.forget()  # a new GUIDED entry moves the autopilot's point
+            return None
+        uav = snap.sample.state
+        near = self._near if self._near is not None else (uav.north, uav.east)
+        point = self.fallback.update(near, snap.zones, snap.time, self.config.margin)
+        return None if point is None else (*point, snap.sample.altitude_m)
 
     @staticmethod
     def _mode(decision: Decision, authority: Authority, lost: bool,

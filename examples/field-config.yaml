@@ -84,6 +84,12 @@ setpoints:
   max_hold_s: 2.5            # stop re-sending a setpoint this long after the next decision
                              # was due (then the autopilot's own timeout takes over)
 
+fallback:
+  reposition: true           # keep ArduPlane's guided waypoint (DO_REPOSITION) on a safe
+                             # loiter point near the target, clear of every danger zone;
+                             # on target lost, release the bank and loiter there
+  loiter_radius_m: 60.0      # loiter radius sent with the point (ArduPlane WP_LOITER_RAD)
+
 origin: null                 # local NED origin {lat_deg, lon_deg, alt_m}; null = the
                              # autopilot's HOME_POSITION, else its first position
 # origin: {lat_deg: 47.397742, lon_deg: 8.545594, alt_m: 488.0}

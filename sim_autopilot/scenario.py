@@ -12,9 +12,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from companion.config import parse_yaml
 from companion.errors import ConfigError
 from companion.frames import LocalFrame
 from companion.types import VehicleLimits, Zone
@@ -222,10 +222,4 @@ def parse_scenario(data: Any, source: str) -> Scenario:
 def load_scenario(spec: str | Path) -> Scenario:
     """Load a scenario by path or bundled name (``reference``, ``crossing``, ``corridor``)."""
     source, text = _resolve(spec)
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"invalid YAML{where}", source=source) from None
-    return parse_scenario(data, source)
+    return parse_scenario(parse_yaml(text, source), source)

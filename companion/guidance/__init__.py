@@ -10,9 +10,11 @@ from companion.guidance.core import (
     make_policy,
 )
 from companion.guidance.policies import (
+    ESCAPES,
     POLICIES,
     ConstrainedParams,
     ConstrainedPolicy,
+    HierarchicalParams,
     HierarchicalPolicy,
     PenaltyParams,
     PenaltyPolicy,
@@ -30,6 +32,7 @@ from companion.guidance.problem import (
 from companion.guidance.settings import GuidanceFields
 
 __all__ = [
+    "ESCAPES",
     "POLICIES",
     "AvoidanceProblem",
     "ConstrainedParams",
@@ -39,6 +42,7 @@ __all__ = [
     "GuidanceCore",
     "GuidanceFields",
     "GuidanceSection",
+    "HierarchicalParams",
     "HierarchicalPolicy",
     "PenaltyParams",
     "PenaltyPolicy",

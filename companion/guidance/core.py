@@ -18,9 +18,9 @@ from pydantic import ValidationError
 
 from companion.errors import ConfigError
 from companion.estimation import RadarModel, RadarTargetTracker, TrackerConfig
-from companion.guidance.policies import POLICIES, Policy, escape_control
+from companion.guidance.policies import POLICIES, Policy
 from companion.guidance.problem import build_avoidance, build_problem
-from companion.guidance.settings import GuidanceFields, guidance_section
+from companion.guidance.settings import GuidanceFields, Objective, guidance_section
 from companion.types import (
     Control,
     Decision,
@@ -43,7 +43,8 @@ else:
 
 _G = GuidanceFields()
 #: GuidanceConfig's names for the GuidanceFields it carries under another name.
-_RENAMED = {"decision_period_s": "decision_period", "sensor_range_m": "sensor_range"}
+_RENAMED = {"decision_period_s": "decision_period", "sensor_range_m": "sensor_range",
+            "margin_m": "margin"}
 
 
 def default_params() -> dict[str, Any]:
@@ -72,6 +73,8 @@ class GuidanceConfig:
     params: dict[str, Any] = field(default_factory=default_params)
     starts: int = _G.starts
     max_iter: int = _G.max_iter
+    margin: float = _G.margin_m
+    objective: Objective = _G.objective
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
@@ -84,7 +87,8 @@ class GuidanceConfig:
         try:
             GuidanceFields(policy=self.policy, decision_period_s=self.decision_period,
                            horizon=self.horizon, sensor_range_m=self.sensor_range,
-                           starts=self.starts, max_iter=self.max_iter)
+                           starts=self.starts, max_iter=self.max_iter, margin_m=self.margin,
+                           objective=self.objective)
         except ValidationError as exc:
             err = exc.errors()[0]
             key = str(err["loc"][0]) if err["loc"] else "(top)"
@@ -108,6 +112,8 @@ class GuidanceConfig:
             params={name: getattr(guidance, name) for name in default_params()},
             starts=guidance.starts,
             max_iter=guidance.max_iter,
+            margin=guidance.margin_m,
+            objective=guidance.objective,
         )
 
     def with_params(self, params: Any) -> GuidanceConfig:
@@ -146,18 +152,20 @@ class GuidanceCore:
 
     def reset(self) -> None:
         self.tracker.reset()
+        self.policy.reset()
         self._plan = None
 
     def avoid_only(self, t: float, uav: UAVState, zones: Sequence[Zone]) -> Decision | None:
-        """The hierarchical escape (17)-(19) if a zone's collision cone holds the UAV's
-        velocity, else None: what is left of guidance once the target is lost."""
+        """The policy's escape if the collision cone of a zone (grown by the margin) holds
+        the UAV's velocity, else None: what is left of guidance once the target is lost."""
         cfg = self.config
         problem = build_avoidance(t, uav, zones, dt=cfg.decision_period, horizon=cfg.horizon,
-                                  limits=cfg.limits, sensor_range=cfg.sensor_range)
+                                  limits=cfg.limits, sensor_range=cfg.sensor_range,
+                                  margin=cfg.margin)
         threats = problem.threats()
         if not threats:
             return None
-        z, dist = escape_control(problem, threats[0][1])
+        z, dist = self.policy.escape(problem, [zt for _, zt in threats])
         h = cfg.horizon
         return Decision(Control(float(z[0]), float(z[h])), Mode.AVOID, dist,
                         np.vstack([z[:h], z[h:]]), tuple(zt.zone.zone_id for _, zt in threats))
@@ -179,7 +187,8 @@ class GuidanceCore:
         problem = build_problem(
             t, uav, estimate, zones,
             dt=cfg.decision_period, horizon=cfg.horizon, limits=cfg.limits,
-            radar=cfg.radar, sensor_range=cfg.sensor_range,
+            radar=cfg.radar, sensor_range=cfg.sensor_range, margin=cfg.margin,
+            objective=cfg.objective,
         )
         warm = None
         if self._plan is not None:

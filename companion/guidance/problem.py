@@ -2,10 +2,12 @@
 
 An :class:`AvoidanceProblem` freezes what avoidance needs at decision time ``t``: the
 UAV state, the zones in sensor range with their centres predicted to each waypoint
-time, and the vehicle limits. A :class:`DecisionProblem` adds the target mean
-predicted by the CV model (2)-(3) to each waypoint time and the radar model, for the
-tracking objective. Waypoint ``i`` is the UAV position ``p_i`` at ``t + i T``; the
-tracking objective uses ``p_2 .. p_{H+1}`` (the positions the H controls move, see
+time and their danger boundaries grown by the one safety margin (``guidance.margin_m``,
+the boundary every avoidance policy plans against), and the vehicle limits. A
+:class:`DecisionProblem` adds the target mean predicted by the CV model (2)-(3) to each
+waypoint time, the radar model and the tracking objective (``guidance.objective``).
+Waypoint ``i`` is the UAV position ``p_i`` at ``t + i T``; the tracking objective uses
+``p_2 .. p_{H+1}`` (the positions the H controls move, see
 :mod:`companion.maths.trajectory`).
 """
 
@@ -14,10 +16,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import get_args
 
 import numpy as np
 
+from companion.errors import ConfigError
 from companion.estimation import RadarModel
+from companion.guidance.settings import Objective
 from companion.maths.adjoint import Path, backward, forward, information
 from companion.maths.trajectory import Rollout, rollout
 from companion.types import FloatArray, TargetEstimate, UAVState, VehicleLimits, Zone
@@ -27,16 +32,21 @@ from companion.zones import ZoneShape, danger_shape
 @dataclass(frozen=True, slots=True)
 class ZoneTrack:
     """A zone with its centre predicted at every waypoint time ``t + i T`` (i = 0..H+1)
-    and its danger boundary."""
+    and the boundary the policies keep out of: its danger boundary grown by the margin."""
 
     zone: Zone
     centres: FloatArray  # (H+2, 2)
-    shape: ZoneShape  # the danger boundary
+    shape: ZoneShape  # the danger boundary grown by the problem's margin
+
+    def centre_at(self, offsets: FloatArray) -> FloatArray:
+        """Centres at ``t + offsets`` (any shape; result ``(*offsets.shape, 2)``)."""
+        return self.centres[0] + np.multiply.outer(offsets, self.zone.velocity)
 
 
 @dataclass(frozen=True, slots=True)
 class AvoidanceProblem:
-    """The UAV, the zones in sensor range over the horizon, and the vehicle limits."""
+    """The UAV, the zones in sensor range over the horizon, and the vehicle limits;
+    ``margin`` (m) is how far the zones' danger boundaries were grown."""
 
     time: float
     uav: UAVState
@@ -44,6 +54,7 @@ class AvoidanceProblem:
     dt: float
     horizon: int
     limits: VehicleLimits
+    margin: float
 
     @property
     def bounds(self) -> list[tuple[float, float]]:
@@ -74,10 +85,15 @@ class AvoidanceProblem:
 
 @dataclass(frozen=True, slots=True)
 class DecisionProblem(AvoidanceProblem):
-    """An :class:`AvoidanceProblem` with the predicted target: the tracking objective (12)."""
+    """An :class:`AvoidanceProblem` with the predicted target: the tracking objective (12)
+    or a variant of it (``objective``: ``d-optimal``, ``a-optimal``, ``belief``, whose
+    ``G_0`` is ``prior``, the components (11, 12, 22) of the belief's position
+    information)."""
 
     target_positions: FloatArray  # (H+2, 2) predicted target positions at t + iT
     radar: RadarModel
+    objective: Objective = "d-optimal"
+    prior: tuple[float, float, float] = (0.0, 0.0, 0.0)
     _targets: list[list[float]] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -92,12 +108,14 @@ class DecisionProblem(AvoidanceProblem):
     def information(
         self, path: Path, want_grad: bool = True
     ) -> tuple[float, list[float], list[float]]:
-        """log f_tracking (12) on ``path`` and the adjoints of its positions."""
+        """The tracking objective (log f_tracking (12), or its variant) on ``path`` and the
+        adjoints of its positions."""
         r = self.radar
-        return information(path, self._targets, r.sigma_r, r.sigma_phi, r.r_floor, want_grad)
+        return information(path, self._targets, r.sigma_r, r.sigma_phi, r.r_floor, want_grad,
+                           self.prior, self.objective == "a-optimal")
 
     def tracking(self, z: FloatArray) -> tuple[float, FloatArray]:
-        """log f_tracking (12) at controls ``z`` and its gradient wrt ``z`` (adjoint pass)."""
+        """The tracking objective at controls ``z`` and its gradient wrt ``z`` (adjoint)."""
         path = self.path(z)
         val, pxb, pyb = self.information(path)
         return val, np.asarray(backward(path, pxb, pyb))
@@ -115,9 +133,11 @@ def build_avoidance(
     horizon: int,
     limits: VehicleLimits,
     sensor_range: float = math.inf,
+    margin: float = 0.0,
 ) -> AvoidanceProblem:
-    """Predict the zones over the horizon, keeping those in sensor range: the problem
-    of avoidance alone (no target, e.g. once the track is lost)."""
+    """Predict the zones over the horizon, keeping those in sensor range, their danger
+    boundaries grown by ``margin``: the problem of avoidance alone (no target, e.g.
+    once the track is lost)."""
     steps = np.arange(horizon + 2) * dt
     tracks: list[ZoneTrack] = []
     pos = uav.position
@@ -126,8 +146,20 @@ def build_avoidance(
         centres = shape.track(time, steps)
         if float(np.hypot(*(centres[0] - pos))) > sensor_range:
             continue
-        tracks.append(ZoneTrack(z, centres, shape))
-    return AvoidanceProblem(time, uav, tuple(tracks), dt, horizon, limits)
+        tracks.append(ZoneTrack(z, centres, shape.grown(margin)))
+    return AvoidanceProblem(time, uav, tuple(tracks), dt, horizon, limits, margin)
+
+
+def belief_information(target: TargetEstimate) -> tuple[float, float, float]:
+    """``G_0 = P^-1`` for the ``belief`` objective: the inverse of the position block of
+    the belief's covariance (the information on position, velocity marginalised), as
+    the components (11, 12, 22)."""
+    p = np.asarray(target.cov, dtype=float)[:2, :2]
+    p = 0.5 * (p + p.T)
+    det = float(p[0, 0] * p[1, 1] - p[0, 1] * p[1, 0])
+    if not (math.isfinite(det) and det > 0.0):
+        return (0.0, 0.0, 0.0)
+    return (float(p[1, 1]) / det, -float(p[0, 1]) / det, float(p[0, 0]) / det)
 
 
 def build_problem(
@@ -141,10 +173,17 @@ def build_problem(
     limits: VehicleLimits,
     radar: RadarModel,
     sensor_range: float = math.inf,
+    margin: float = 0.0,
+    objective: Objective = "d-optimal",
 ) -> DecisionProblem:
-    """:func:`build_avoidance` plus the target mean predicted over the horizon."""
+    """:func:`build_avoidance` plus the target mean predicted over the horizon and the
+    tracking objective (for ``belief``, ``G_0`` from the target's covariance)."""
+    if objective not in get_args(Objective):
+        raise ConfigError(f"unknown objective {objective!r}", key="objective")
     base = build_avoidance(time, uav, zones, dt=dt, horizon=horizon, limits=limits,
-                           sensor_range=sensor_range)
+                           sensor_range=sensor_range, margin=margin)
     steps = np.arange(horizon + 2) * dt
     tgt = target.mean[:2] + np.outer(steps + (time - target.time), target.mean[2:])
-    return DecisionProblem(time, uav, base.zones, dt, horizon, limits, tgt, radar)
+    prior = belief_information(target) if objective == "belief" else (0.0, 0.0, 0.0)
+    return DecisionProblem(time, uav, base.zones, dt, horizon, limits, margin, tgt, radar,
+                           objective, prior)

@@ -2,14 +2,15 @@
 
 :class:`GuidanceFields` holds the settings every policy shares; the section the field
 config reads, :func:`guidance_section`, adds one sub-section per registered policy
-that has parameters (``guidance.penalty``, ``guidance.constrained``), each the
-policy's own parameter class, so a new policy brings its settings with it.
+that has parameters (``guidance.penalty``, ``guidance.hierarchical``,
+``guidance.constrained``), each the policy's own parameter class, so a new policy
+brings its settings with it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import Field, field_validator
 
@@ -19,9 +20,15 @@ if TYPE_CHECKING:
     from companion.guidance.policies.base import Policy
 
 
+#: The tracking objectives (``guidance.objective``): (12) as printed, A-optimal, and (12)
+#: from the belief's information ``G_0 = P^-1`` instead of 0.
+Objective = Literal["d-optimal", "a-optimal", "belief"]
+
+
 @section
 class GuidanceFields:
-    """The decision problem: policy, period T, horizon H, obstacle sensor range r^D."""
+    """The decision problem: policy, period T, horizon H, obstacle sensor range r^D, the
+    safety margin every avoidance policy keeps and the tracking objective."""
 
     policy: str = Field(default="hierarchical", description="The avoidance policy.")
     decision_period_s: float = Field(default=1.0, ge=0.05, le=60, description="T, on the "
@@ -32,6 +39,13 @@ class GuidanceFields:
     starts: int = Field(default=2, ge=1, le=10, description="Optimiser starts per decision (the "
                         "warm start plus manoeuvre primitives).")
     max_iter: int = Field(default=30, ge=1, le=1000, description="Optimiser iterations per start.")
+    margin_m: float = Field(default=15.0, ge=0, le=1000, description="m added to every danger "
+                            "boundary by every avoidance policy (penalty, hierarchical, "
+                            "constrained): the boundary they plan against. 0 = the paper's.")
+    objective: Objective = Field(default="d-optimal", description="Tracking objective: "
+                                 "`d-optimal` (12), log sum_i det(G_i) with G_0 = 0; "
+                                 "`a-optimal`, -log sum_i tr(G_i^-1); `belief`, (12) from "
+                                 "G_0 = P^-1, the current position covariance's inverse.")
 
     @field_validator("decision_period_s")
     @classmethod

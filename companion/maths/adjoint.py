@@ -2,7 +2,8 @@
 differentiation, in fused scalar passes (the optimisers' inner loop).
 
 :func:`forward` rolls model (1) out; :func:`information` evaluates log f_tracking
-(12) from (9)-(11) at waypoints 2..H+1 with the adjoints of those positions;
+(12) from (9)-(11) at waypoints 2..H+1 (or its A-optimal variant, from any G_0) with
+the adjoints of those positions;
 :func:`backward` carries position adjoints back to the controls. They compute the
 same numbers as :func:`companion.maths.trajectory.rollout` composed with
 :func:`companion.maths.fisher.log_tracking_objective_and_grad` (tests check it) in
@@ -72,17 +73,24 @@ def forward(
 
 def information(
     path: Path, target: Sequence[Sequence[float]], sigma_r: float, sigma_phi: float,
-    r_floor: float, want_grad: bool = True,
+    r_floor: float, want_grad: bool = True, g0: Sequence[float] = (0.0, 0.0, 0.0),
+    a_optimal: bool = False,
 ) -> tuple[float, list[float], list[float]]:
-    """(log sum_i |G_i|, dJ/dpx, dJ/dpy) with G accumulated by (9) at waypoints 2..H+1."""
+    """(J, dJ/dpx, dJ/dpy) with G_i = G_0 + sum_{k <= i} dG_k accumulated by (9) at
+    waypoints 2..H+1, ``g0`` the components (11, 12, 22) of G_0.
+
+    D-optimal (12): ``J = log sum_i |G_i|``. A-optimal: ``J = -log sum_i tr(G_i^-1)``,
+    ``tr(G^-1) = (g11 + g22) / |G|``. Either way the reverse pass sums ``dJ/dG_i`` over
+    i >= k for the increment k, then differentiates the increment (9)-(11).
+    """
     px, py = path.px, path.py
     h = len(px) - 2
     kr = 4.0 + 1.0 / (sigma_r * sigma_r)
     kp = 1.0 / (sigma_phi * sigma_phi)
     eps2 = r_floor * r_floor
-    g11 = g12 = g22 = 0.0
+    g11, g12, g22 = float(g0[0]), float(g0[1]), float(g0[2])
     total = 0.0
-    cum: list[tuple[float, float, float]] = []
+    weights: list[tuple[float, float, float]] = []  # d(criterion_i)/d(g11, g12, g22)
     parts: list[tuple[float, float, float, float, float]] = []
     for i in range(2, h + 2):
         x = target[i][0] - px[i]
@@ -94,23 +102,31 @@ def information(
         g11 += a2 * xx + a3 * yy
         g12 += (a2 - a3) * xy
         g22 += a2 * yy + a3 * xx
-        total += g11 * g22 - g12 * g12
-        cum.append((g11, g12, g22))
+        det = g11 * g22 - g12 * g12
+        if a_optimal:
+            det = det if det > 1e-300 else 1e-300
+            tr = (g11 + g22) / det
+            total += tr
+            weights.append(((1.0 - tr * g22) / det, 2.0 * tr * g12 / det,
+                            (1.0 - tr * g11) / det))
+        else:
+            total += det
+            weights.append((g22, -2.0 * g12, g11))
         parts.append((x, y, inv, a2, a3))
     if total < 1e-300:
         total = 1e-300
-    value = math.log(total)
+    value = -math.log(total) if a_optimal else math.log(total)
     pxb = [0.0] * (h + 2)
     pyb = [0.0] * (h + 2)
     if not want_grad:
         return value, pxb, pyb
     b11 = b12 = b22 = 0.0
-    inv_total = 1.0 / total
+    scale = (-1.0 if a_optimal else 1.0) / total
     for k in range(h - 1, -1, -1):
-        c11, c12, c22 = cum[k]
-        b11 += c22
-        b12 += -2.0 * c12
-        b22 += c11
+        w11, w12, w22 = weights[k]
+        b11 += w11
+        b12 += w12
+        b22 += w22
         x, y, inv, a2, a3 = parts[k]
         # d/dx and d/dy of the increments (9)-(11); with s = x^2 + y^2 + eps^2,
         # d(kr/s^2)/dx = -4 x kr/s^3 and d(kp/s^3)/dx = -6 x kp/s^4.
@@ -124,25 +140,8 @@ def information(
         d22x = -b2 * x * yy + 2.0 * a3 * x - b3 * xx * x
         d22y = 2.0 * a2 * y - b2 * yy * y - b3 * xx * y
         # rel = target - p  =>  dJ/dp = -dJ/drel
-        pxb[k + 2] = -(b11 * d11x + b12 * d12x + b22 * d22x) * inv_total
-        pyb[k + 2] = -(b11 * d11y + b12 * d12y + b22 * d22y) * inv_total
-    return value, pxb, pyb
-    b11 = b12 = b22 = 0.0
-    for k in range(h - 1, -1, -1):
-        c11, c12, c22 = cum[k]
-        b11 += c22
-        b12 += -2.0 * c12
-        b22 += c11
-        x, y, s2, s3, s4 = parts[k]
-        d11x = kr * (2 * x / s2 - 4 * x**3 / s3) - 6 * kp * x * y * y / s4
-        d11y = -4 * kr * x * x * y / s3 + kp * (2 * y / s3 - 6 * y**3 / s4)
-        d12x = kr * (y / s2 - 4 * x * x * y / s3) - kp * (y / s3 - 6 * x * x * y / s4)
-        d12y = kr * (x / s2 - 4 * x * y * y / s3) - kp * (x / s3 - 6 * x * y * y / s4)
-        d22x = -4 * kr * x * y * y / s3 + kp * (2 * x / s3 - 6 * x**3 / s4)
-        d22y = kr * (2 * y / s2 - 4 * y**3 / s3) - 6 * kp * x * x * y / s4
-        # rel = target - p  =>  dJ/dp = -dJ/drel
-        pxb[k + 2] = -(b11 * d11x + b12 * d12x + b22 * d22x) / total
-        pyb[k + 2] = -(b11 * d11y + b12 * d12y + b22 * d22y) / total
+        pxb[k + 2] = -(b11 * d11x + b12 * d12x + b22 * d22x) * scale
+        pyb[k + 2] = -(b11 * d11y + b12 * d12y + b22 * d22y) * scale
     return value, pxb, pyb
 
 

@@ -5,16 +5,18 @@ returns the positions ``p_0 .. p_{H+1}`` (``p_1`` does not depend on any control
 (1) moves the UAV with the current speed and course; ``u_j`` first shows in
 ``p_{j+2}``), the speeds and courses ``v_0..v_H``, ``theta_0..theta_H``, and
 forward-mode derivatives of positions, speeds and courses wrt ``z``.
+:func:`arc_points` samples the arcs flown between waypoints (with their Jacobian);
+:func:`rollout_batch` and :func:`arc_batch` do the same for many plans at once.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from companion.maths.models import G
+from companion.maths.models import G, kinematics
 from companion.types import FloatArray, UAVState, VehicleLimits
 
 
@@ -31,45 +33,181 @@ class Rollout:
 def rollout(
     s0: UAVState, z: FloatArray, dt: float, limits: VehicleLimits, jacobian: bool = True
 ) -> Rollout:
-    """Apply the H controls in ``z`` to model (1) from ``s0``."""
+    """Apply the H controls in ``z`` to model (1) from ``s0``.
+
+    Only the speed clamp is sequential (a scalar loop); courses, positions and the
+    forward-mode derivatives are running sums over the steps.
+    """
     h = z.shape[0] // 2
     accel = z[:h]
-    bank = z[h:]
-    tan_bank = np.tan(bank)
-    pos = np.empty((h + 2, 2))
-    v = np.empty(h + 1)
-    th = np.empty(h + 1)
-    pos[0] = (s0.north, s0.east)
-    v[0] = max(s0.speed, 1e-3)
-    th[0] = s0.course
-    if jacobian:
-        n = 2 * h
-        dpos = np.zeros((h + 2, 2, n))
-        dv = np.zeros((h + 1, n))
-        dth = np.zeros((h + 1, n))
-        sec2 = 1.0 + tan_bank * tan_bank
-    for j in range(h + 1):
-        c, s = math.cos(th[j]), math.sin(th[j])
-        pos[j + 1, 0] = pos[j, 0] + v[j] * dt * c
-        pos[j + 1, 1] = pos[j, 1] + v[j] * dt * s
-        if jacobian:
-            dpos[j + 1, 0] = dpos[j, 0] + dt * (c * dv[j] - v[j] * s * dth[j])
-            dpos[j + 1, 1] = dpos[j, 1] + dt * (s * dv[j] + v[j] * c * dth[j])
-        if j == h:
-            break
-        vn = v[j] + accel[j] * dt
-        th[j + 1] = th[j] + G * dt * tan_bank[j] / v[j]
-        if jacobian:
-            dth[j + 1] = dth[j] - (G * dt * tan_bank[j] / (v[j] * v[j])) * dv[j]
-            dth[j + 1, h + j] += G * dt * sec2[j] / v[j]
-        if limits.speed_min < vn < limits.speed_max:
-            v[j + 1] = vn
-            if jacobian:
-                dv[j + 1] = dv[j]
-                dv[j + 1, j] += dt
+    tan_bank = np.tan(z[h:])
+    lo, hi = limits.speed_min, limits.speed_max
+    speeds = [max(s0.speed, 1e-3)]
+    free = [False] * h
+    for j, a in enumerate(accel.tolist()):
+        vn = speeds[j] + a * dt
+        if lo < vn < hi:
+            free[j] = True
+            speeds.append(vn)
         else:
-            v[j + 1] = min(max(vn, limits.speed_min), limits.speed_max)
-            # clamped: locally flat in everything (dv stays 0)
+            speeds.append(min(max(vn, lo), hi))  # clamped: locally flat (dv stays 0)
+    v = np.array(speeds)
+    turn = G * dt * tan_bank / v[:h]
+    th = np.cumsum(np.concatenate([[s0.course], turn]))
+    c, sn = np.cos(th), np.sin(th)
+    pos = np.empty((h + 2, 2))
+    pos[:, 0] = np.cumsum(np.concatenate([[s0.north], v * dt * c]))
+    pos[:, 1] = np.cumsum(np.concatenate([[s0.east], v * dt * sn]))
     if not jacobian:
         return Rollout(pos, v, th, None, None, None)
+    n = 2 * h
+    dv = np.zeros((h + 1, n))
+    for j in range(h):
+        if free[j]:
+            dv[j + 1] = dv[j]
+            dv[j + 1, j] += dt
+    dturn = -(turn / v[:h])[:, None] * dv[:h]
+    dturn[np.arange(h), h + np.arange(h)] += G * dt * (1.0 + tan_bank * tan_bank) / v[:h]
+    dth = np.zeros((h + 1, n))
+    dth[1:] = np.cumsum(dturn, axis=0)
+    dpos = np.zeros((h + 2, 2, n))
+    dpos[1:, 0] = np.cumsum(dt * (c[:, None] * dv - (v * sn)[:, None] * dth), axis=0)
+    dpos[1:, 1] = np.cumsum(dt * (sn[:, None] * dv + (v * c)[:, None] * dth), axis=0)
     return Rollout(pos, v, th, dpos, dv, dth)
+
+
+@dataclass(frozen=True, slots=True)
+class ArcPoints:
+    """Points flown between waypoints: ``per_step`` per step j = 0..H, at ``t + times``."""
+
+    points: FloatArray  # (H+1, M, 2)
+    times: FloatArray  # (H+1, M): offsets from the decision time
+    d_points: FloatArray | None  # (H+1, M, 2, 2H)
+
+
+@lru_cache(maxsize=32)
+def _arc_grid(h: int, per_step: int, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``s = T m / M`` (M,), ``s^2 / 2T`` (M,) and the time offsets (H+1, M)."""
+    m = np.arange(1, per_step + 1) / per_step * dt
+    times = np.arange(h + 1)[:, None] * dt + m[None, :]
+    for a in (m, times):
+        a.setflags(write=False)
+    half_sq = 0.5 * m * m / dt
+    half_sq.setflags(write=False)
+    return m, half_sq, times
+
+
+def _sinc(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``sin(x)/x`` and its derivative (series near 0)."""
+    small = np.abs(x) < 1e-3
+    xs = np.where(small, 1.0, x)
+    f = np.where(small, 1.0 - x * x / 6.0, np.sin(x) / xs)
+    return f, np.where(small, x * (x * x / 30.0 - 1.0 / 3.0), (np.cos(x) - f) / xs)
+
+
+def arc_points(ro: Rollout, z: FloatArray, dt: float, per_step: int,
+               jacobian: bool = True) -> ArcPoints:
+    """Points on the path flown over each step j = 0..H with the bank ``phi_j`` applied at
+    once and held (``phi_H = 0``: the last step is level), the speed ramping from (1)'s
+    ``v_j`` to ``v_{j+1}`` (as GUIDED_CHANGE_SPEED makes it), from the current position:
+    at ``s = T m / M``, m = 1..M,
+
+        q_j + d(s) sinc(w s / 2) (cos, sin)(psi_j + w s / 2),
+
+    ``d(s) = v_j s + (v_{j+1} - v_j) s^2 / 2T`` the distance flown, ``w = g tan(phi_j) /
+    vbar_j`` the turn rate at the step's mean speed, ``psi_j`` and ``q_j`` the course and
+    position where the previous step's arc ends (``psi_0 = theta_0``, ``q_0 = p_0``).
+
+    This is the continuous form of (1) as the vehicle flies it: (1)'s straight steps lag
+    behind it (``p_1`` is straight ahead whatever ``u_0``). Exact for a constant speed;
+    with a speed change the turn rate's variation over the step is neglected (a few
+    tenths of a metre over a 6 s horizon at full acceleration and bank).
+    Jacobians wrt ``z`` from the rollout's forward-mode speed derivatives.
+    (Positions are complex numbers ``north + i east`` inside: half the operations.)
+    """
+    h = z.shape[0] // 2
+    m, half_sq, times = _arc_grid(h, per_step, dt)  # (M,), (M,), (H+1, M)
+    tb = np.zeros(h + 1)
+    tb[:h] = np.tan(z[h:])
+    v0 = ro.speeds
+    v1 = np.append(v0[1:], v0[-1])  # the speed at each step's end
+    vbar = 0.5 * (v0 + v1)
+    w = G * tb / vbar
+    psi = ro.courses[0] + np.concatenate([[0.0], np.cumsum(w[:-1] * dt)])
+    half = np.multiply.outer(0.5 * w, m)  # (H+1, M)
+    sc, dsc = _sinc(half)
+    dist = np.multiply.outer(v0, m) + np.multiply.outer(v1 - v0, half_sq)
+    length = dist * sc
+    turn = np.exp(1j * (psi[:, None] + half))
+    steps = length * turn  # (H+1, M), from q_j
+    starts = np.cumsum(np.concatenate([[complex(*ro.positions[0])], steps[:-1, -1]]))
+    pts = starts[:, None] + steps
+    points = np.empty((h + 1, per_step, 2))
+    points[..., 0], points[..., 1] = pts.real, pts.imag
+    if not jacobian:
+        return ArcPoints(points, times, None)
+    assert ro.d_speeds is not None
+    n = 2 * h
+    dv0 = ro.d_speeds  # (H+1, n)
+    dv1 = np.vstack([dv0[1:], dv0[-1:]])
+    dw = -(w / vbar)[:, None] * (0.5 * (dv0 + dv1))
+    dw[np.arange(h), h + np.arange(h)] += G * (1.0 + tb[:h] * tb[:h]) / vbar[:h]
+    dpsi0 = np.vstack([np.zeros((1, n)), np.cumsum(dw[:-1] * dt, axis=0)])
+    dhalf = 0.5 * m[None, :, None] * dw[:, None, :]  # (H+1, M, n)
+    ddist = (m[None, :, None] * dv0[:, None, :]
+             + half_sq[None, :, None] * (dv1 - dv0)[:, None, :])
+    dlen = ddist * sc[..., None] + (dist * dsc)[..., None] * dhalf
+    dpsi = dpsi0[:, None, :] + dhalf
+    dsteps = turn[..., None] * (dlen + 1j * length[..., None] * dpsi)
+    dstarts = np.cumsum(np.concatenate([np.zeros((1, n)), dsteps[:-1, -1]]), axis=0)
+    dpts = dstarts[:, None] + dsteps
+    d_points = np.empty((h + 1, per_step, 2, n))
+    d_points[..., 0, :], d_points[..., 1, :] = dpts.real, dpts.imag
+    return ArcPoints(points, times, d_points)
+
+
+def rollout_batch(
+    s0: UAVState, accel: FloatArray, bank: FloatArray, dt: float, limits: VehicleLimits
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`rollout` (no Jacobian) of plans ``accel``, ``bank`` of shape (P, H) at once:
+    positions (P, H+2, 2), speeds and courses (P, H+1)."""
+    p, h = accel.shape
+    pos = np.empty((p, h + 2, 2))
+    v = np.empty((p, h + 1))
+    th = np.empty((p, h + 1))
+    pos[:, 0] = (s0.north, s0.east)
+    v[:, 0] = max(s0.speed, 1e-3)
+    th[:, 0] = s0.course
+    for j in range(h + 1):
+        a = accel[:, j] if j < h else 0.0
+        phi = bank[:, j] if j < h else 0.0
+        n, e, vn, tn = kinematics(pos[:, j, 0], pos[:, j, 1], v[:, j], th[:, j], a, phi, dt,
+                                  limits)
+        pos[:, j + 1, 0], pos[:, j + 1, 1] = n, e
+        if j < h:
+            v[:, j + 1], th[:, j + 1] = vn, tn
+    return pos, v, th
+
+
+def arc_batch(positions: FloatArray, speeds: FloatArray, courses: FloatArray,
+              bank: FloatArray, dt: float, per_step: int) -> tuple[FloatArray, FloatArray]:
+    """:func:`arc_points` (values only) for the batch of :func:`rollout_batch`: points
+    (P, H+1, M, 2) and their time offsets (H+1, M)."""
+    p, h = bank.shape
+    m = np.arange(1, per_step + 1) / per_step * dt
+    tb = np.concatenate([np.tan(bank), np.zeros((p, 1))], axis=1)  # (P, H+1)
+    v1 = np.concatenate([speeds[:, 1:], speeds[:, -1:]], axis=1)
+    w = G * tb / (0.5 * (speeds + v1))
+    psi = courses[:, :1] + np.concatenate([np.zeros((p, 1)), np.cumsum(w[:, :-1] * dt, axis=1)],
+                                          axis=1)
+    half = 0.5 * w[..., None] * m
+    sc, _ = _sinc(half)
+    dist = speeds[..., None] * m + (v1 - speeds)[..., None] * (0.5 * m * m / dt)
+    steps = dist * sc * np.exp(1j * (psi[..., None] + half))  # (P, H+1, M)
+    starts = positions[:, 0, 0] + 1j * positions[:, 0, 1]
+    starts = starts[:, None] + np.concatenate(
+        [np.zeros((p, 1)), np.cumsum(steps[:, :-1, -1], axis=1)], axis=1)
+    pts = starts[..., None] + steps
+    out = np.empty((*pts.shape, 2))
+    out[..., 0], out[..., 1] = pts.real, pts.imag
+    return out, np.arange(h + 1)[:, None] * dt + m[None, :]

@@ -27,13 +27,24 @@ from companion.types import TargetEstimate
 
 log = logging.getLogger(__name__)
 
-__all__ = ["SPEED_RETRIES", "SPEED_RETRY_EVERY", "BankHold", "Outbox"]
+__all__ = ["SPEED_RETRIES", "SPEED_RETRY_EVERY", "BankHold", "Outbox", "reposition_params"]
 
 #: MAV_CMD_GUIDED_CHANGE_SPEED not acknowledged is sent again with every
 #: SPEED_RETRY_EVERY-th re-send of the bank setpoint, at most SPEED_RETRIES times.
 SPEED_RETRY_EVERY = 2
 SPEED_RETRIES = 3
 STATUSTEXT_LEN = 50
+
+
+def reposition_params(north: float, east: float, alt_amsl_m: float, frame: LocalFrame,
+                      radius_m: float) -> tuple[float, ...]:
+    """COMMAND_INT params ``[p1..p4, x, y, z]`` of MAV_CMD_DO_REPOSITION (frame
+    GLOBAL_INT): ground speed unchanged (-1), no mode change (flags 0; ArduPlane then
+    accepts it only in GUIDED), loiter ``radius_m`` clockwise, the point in degE7 and
+    its altitude AMSL (``handle_command_int_do_reposition()``)."""
+    lat, lon, _ = frame.to_geodetic(north, east)
+    return (-1.0, 0.0, float(radius_m), 0.0, round(lat * 1e7), round(lon * 1e7),
+            float(alt_amsl_m))
 
 
 class Outbox:
@@ -80,6 +91,14 @@ class Outbox:
         self.to_autopilot("COMMAND_INT", frame=mc.MAV_FRAME_GLOBAL,
                           command=mc.MAV_CMD_GUIDED_CHANGE_SPEED, current=0, autocontinue=0,
                           param1=p1, param2=p2, param3=p3, param4=0.0, x=0, y=0, z=0.0)
+
+    def reposition(self, params: tuple[float, ...]) -> None:
+        """MAV_CMD_DO_REPOSITION with :func:`reposition_params`'s params."""
+        p1, p2, p3, p4, x, y, z = params
+        self.to_autopilot("COMMAND_INT", frame=mc.MAV_FRAME_GLOBAL_INT,
+                          command=mc.MAV_CMD_DO_REPOSITION, current=0, autocontinue=0,
+                          param1=p1, param2=p2, param3=p3, param4=p4, x=int(x), y=int(y),
+                          z=float(z))
 
     def attitude(self, fields: dict[str, Any]) -> None:
         self.to_autopilot("SET_ATTITUDE_TARGET", **fields)

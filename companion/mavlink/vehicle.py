@@ -20,21 +20,21 @@ from collections.abc import Callable
 
 from companion.config import FieldConfig
 from companion.mavlink import constants as mc
+from companion.mavlink import inputs
+from companion.mavlink.autopilot_limits import AutopilotLimits
 from companion.mavlink.fence import FenceDownloader, fence_zones
 from companion.mavlink.identity import reports_autopilot_state
 from companion.mavlink.messages import (
     MAX_BEARING_STD_RAD,
-    adsb_zone,
     radar_from_fields,
     uav_state_from_global_position,
     wind_vector,
-    zone_from_fields,
 )
-from companion.mavlink.outbox import BankHold, Outbox
+from companion.mavlink.outbox import BankHold, Outbox, reposition_params
 from companion.mavlink.params import PARAM_MESSAGES, ParamServer, ParamTable
 from companion.mavlink.transports.base import Link, Message
 from companion.mavlink.vehicle_identity import VehicleIdentity
-from companion.stats import MAX_REJECT_REASONS, ServiceStats
+from companion.stats import ServiceStats
 from companion.types import TargetEstimate
 from companion.vehicle.clock import CLOCK_RESET_MS, ClockOrder
 from companion.vehicle.history import StateHistory, StateSample
@@ -50,20 +50,18 @@ log = logging.getLogger(__name__)
 __all__ = ["MavlinkVehicle"]
 
 #: Streams the companion asks for, with MAV_CMD_SET_MESSAGE_INTERVAL.
+#: ATTITUDE and VFR_HUD: for the flight report, from the tlog; FENCE_STATUS: the stand-down.
 STREAM_IDS = (mc.MSG_ID_GLOBAL_POSITION_INT, mc.MSG_ID_ATTITUDE, mc.MSG_ID_VFR_HUD,
-              mc.MSG_ID_WIND)
+              mc.MSG_ID_WIND, mc.MSG_ID_FENCE_STATUS, mc.MSG_ID_ADSB_VEHICLE)
 MAX_EARLY = 500  # messages kept while waiting for the autopilot's first heartbeat
 WATCHDOG_PERIOD_S = 0.2
 #: Messages taken only from the autopilot component (HEARTBEAT and GLOBAL_POSITION_INT
 #: check it in their handlers); radar, NO_FLY_ZONE and ADS-B come from any component
 #: of the vehicle's system but the companion's own.
 AUTOPILOT_ONLY = frozenset({"HOME_POSITION", "WIND", "MISSION_COUNT", "MISSION_ITEM_INT",
-                            "COMMAND_ACK"})
+                            "COMMAND_ACK", "FENCE_STATUS", "PARAM_VALUE"})
 #: Messages addressed to a component: ignored (counted) unless addressed to us.
 ADDRESSED = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "COMMAND_ACK"})
-#: Commands the companion sends: an ACK of any other is not an answer to us.
-OUR_COMMANDS = frozenset({mc.MAV_CMD_SET_MESSAGE_INTERVAL, mc.MAV_CMD_REQUEST_MESSAGE,
-                          mc.MAV_CMD_GUIDED_CHANGE_SPEED})
 
 
 class MavlinkVehicle(VehiclePort):
@@ -86,6 +84,9 @@ class MavlinkVehicle(VehiclePort):
         self.history = StateHistory()
         self.radar = RadarQueue(self.history, stats)
         self.fence = FenceDownloader(self.outbox.to_autopilot)
+        self.autopilot_limits = AutopilotLimits()
+        self.limits_changed = False  # new autopilot limits for the decision step
+        self.refused = False  # the vehicle is one the companion must not fly
         self.wind = (0.0, 0.0)
         self.speed_acks = 0  # COMMAND_ACKs of MAV_CMD_GUIDED_CHANGE_SPEED received
         self.hold: BankHold | None = None
@@ -100,13 +101,15 @@ class MavlinkVehicle(VehiclePort):
         self._handlers: dict[str, Callable[[Message], None]] = {
             "GLOBAL_POSITION_INT": self._on_position,
             "RADAR_TARGET_MEASUREMENT": self._on_radar,
-            "NO_FLY_ZONE": self._on_zone,
-            "ADSB_VEHICLE": self._on_adsb,
+            "NO_FLY_ZONE": lambda m: inputs.on_zone(self, m),
+            "ADSB_VEHICLE": lambda m: inputs.on_adsb(self, m),
             "WIND": self._on_wind,
             "HOME_POSITION": self._on_home,
             "MISSION_COUNT": self._on_mission_count,
             "MISSION_ITEM_INT": self._on_mission_item,
-            "COMMAND_ACK": self._on_command_ack,
+            "COMMAND_ACK": lambda m: inputs.on_command_ack(self, m),
+            "FENCE_STATUS": lambda m: inputs.on_fence_status(self, m),
+            "PARAM_VALUE": lambda m: inputs.on_param_value(self, m),
         }
 
     # -- the port: state and sensors --------------------------------------------------
@@ -121,6 +124,7 @@ class MavlinkVehicle(VehiclePort):
     def authority(self) -> Authority:
         ident, watch = self.ident.current, self.watch  # the first reason that holds
         why = ident.conflict or ("" if watch.may_command else watch.why_not()) or ident.why_not()
+        why = self.autopilot_limits.refusal or why
         why = self.params.stand_down or why  # GUID_ENABLE=0 first: the operator's order
         return Authority(not why, why)
 
@@ -142,6 +146,9 @@ class MavlinkVehicle(VehiclePort):
     # -- the port: commands -----------------------------------------------------------
 
     def set_airspeed(self, airspeed: float, ramp: float) -> None:
+        # Within the autopilot's own range once known (ArduPlane refuses anything else),
+        # even for a decision planned before the answer came.
+        airspeed = self.autopilot_limits.clamp_airspeed(airspeed)
         self._speed = (airspeed, ramp)
         self.outbox.change_speed(airspeed, ramp)
 
@@ -154,6 +161,12 @@ class MavlinkVehicle(VehiclePort):
     def release(self) -> None:
         self.hold = None
         self._speed = None
+
+    def reposition(self, north: float, east: float, altitude_m: float) -> None:
+        frame = self.origin.frame  # the samples' altitudes are AMSL (GLOBAL_POSITION_INT)
+        if frame is not None:
+            self.outbox.reposition(reposition_params(
+                north, east, altitude_m, frame, self.config.fallback.loiter_radius_m))
 
     # -- the port: reports ------------------------------------------------------------
 
@@ -206,6 +219,8 @@ class MavlinkVehicle(VehiclePort):
                 self._link_lost.set()
             self._sync_identity(now)
             self.fence.tick(now)
+            if self.watch.up:
+                self._request_limits(now)
             self.ident.report_link_rejects(self.link.stats.rejected, now)
             await asyncio.sleep(WATCHDOG_PERIOD_S)
 
@@ -328,20 +343,23 @@ class MavlinkVehicle(VehiclePort):
         if not reports_autopilot_state(msg, self.config.mavlink.autopilot_component):
             return  # another component of the vehicle (a camera, the radar, a relay)
         first = not self.watch.ever_seen
-        before = (self.watch.armed, self.watch.mode_name)
+        before = (self.watch.armed, self.watch.mode_name, self.watch.stand_down)
         custom = int(msg["custom_mode"])
         appeared = self.watch.on_heartbeat(
             armed=bool(int(msg["base_mode"]) & mc.MAV_MODE_FLAG_SAFETY_ARMED),
             guided=custom == mc.PLANE_MODE_GUIDED,
-            mode_name=mc.PLANE_MODE_NAMES.get(custom, str(custom)), now=self._clock())
+            mode_name=mc.PLANE_MODE_NAMES.get(custom, str(custom)), now=self._clock(),
+            critical=int(msg.get("system_status", 0) or 0) >= mc.MAV_STATE_CRITICAL)
         if appeared:
             self._link_up(first)
             early, self._early = self._early, deque()
             for m in early:
                 self._route(m)
-        elif before != (self.watch.armed, self.watch.mode_name):
-            log.info("autopilot: %s", "armed, GUIDED" if self.watch.guided_armed
+        elif before != (self.watch.armed, self.watch.mode_name, self.watch.stand_down):
+            log.info("autopilot: %s", "armed, GUIDED" if self.watch.may_command
                      else self.watch.why_not())
+        if self.watch.stand_down:
+            self.hold = None  # a failsafe or the fence: the forced roll stops at once
 
     def _link_up(self, first: bool) -> None:
         now = self._clock()
@@ -357,6 +375,11 @@ class MavlinkVehicle(VehiclePort):
         if self._policy is not None:
             self.report_policy(self._policy)
         self._request_streams()
+        self._request_limits(now)  # at once: the first decision should know them
+
+    def _request_limits(self, now: float) -> None:
+        for name in self.autopilot_limits.due(now):
+            self.outbox.to_autopilot("PARAM_REQUEST_READ", param_id=name, param_index=-1)
 
     def _request_streams(self) -> None:
         """Ask for the streams (and HOME_POSITION while the origin is unknown)."""
@@ -432,32 +455,6 @@ class MavlinkVehicle(VehiclePort):
             raise ValueError("radar_too_uncertain")  # the model's bearing std at this range
         self.radar.add(int(msg["time_usec"]), meas)
 
-    def _on_zone(self, msg: Message) -> None:
-        frame = self.origin.frame
-        if frame is None:
-            self.stats.reject("waiting_for_origin")
-            return
-        zone, active = zone_from_fields(msg.fields, frame)
-        if active:
-            if not self.zones.put("nfz", zone.zone_id, zone, self.autopilot_now()):
-                self.stats.reject("zone_overflow")
-        else:
-            self.zones.drop("nfz", zone.zone_id)
-
-    def _on_adsb(self, msg: Message) -> None:
-        obs = self.config.obstacles
-        frame = self.origin.frame
-        if not obs.use_adsb:
-            return
-        if frame is None:
-            self.stats.reject("waiting_for_origin")
-            return
-        now = self.autopilot_now()
-        zone = adsb_zone(msg.fields, frame, now, obs.adsb_protection_radius_m,
-                         obs.adsb_danger_radius_m)
-        if not self.zones.put("adsb", zone.zone_id, zone, now):
-            self.stats.reject("zone_overflow")
-
     def _on_wind(self, msg: Message) -> None:
         direction, speed = float(msg["direction"]), float(msg["speed"])
         if not (math.isfinite(direction) and math.isfinite(speed) and 0.0 <= speed < 100.0):
@@ -480,21 +477,3 @@ class MavlinkVehicle(VehiclePort):
                             self.config.obstacles.fence_danger_buffer_m, self.stats)
         self.zones.set_static(zones)
         log.info("%d fence exclusion circles in use", len(zones))
-
-    def _on_command_ack(self, msg: Message) -> None:
-        result = int(msg["result"])
-        cmd = int(msg["command"])
-        if cmd not in OUR_COMMANDS:
-            self.stats.reject("command_ack_not_ours")
-            return
-        if cmd == mc.MAV_CMD_GUIDED_CHANGE_SPEED:
-            self.speed_acks += 1  # any answer: retrying cannot change it
-        if result not in (mc.MAV_RESULT_ACCEPTED, mc.MAV_RESULT_IN_PROGRESS):
-            key = f"command_{cmd}_result_{result}"
-            seen = self.stats.rejected
-            if key not in seen and len(seen) < MAX_REJECT_REASONS:
-                # A stream the autopilot cannot produce (WIND on a non-ArduPilot) is benign.
-                level = logging.INFO if cmd == mc.MAV_CMD_SET_MESSAGE_INTERVAL else logging.WARNING
-                log.log(level, "autopilot refused command %d (result %d)", cmd, result)
-            self.stats.reject(key)
-

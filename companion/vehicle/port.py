@@ -2,9 +2,10 @@
 
 In the manner of MAVSDK's plugins: **state and sensors** (UAV states on the autopilot
 clock, radar measurements paired with the state at their time, zones, wind, whether
-the autopilot hands over control), **commands** (bank and airspeed setpoints) and
-**reports** (target estimate, decision values, status text). Nothing here knows a wire
-protocol: :class:`companion.mavlink.vehicle.MavlinkVehicle` implements it over MAVLink,
+the autopilot hands over control), **commands** (bank and airspeed setpoints, the
+fallback loiter point) and **reports** (target estimate, decision values, status
+text). Nothing here knows a wire protocol:
+:class:`companion.mavlink.vehicle.MavlinkVehicle` implements it over MAVLink,
 :class:`sim_autopilot.inprocess.SimVehicle` over the simulated world with the wire's
 rounding. A new transport (MAVSDK, say) is one new implementation of this class.
 """
@@ -102,6 +103,11 @@ class VehiclePort(ABC):
     @abstractmethod
     def release(self) -> None:
         """Stop holding a bank: the autopilot's own navigation takes over."""
+
+    def reposition(self, north: float, east: float, altitude_m: float) -> None:  # noqa: B027
+        """Move the autopilot's guided waypoint (where it circles once no bank is forced)
+        to ``north``, ``east`` (m from the origin) at ``altitude_m`` (as the port's
+        :class:`StateSample` altitudes). A port without one keeps the autopilot's own."""
 
     # -- reports ----------------------------------------------------------------------
 

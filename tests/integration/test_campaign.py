@@ -448,3 +448,19 @@ def test_summary_json_is_strict_json_without_obstacles(tmp_path: Path) -> None:
         raise ValueError(f"non-JSON constant {token}")
 
     json.loads((tmp_path / "summary.json").read_text(), parse_constant=reject)
+
+
+def test_a_moving_zone_is_drawn_at_the_encounter(tmp_path: Path) -> None:
+    from sim_autopilot.plots import encounter_time, plot_trajectories
+
+    zone = {"north": 0.0, "east": 100.0, "r_nofly": 5.0, "r_danger": 10.0,
+            "vel_north": 0.0, "vel_east": -10.0, "minor_ratio": 1.0, "orientation": 0.0}
+    # a UAV parked at (0, 40): the zone's centre passes it at t = 6 s
+    parked = RunResult(0, 0, "penalty", {"danger_waypoints": 0, "nofly_waypoints": 0,
+                                         "min_danger_clearance_m": -10.0},
+                       waypoints=[(0.0, 40.0)] * 10, waypoint_times=[float(t) for t in range(10)],
+                       targets=[(0.0, 0.0)] * 10, zones=[zone])
+    assert encounter_time(zone, [parked]) == 6.0
+    sc = short_scenario(10.0)
+    plot_trajectories(tmp_path / "t.png", sc, [parked], "moving")
+    assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -193,7 +193,8 @@ async def test_mode_changes_are_announced() -> None:
 
 
 async def test_lost_target_flies_wings_level() -> None:
-    cfg = make_config(**{"tracker.stale_after_s": 1.0, "tracker.lost_after_s": 2.0})
+    cfg = make_config(**{"tracker.stale_after_s": 1.0, "tracker.lost_after_s": 2.0,
+                         "fallback.reposition": False})  # the old fallback
     async with running(cfg) as (service, ap):
         ap.heartbeat()
         uav = UAV0

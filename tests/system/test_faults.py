@@ -65,11 +65,13 @@ async def test_link_lost_stops_commanding_then_statustext_and_resume(tmp_path: P
     assert s["sim_time_s"] == pytest.approx(rig.scenario.duration_s)
 
 
-async def test_radar_silence_coasts_then_flies_wings_level_then_tracks_again(
+async def test_radar_silence_coasts_then_loiters_then_tracks_again(
         tmp_path: Path) -> None:
     out = await run_radar_silence(tmp_path, start_s=15.0, end_s=35.0, duration_s=45.0)
     rig, s = out.finished()
-    assert s["decisions_missed"] == 0 and s["nofly_waypoints"] == 0
+    # 30..34 s: the target lost, nothing commanded (the fallback loiter): the lockstep
+    # sim counts those 5 decisions as missed.
+    assert s["decisions_missed"] == 5 and s["nofly_waypoints"] == 0
     # Defaults: tracker.stale_after_s = 5, tracker.lost_after_s = 15; the last
     # measurement before the silence is stamped 14 s.
     by_t = {round(d["time"]): d for d in rig.decisions(0)}
@@ -78,22 +80,19 @@ async def test_radar_silence_coasts_then_flies_wings_level_then_tracks_again(
     for t in range(20, 30):  # silent for more than 5 s: steering on the prediction
         assert by_t[t]["mode"] == "COAST" and by_t[t]["commanded"]
         assert by_t[t]["target"]["stale"]
-    for t in range(30, 35):  # more than 15 s: wings level at the current speed
+    for t in range(30, 35):  # more than 15 s: the bank released, loitering (the fallback)
         d = by_t[t]
-        assert d["mode"] == "IDLE" and d["commanded"]
-        assert d["control"] == {"accel": 0.0, "bank_deg": 0.0}
-        assert d["airspeed_cmd"] == pytest.approx(d["uav"]["speed"], abs=0.05)
-        assert "target lost: wings level" in d["notes"]
+        assert d["mode"] == "IDLE" and not d["commanded"]
+        assert "target lost: loitering" in d["notes"]
     assert by_t[35]["mode"] in ("TRACK", "AVOID")  # the first measurement back
     texts = [txt for _, txt in rig.statustexts()]
     i = texts.index("COAST: radar stale")
-    j = texts.index("IDLE: target lost, wings level")
+    j = texts.index("IDLE: target lost, loitering")
     assert i < j and texts[j + 1] in ("TRACK", "AVOID")
-    # The autopilot flew it: wings level while the target was lost.
-    rolls = [(m["time_boot_ms"] * 1e-3, math.degrees(m["roll"]))
-             for _, m in rig.messages(TO_CLIENT, mc.MSG_ID_ATTITUDE)]
-    level = [r for t, r in rolls if 30.5 <= t <= 34.5]
-    assert level and max(abs(r) for r in level) < 0.5
+    # Nothing commanded while lost: no attitude target stamped 30..34 s.
+    stamps = [m["time_boot_ms"] for _, m in rig.messages(TO_SERVER,
+                                                         mc.MSG_ID_SET_ATTITUDE_TARGET)]
+    assert not [t for t in stamps if 30_000 <= t < 35_000]
 
 
 async def test_companion_sigkill_autopilot_loiters_restart_resumes(tmp_path: Path) -> None:
@@ -103,8 +102,9 @@ async def test_companion_sigkill_autopilot_loiters_restart_resumes(tmp_path: Pat
     clock = rig.sim_clock()
     t_kill = out.checks["t_kill"]
     # The autopilot: the forced roll dropped 3 s after the last setpoint, then ArduPlane's
-    # own navigation (update_loiter) back towards the guided waypoint, where GUIDED was
-    # entered (the start), until the new companion commands.
+    # own navigation (update_loiter) towards the guided waypoint, the companion's last
+    # fallback point (DO_REPOSITION; else where GUIDED was entered), until the new
+    # companion commands.
     last_old = max(t for t, _ in rig.messages(TO_SERVER, mc.MSG_ID_SET_ATTITUDE_TARGET, session=0))
     assert last_old <= t_kill + 0.1
     first_new = first(rig.messages(TO_SERVER, mc.MSG_ID_SET_ATTITUDE_TARGET, session=1))
@@ -115,7 +115,11 @@ async def test_companion_sigkill_autopilot_loiters_restart_resumes(tmp_path: Pat
     states = {m["time_boot_ms"]: m
               for _, m in rig.messages(TO_CLIENT, mc.MSG_ID_GLOBAL_POSITION_INT, delivered=None)}
     start = states[min(states)]
-    wp_n, wp_e, _ = frame.to_ned(start["lat"] * 1e-7, start["lon"] * 1e-7)
+    points = [m for _, m in rig.messages(TO_SERVER, mc.MSG_ID_COMMAND_INT, session=0)
+              if m["command"] == mc.MAV_CMD_DO_REPOSITION]
+    wp = points[-1] if points else start
+    wp_n, wp_e, _ = frame.to_ned(wp["lat" if wp is start else "x"] * 1e-7,
+                                 wp["lon" if wp is start else "y"] * 1e-7)
     loiter = [(m["time_boot_ms"], math.degrees(m["roll"]))
               for _, m in rig.messages(TO_CLIENT, mc.MSG_ID_ATTITUDE, delivered=None)
               if dropped_at + 0.5 <= m["time_boot_ms"] * 1e-3 <= resumed_at - 0.5]

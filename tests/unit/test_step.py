@@ -11,6 +11,7 @@ import pytest
 from companion.decision_log import DecisionRecord
 from companion.estimation import TrackerConfig
 from companion.guidance import GuidanceConfig
+from companion.guidance.fallback import FallbackSettings
 from companion.loop import DecisionLoop
 from companion.maths.airspeed import airspeed_setpoint
 from companion.step import DecisionStep
@@ -232,6 +233,7 @@ def test_lost_target_escapes_a_zone_ahead() -> None:
 
 def test_lost_target_without_a_zone_flies_wings_level() -> None:
     port, loop = tracked_then_silent()
+    loop.step.fallback.settings = FallbackSettings(reposition=False)  # the old fallback
     rec = loop.cycle(sample(6000))
     assert rec.mode == Mode.IDLE and rec.notes == ("target lost: wings level",)
     assert [c[1][0] for c in port.calls if c[0] == "bank"][-1] == 0.0

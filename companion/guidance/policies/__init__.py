@@ -3,9 +3,12 @@
 - ``none``: tracking only, obstacle-blind (the control case): maximise (12).
 - ``penalty``: (15)-(16), ``f_H = log f_tracking - alpha * sum_i f_obstacle(p_i)``.
 - ``hierarchical``: (17)-(19), escape while the collision cone holds the velocity,
-  track otherwise.
-- ``constrained`` (ours): maximise (12) subject to every predicted waypoint staying
-  outside every danger zone grown by a margin; hierarchical escape when infeasible.
+  track otherwise (optionally only once the cone has been clear a while).
+- ``constrained`` (ours): maximise (12) subject to every predicted waypoint and the arcs
+  between them staying outside every danger zone; the look-ahead escape when infeasible.
+
+Every avoidance policy plans against the danger boundaries grown by the one margin
+``guidance.margin_m``; the escapes are in :data:`ESCAPES`.
 
 A new policy is one module here (a :class:`Policy` subclass with its ``name``,
 ``summary`` and, if it has settings, its ``Params`` section) and one entry below.
@@ -21,8 +24,8 @@ from companion.guidance.policies.base import (
     threat_ids,
 )
 from companion.guidance.policies.constrained import ConstrainedParams, ConstrainedPolicy
-from companion.guidance.policies.escape import escape_control
-from companion.guidance.policies.hierarchical import HierarchicalPolicy
+from companion.guidance.policies.escape import ESCAPES, escape_control, look_ahead, two_step
+from companion.guidance.policies.hierarchical import HierarchicalParams, HierarchicalPolicy
 from companion.guidance.policies.penalty import PenaltyParams, PenaltyPolicy
 from companion.guidance.policies.tracking import TrackingPolicy
 
@@ -35,9 +38,11 @@ POLICIES: dict[str, type[Policy]] = registry(
 )
 
 __all__ = [
+    "ESCAPES",
     "POLICIES",
     "ConstrainedParams",
     "ConstrainedPolicy",
+    "HierarchicalParams",
     "HierarchicalPolicy",
     "PenaltyParams",
     "PenaltyPolicy",
@@ -47,7 +52,9 @@ __all__ = [
     "bounds_arrays",
     "candidate_starts",
     "escape_control",
+    "look_ahead",
     "pick_starts",
     "registry",
     "threat_ids",
+    "two_step",
 ]

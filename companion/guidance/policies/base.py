@@ -8,13 +8,14 @@ the vehicle limits; the plan it returns warm-starts the next decision.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
 from scipy.optimize import minimize
 
-from companion.guidance.problem import AvoidanceProblem, DecisionProblem
+from companion.guidance.policies.escape import ESCAPES
+from companion.guidance.problem import AvoidanceProblem, DecisionProblem, ZoneTrack
 from companion.guidance.settings import GuidanceFields
 from companion.types import Control, Decision, FloatArray, Mode
 
@@ -28,6 +29,8 @@ class Policy(ABC):
     what it does in a few words (``summary``, for the docs) and, if it has settings,
     declares them as a :func:`~companion.types.section` class ``Params``: that class
     is the field config's ``guidance.<name>`` section and what ``__init__`` receives.
+    ``escape_name`` is the escape (:data:`~companion.guidance.policies.escape.ESCAPES`)
+    it and the lost-target avoidance use.
     """
 
     name: ClassVar[str] = ""
@@ -44,6 +47,15 @@ class Policy(ABC):
     ) -> None:
         self.starts = starts
         self.max_iter = max_iter
+        self.escape_name = "two-step"
+
+    def reset(self) -> None:  # noqa: B027 - most policies keep no state
+        """Forget any state kept between decisions (a new track, a rebooted autopilot)."""
+
+    def escape(self, problem: AvoidanceProblem,
+               threats: Sequence[ZoneTrack]) -> tuple[FloatArray, float]:
+        """This policy's escape: (packed plan, value) for ``threats``, most imminent first."""
+        return ESCAPES[self.escape_name](problem, threats)
 
     def iterations(self, problem: DecisionProblem) -> int:
         """SLSQP's iteration cap: ``max_iter`` (tuned at H = 5), growing with the 2H

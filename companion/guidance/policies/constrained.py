@@ -1,6 +1,7 @@
 """``constrained`` (ours, beyond the paper): maximise (12) subject to every predicted
-waypoint staying outside every danger zone grown by a margin; the hierarchical escape
-when no feasible plan is found."""
+waypoint, and points on the arcs flown between waypoints, staying outside every danger
+zone grown by the margin; an escape (by default the look-ahead one) when no feasible
+plan is found or the UAV is already inside a grown zone."""
 
 from __future__ import annotations
 
@@ -16,25 +17,32 @@ from companion.guidance.policies.base import (
     bounds_arrays,
     candidate_starts,
 )
-from companion.guidance.policies.escape import escape_control
+from companion.guidance.policies.escape import EscapeName, clearances, nearest_zone
 from companion.guidance.policies.tracking import TrackingPolicy
 from companion.guidance.problem import DecisionProblem, ZoneTrack
+from companion.maths.trajectory import arc_points
 from companion.types import Decision, FloatArray, Mode, section
 
 
 @section
 class ConstrainedParams:
-    """Tuning of the constrained policy."""
+    """Tuning of the constrained policy (the margin is ``guidance.margin_m``)."""
 
-    margin_m: float = Field(default=15.0, ge=0, description="m added to every danger radius "
-                            "in the constraints.")
+    subpoints: int = Field(default=4, ge=0, le=16, description="Points constrained on the arc "
+                           "flown over each step (the bank applied at once and held), besides "
+                           "the waypoints, so the flown path keeps the margin; 0 = waypoints "
+                           "only.")
+    escape: EscapeName = Field(default="look-ahead", description="The escape when no feasible "
+                               "plan exists or the UAV is inside a grown zone: `look-ahead` "
+                               "(max-min clearance over the horizon) or `two-step` (19).")
 
 
 class ConstrainedPolicy(Policy):
-    """``constrained``: (12) subject to ``level_z(p_i - c_z,i) >= 1`` for every waypoint
-    i = 2..H+1 and zone z (the danger boundary grown by the margin; for an ellipse
-    ``|A_z (p_i - c_z,i)| >= 1``), by SLSQP with analytic gradients; hierarchical
-    escape when no feasible plan is found."""
+    """``constrained``: (12) subject to ``level_z(q - c_z(t_q)) >= 1`` for every zone z and
+    every point q: the waypoints p_2..p_{H+1} and ``subpoints`` points on the arc of
+    each step j = 0..H (:func:`~companion.maths.trajectory.arc_points`), against the
+    danger boundary grown by the margin (for an ellipse ``|A_z (q - c_z)| >= 1``), by
+    SLSQP with analytic gradients; the escape when infeasible or inside."""
 
     name = "constrained"
     summary = "danger zones as hard constraints"
@@ -46,7 +54,9 @@ class ConstrainedPolicy(Policy):
     def __init__(self, params: ConstrainedParams | None = None, **kw: Any) -> None:
         super().__init__(**kw)
         self.params = params or ConstrainedParams()
+        self.escape_name = self.params.escape
         self._tracker = TrackingPolicy(**kw)
+        self._memo: tuple[bytes, FloatArray, FloatArray] | None = None
 
     def _relevant(self, problem: DecisionProblem) -> list[ZoneTrack]:
         """Zones a plan could reach within the horizon (others cannot bind).
@@ -57,61 +67,82 @@ class ConstrainedPolicy(Policy):
         out = []
         for zt in problem.zones:
             reach = (problem.limits.speed_max + float(np.hypot(*zt.zone.velocity))) * steps
-            grown = zt.shape.grown(self.params.margin_m)
-            if grown.clearance_bound(problem.uav.position[None, :] - zt.centres[:1]) <= reach:
+            if zt.shape.clearance_bound(problem.uav.position[None, :] - zt.centres[:1]) <= reach:
                 out.append(zt)
         return out
 
     def constraints(
         self, problem: DecisionProblem, zones: list[ZoneTrack], z: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
-        """Constraint values (>= 0 feasible) and their Jacobian, for waypoints 2..H+1."""
+        """Constraint values (>= 0 feasible) and their Jacobian: per zone, waypoints
+        2..H+1 then the arc points of steps 0..H. SLSQP asks for the values and then the
+        Jacobian at the same point: one evaluation serves both."""
+        key = z.tobytes()
+        if self._memo is not None and self._memo[0] == key:
+            return self._memo[1], self._memo[2]
         ro = problem.rollout(z)
         assert ro.d_positions is not None
+        pts, dpts = ro.positions[2:], ro.d_positions[2:]
+        offsets: FloatArray = np.arange(2.0, problem.horizon + 2.0) * problem.dt
+        m = self.params.subpoints
+        if m > 0:
+            arcs = arc_points(ro, z, problem.dt, m)
+            assert arcs.d_points is not None
+            pts = np.concatenate([pts, arcs.points.reshape(-1, 2)])
+            dpts = np.concatenate([dpts, arcs.d_points.reshape(-1, 2, z.size)])
+            offsets = np.concatenate([offsets, arcs.times.ravel()])
         vals = []
         jacs = []
         for zt in zones:
-            rel = ro.positions[2:] - zt.centres[2:]
-            rho, g_pos = zt.shape.grown(self.params.margin_m).level_and_gradient(rel)
+            rho, g_pos = zt.shape.level_and_gradient(pts - zt.centre_at(offsets))
             vals.append(rho - 1.0)
-            jacs.append(np.einsum("id,idn->in", g_pos, ro.d_positions[2:]))
-        return np.concatenate(vals), np.vstack(jacs)
+            jacs.append(np.einsum("id,idn->in", g_pos, dpts))
+        out = np.concatenate(vals), np.vstack(jacs)
+        self._memo = (key, *out)
+        return out
 
     def decide(self, problem: DecisionProblem, warm: FloatArray | None = None) -> Decision:
         zones = self._relevant(problem)
         if not zones:
             return self._tracker.decide(problem, warm)
+        self._memo = None
         threats_now = problem.threats()
         ids = tuple(zt.zone.zone_id for _, zt in threats_now)
+        pos = problem.uav.position[None, :]
+        if any(float(zt.shape.level(pos - zt.centres[:1])[0]) < 1.0 for zt in zones):
+            return self._escape(problem, threats_now, ids)  # inside a grown zone
         starts = candidate_starts(problem, warm)
+        # Prefer feasible starts (clearance of all points, in one batch), then objective.
+        worst = clearances(problem, np.array(starts), self.params.subpoints, zones).min(axis=1)
+        score = [(min(0.0, float(c)), problem.tracking_value(z)) for c, z in zip(worst, starts,
+                                                                                 strict=True)]
+        order = sorted(range(len(starts)), key=lambda k: score[k], reverse=True)
+        ranked = [starts[k] for k in order[: self.starts]]
 
-        # Prefer feasible starts, then objective.
-        def score(z: FloatArray) -> tuple[float, float]:
-            c, _ = self.constraints(problem, zones, z)
-            return (min(0.0, float(c.min())), problem.tracking_value(z))
+        # SLSQP on the controls scaled to [-1, 1] by their limits, as the other policies.
+        scale = bounds_arrays(problem)[1]
 
-        def neg_tracking(z: FloatArray) -> tuple[float, FloatArray]:
-            v, g = problem.tracking(z)
-            return -v, -g
+        def neg_tracking(u: FloatArray) -> tuple[float, FloatArray]:
+            v, g = problem.tracking(u * scale)
+            return -v, -g * scale
 
-        ranked = sorted(starts, key=score, reverse=True)[: self.starts]
         best: tuple[float, FloatArray] | None = None
         cons = {
             "type": "ineq",
-            "fun": lambda z: self.constraints(problem, zones, z)[0],
-            "jac": lambda z: self.constraints(problem, zones, z)[1],
+            "fun": lambda u: self.constraints(problem, zones, u * scale)[0],
+            "jac": lambda u: self.constraints(problem, zones, u * scale)[1] * scale,
         }
         for z0 in ranked:
             res = minimize(
                 neg_tracking,
-                z0,
+                z0 / scale,
                 jac=True,
                 method="SLSQP",
-                bounds=problem.bounds,
+                bounds=[(-1.0, 1.0)] * len(scale),
                 constraints=[cons],
                 options={"maxiter": 2 * self.iterations(problem), "ftol": 1e-6},
             )
-            x = np.clip(res.x, *bounds_arrays(problem))
+            x = np.clip(res.x * scale, *bounds_arrays(problem))
             if not np.all(np.isfinite(x)):
                 continue
             c, _ = self.constraints(problem, zones, x)
@@ -120,16 +151,13 @@ class ConstrainedPolicy(Policy):
             v = problem.tracking_value(x)
             if best is None or v > best[0]:
                 best = (v, x)
-        if best is None:
-            # Infeasible within the horizon: escape from the nearest threatening zone.
-            threat = threats_now[0][1] if threats_now else _nearest(problem, zones)
-            z, dist = escape_control(problem, threat)
-            return as_decision(z, problem, Mode.AVOID, dist, ids or (threat.zone.zone_id,))
+        if best is None:  # infeasible within the horizon
+            return self._escape(problem, threats_now, ids)
         mode = Mode.AVOID if ids else Mode.TRACK
         return as_decision(best[1], problem, mode, best[0], ids)
 
-
-def _nearest(problem: DecisionProblem, zones: list[ZoneTrack]) -> ZoneTrack:
-    """The zone whose danger boundary's level at the UAV is lowest."""
-    pos = problem.uav.position[None, :]
-    return min(zones, key=lambda zt: float(zt.shape.level(pos - zt.centres[:1])[0]))
+    def _escape(self, problem: DecisionProblem, threats: list[tuple[float, ZoneTrack]],
+                ids: tuple[int, ...]) -> Decision:
+        z, value = self.escape(problem, [zt for _, zt in threats])
+        return as_decision(z, problem, Mode.AVOID, value,
+                           ids or (nearest_zone(problem).zone.zone_id,))

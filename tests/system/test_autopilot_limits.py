@@ -1,0 +1,38 @@
+"""The autopilot's limits read at start and intersected with the companion's (marked
+``sitl``): the reference scenario with ArduPlane's AIRSPEED_MAX at 22 m/s and the
+default field limits (speed_max 30): no airspeed demand above 22, none refused."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import pytest
+import yaml
+
+from companion.testing.rig import Clock, Rig
+
+pytestmark = [pytest.mark.sitl, pytest.mark.timeout(120)]
+
+
+def slow_scenario(directory: Path) -> Path:
+    text = (resources.files("sim_autopilot") / "scenarios" / "reference.yaml").read_text()
+    data = yaml.safe_load(text)
+    data["name"] = "reference-airspeed-max-22"
+    data["duration_s"] = 60
+    data["autopilot_params"]["AIRSPEED_MAX"] = 22
+    path = directory / "slow.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+async def test_no_airspeed_demand_above_the_autopilots_max(tmp_path: Path) -> None:
+    async with Rig(tmp_path, scenario=str(slow_scenario(tmp_path)),
+                   clock=Clock(lockstep=True, decision_timeout_s=2.0)) as rig:
+        assert rig.overrides["vehicle.speed_max"] == 30
+        await rig.start()
+        s = await rig.wait_sim(timeout=200)
+        await rig.stop_companion()
+    assert s["decisions_missed"] == 0
+    assert 0.0 < s["max_airspeed_cmd_mps"] <= 22.0 + 1e-3
+    assert not [k for k in s["commands_rejected"] if k.startswith("cmd_178_")]

@@ -1,0 +1,101 @@
+"""The companion's own fallback, the whole loop as real processes (marked ``sitl``).
+
+The reference scenario for 260 s; the companion is SIGKILLed once the UAV has passed the
+zone (t >= 100 s) and the straight line back to where GUIDED was entered (the start)
+crosses the no-fly zone (through its inner half), as read from the sim's own stream.
+ArduPlane (the sim) then drops the forced roll after 3 s and flies to its guided
+waypoint: with ``fallback.reposition`` (the default) the safe loiter point near the
+target the companion kept there, clear of the zone; without it the GUIDED entry point,
+straight through the zone.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from companion.mavlink import constants as mc
+from companion.testing.faultproxy import TO_CLIENT, TO_SERVER
+from companion.testing.rig import Clock, Rig
+
+pytestmark = [pytest.mark.sitl, pytest.mark.timeout(240)]
+
+EARLIEST_KILL_S = 100.0
+DURATION_S = 260.0
+#: Lockstep, so the kill lands on the same decision every time; a short decision
+#: timeout, so the 144 s without a companion pass quickly.
+CLOCK = Clock(lockstep=True, decision_timeout_s=0.25)
+
+
+async def run_kill(workdir: Path, *, reposition: bool) -> tuple[Rig, dict[str, Any]]:
+    """The kill run; the rig (for its capture) and the sim's summary."""
+    async with Rig(workdir, duration_s=DURATION_S, clock=CLOCK,
+                   companion={"fallback.reposition": reposition}) as rig:
+        await rig.start()
+        deadline = time.monotonic() + 120.0
+        while not (sim_time(rig) >= EARLIEST_KILL_S and line_back_crosses_nofly(rig)):
+            assert time.monotonic() < deadline, rig.log_tail("sim.log")
+            assert rig.sim is not None and rig.sim.returncode is None, rig.log_tail("sim.log")
+            assert sim_time(rig) < DURATION_S - 60.0, "the line back never crossed the zone"
+            await asyncio.sleep(0.05)
+        rig.kill_companion()
+        await rig.companions[0].wait()
+        summary = await rig.wait_sim(timeout=60 + DURATION_S * (CLOCK.decision_timeout_s + 0.5))
+        return rig, summary
+
+
+def sim_time(rig: Rig) -> float:
+    msgs = rig.messages(TO_CLIENT, mc.MSG_ID_GLOBAL_POSITION_INT, delivered=None)
+    return int(msgs[-1][1]["time_boot_ms"]) * 1e-3 if msgs else 0.0
+
+
+def line_back_crosses_nofly(rig: Rig) -> bool:
+    """Whether the segment from the UAV now to its first position (the GUIDED entry point)
+    passes within half the no-fly radius of the zone's centre."""
+    frame = rig.scenario.origin.frame
+    pos = rig.messages(TO_CLIENT, mc.MSG_ID_GLOBAL_POSITION_INT, delivered=None)
+    zones = rig.messages(TO_CLIENT, mc.MSG_ID_NO_FLY_ZONE, delivered=None)
+    if not pos or not zones:
+        return False
+
+    def ned(m: Any) -> tuple[float, float]:
+        n, e, _ = frame.to_ned(m["lat"] * 1e-7, m["lon"] * 1e-7)
+        return n, e
+
+    (an, ae), (bn, be), (cn, ce) = ned(pos[-1][1]), ned(pos[0][1]), ned(zones[-1][1])
+    dn, de = bn - an, be - ae
+    u = max(0.0, min(1.0, ((cn - an) * dn + (ce - ae) * de) / max(dn * dn + de * de, 1e-9)))
+    gap = math.hypot(an + u * dn - cn, ae + u * de - ce)
+    return gap < 0.5 * float(zones[-1][1]["radius_nofly"])
+
+
+def repositions(rig: Rig) -> list[Any]:
+    return [m for _, m in rig.messages(TO_SERVER, mc.MSG_ID_COMMAND_INT, delivered=None)
+            if int(m["command"]) == mc.MAV_CMD_DO_REPOSITION]
+
+
+async def test_companion_killed_over_the_zone_loiters_clear_of_it(tmp_path: Path) -> None:
+    rig, s = await run_kill(tmp_path / "on", reposition=True)
+    assert s["sim_time_s"] == pytest.approx(DURATION_S)
+    sent = repositions(rig)
+    # The target drives 15 m/s and a point moved by 30 m (half the loiter radius) is sent:
+    # one every 2 s or so, not one per decision.
+    assert sent and len(sent) <= DURATION_S / 2
+    assert all(m["frame"] == mc.MAV_FRAME_GLOBAL_INT and m["param1"] == -1.0 for m in sent)
+    print("fallback on:", s["nofly_waypoints"], s["min_nofly_clearance_m"])
+    assert s["nofly_waypoints"] == 0
+    assert s["min_nofly_clearance_m"] > 0.0
+
+
+async def test_without_the_fallback_the_autopilot_flies_back_through_the_zone(
+        tmp_path: Path) -> None:
+    rig, s = await run_kill(tmp_path / "off", reposition=False)
+    assert not repositions(rig)
+    print("fallback off:", s["nofly_waypoints"], s["min_nofly_clearance_m"])
+    assert s["nofly_waypoints"] > 0
+    assert s["min_nofly_clearance_m"] < 0.0
