@@ -1,9 +1,11 @@
 """The Monte Carlo campaign (design section 6): Table I and Figures 2-5, in-process.
 
-Run ``i`` uses seed ``S + i`` for every policy (common random numbers). Runs are
-independent, so they spread over K local processes (``--workers``) or a
-dask.distributed cluster (``--executor dask --scheduler ADDRESS``); results are
-keyed by (policy, run) and do not depend on where they ran.
+Run ``i`` uses seed ``S + i`` for every policy (common random numbers), so policies
+are compared run by run (:mod:`sim_autopilot.statistics`: paired differences, their
+bootstrap interval and a Wilcoxon signed-rank p-value). Runs are independent, so they
+spread over K local processes (``--workers``) or a dask.distributed cluster
+(``--executor dask --scheduler ADDRESS``); results are keyed by (policy, run) and do
+not depend on where they ran.
 """
 
 from __future__ import annotations
@@ -25,11 +27,16 @@ from companion import limit_blas_threads
 from companion.guidance import GuidanceConfig
 from sim_autopilot.inprocess import RunResult, guidance_config_for, run_one
 from sim_autopilot.scenario import Scenario
+from sim_autopilot.statistics import compare_policies
 
 log = logging.getLogger(__name__)
 
 PER_RUN_KEYS = ("mean_distance_error_m", "mean_decision_time_s", "danger_waypoints",
-                "nofly_waypoints", "min_nofly_clearance_m")
+                "nofly_waypoints", "min_nofly_clearance_m", "min_danger_clearance_m",
+                "mode_switches", "bank_reversals", "position_nees_mean")
+#: The per-run metrics every pair of policies is compared on (``comparisons``).
+COMPARED_METRICS = ("mean_distance_error_m", "danger_waypoints", "nofly_waypoints",
+                    "min_danger_clearance_m")
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,6 +101,18 @@ def _p99(values: Iterable[float]) -> float:
     return float(np.percentile(arr, 99)) if arr.size else math.nan
 
 
+def _finite_mean(values: Iterable[float]) -> float:
+    """The mean of the finite values (NaN if there are none)."""
+    arr = np.asarray(list(values), dtype=float)
+    arr = arr[np.isfinite(arr)]
+    return float(np.mean(arr)) if arr.size else math.nan
+
+
+def guidance_margin(config: GuidanceConfig) -> float:
+    """The safety margin (m) every avoidance policy plans with (``guidance.margin_m``)."""
+    return float(config.margin)
+
+
 def summarise(scenario: Scenario, results: Sequence[RunResult], runs: int, seed: int,
               config: GuidanceConfig) -> dict[str, Any]:
     """The ``summary.json`` document of design section 7."""
@@ -112,15 +131,23 @@ def summarise(scenario: Scenario, results: Sequence[RunResult], runs: int, seed:
             "nofly_waypoints_total": int(sum(p["nofly_waypoints"] for p in per_run)),
             "runs_with_nofly": int(sum(1 for p in per_run if p["nofly_waypoints"] > 0)),
             "min_nofly_clearance_m": float(min(p["min_nofly_clearance_m"] for p in per_run)),
+            "min_danger_clearance_m": float(min(p["min_danger_clearance_m"] for p in per_run)),
+            "mode_switches_mean": float(np.mean([p["mode_switches"] for p in per_run])),
+            "bank_reversals_mean": float(np.mean([p["bank_reversals"] for p in per_run])),
+            "position_nees_mean": _finite_mean(p["position_nees_mean"] for p in per_run),
             "per_run": per_run,
         }
+    comparisons = compare_policies({name: pol["per_run"] for name, pol in policies.items()},
+                                   COMPARED_METRICS, seed=seed)
     return {
         "scenario": scenario.name,
         "runs": runs,
         "seed": seed,
         "horizon": config.horizon,
         "decision_period_s": config.decision_period,
+        "margin_m": guidance_margin(config),
         "policies": policies,
+        "comparisons": [c.as_dict() for c in comparisons],
     }
 
 
@@ -151,14 +178,43 @@ def table_markdown(summary: dict[str, Any]) -> str:
                 cells.append(f"{fn([r[key] for r in per[p]]):.4f}")
         lines.append(f"| **{label}** | " + " | ".join(cells) + " |")
     lines.append("")
+    margin = _num(summary.get("margin_m"), ".1f")
+    lines.append(f"Safety margin of the avoidance policies: {margin} m.")
+    lines.append("")
     lines.append("| policy | runs with no-fly waypoints | min no-fly clearance (m) | "
-                 "p99 decision time (s) |")
-    lines.append("|---|---|---|---|")
+                 "min danger clearance (m) | mode switches / run | bank reversals / run | "
+                 "position NEES | p99 decision time (s) |")
+    lines.append("|---|---|---|---|---|---|---|---|")
     for p in pols:
         s = summary["policies"][p]
-        lines.append(f"| {p} | {s['runs_with_nofly']} | {s['min_nofly_clearance_m']:.1f} | "
-                     f"{s['p99_decision_time_s']:.4f} |")
+        lines.append(f"| {p} | {s['runs_with_nofly']} "
+                     f"| {_num(s['min_nofly_clearance_m'], '.1f')} "
+                     f"| {_num(s['min_danger_clearance_m'], '.1f')} "
+                     f"| {_num(s['mode_switches_mean'], '.2f')} "
+                     f"| {_num(s['bank_reversals_mean'], '.2f')} "
+                     f"| {_num(s['position_nees_mean'], '.2f')} "
+                     f"| {_num(s['p99_decision_time_s'], '.4f')} |")
+    comps = summary.get("comparisons") or []
+    if comps:
+        lines.append("")
+        lines.append("Paired by run (a - b): mean difference, 95 % bootstrap interval (BCa), "
+                     "Wilcoxon signed-rank p-value.")
+        lines.append("")
+        lines.append("| a - b | metric | n | mean difference | 95 % CI | p |")
+        lines.append("|---|---|---|---|---|---|")
+        for c in comps:
+            lines.append(f"| {c['a']} - {c['b']} | {c['metric']} | {c['n']} "
+                         f"| {_num(c['mean_diff'], '.4g')} "
+                         f"| [{_num(c['ci_low'], '.4g')}, {_num(c['ci_high'], '.4g')}] "
+                         f"| {_num(c['p_value'], '.3g')} |")
     return "\n".join(lines) + "\n"
+
+
+def _num(value: Any, fmt: str) -> str:
+    """A number for the tables; none (null, NaN, infinite) as a dash."""
+    if value is None or not math.isfinite(float(value)):
+        return "-"
+    return format(float(value), fmt)
 
 
 def _finite_or_null(obj: Any) -> Any:

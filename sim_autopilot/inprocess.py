@@ -20,6 +20,7 @@ import numpy as np
 
 from companion.decision_log import DecisionRecord
 from companion.guidance import GuidanceConfig, RadarModel
+from companion.guidance.fallback import FallbackSettings
 from companion.loop import DecisionLoop
 from companion.mavlink import constants as mc
 from companion.mavlink.messages import (
@@ -34,6 +35,7 @@ from companion.mavlink.messages import (
     uav_state_from_global_position,
     zone_from_fields,
 )
+from companion.mavlink.outbox import reposition_params
 from companion.step import DecisionStep
 from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
 from companion.vehicle.history import StateSample
@@ -43,7 +45,7 @@ from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
 from sim_autopilot.modes import GuidedModeMachine
 from sim_autopilot.scenario import Scenario
 from sim_autopilot.schedule import DecisionSchedule
-from sim_autopilot.world import World
+from sim_autopilot.world import NEES_AFTER_S, World, bank_reversals, position_nees
 
 __all__ = ["RunResult", "SimVehicle", "guidance_config_for", "metrics_close", "run_one"]
 
@@ -74,6 +76,7 @@ class SimVehicle(VehiclePort):
         self.modes = modes
         self.frame = world.scenario.origin.frame
         self.altitude = world.scenario.uav.altitude_m
+        self.loiter_radius_m = FallbackSettings().loiter_radius_m
         self._fixes: list[RadarFix] = []
         self._zones: tuple[Zone, ...] = ()
         self._sample: StateSample | None = None
@@ -146,6 +149,15 @@ class SimVehicle(VehiclePort):
     def release(self) -> None:
         """Nothing to stop: the forced roll lapses after ArduPlane's 3 s by itself."""
 
+    def reposition(self, north: float, east: float, altitude_m: float) -> None:
+        """MAV_CMD_DO_REPOSITION as the companion's COMMAND_INT carries it (degE7, GLOBAL_INT
+        altitude AMSL, the fallback's loiter radius)."""
+        self.modes.command(mc.MAV_CMD_DO_REPOSITION,
+                           reposition_params(north, east, altitude_m + self.frame.alt_m,
+                                             self.frame,
+                                             self.loiter_radius_m),
+                           self.world.time, mc.MAV_FRAME_GLOBAL_INT)
+
     # -- the port: reports ------------------------------------------------------------
 
     def report_estimate(self, estimate: TargetEstimate, stamp_ms: int) -> None:
@@ -166,7 +178,16 @@ class SimVehicle(VehiclePort):
 
 @dataclass
 class RunResult:
-    """Per-run metrics (design section 7) and the traces the plots draw."""
+    """Per-run metrics (design sections 7 and 10) and the traces the plots draw.
+
+    ``metrics`` holds the world's (:meth:`~sim_autopilot.world.RunMetrics.per_run`)
+    and the decision loop's: ``mode_switches`` (the announcer's count of mode changes
+    after the first announcement), ``bank_reversals``
+    (:func:`~sim_autopilot.world.bank_reversals` of the commanded banks) and
+    ``position_nees_mean`` (:func:`~sim_autopilot.world.position_nees` of the
+    companion's estimate against the truth, averaged over the decisions from
+    :data:`~sim_autopilot.world.NEES_AFTER_S` on; NaN if there are none).
+    """
 
     run: int
     seed: int
@@ -176,9 +197,11 @@ class RunResult:
     distance_errors: list[float] = field(default_factory=list)
     decision_times: list[float] = field(default_factory=list)
     waypoints: list[tuple[float, float]] = field(default_factory=list)
+    waypoint_times: list[float] = field(default_factory=list)
     targets: list[tuple[float, float]] = field(default_factory=list)
     estimates: list[tuple[float, float]] = field(default_factory=list)
     modes: list[str] = field(default_factory=list)
+    banks: list[float] = field(default_factory=list)  # commanded, rad; nan = none sent
     zones: list[dict[str, Any]] = field(default_factory=list)
 
 
@@ -202,20 +225,33 @@ def run_one(
     loop = DecisionLoop(step, vehicle, sinks=(records.append,))
     schedule = DecisionSchedule(world, cfg.decision_period)
     vehicle.report_policy(step.policy_name)
+    nees: list[float] = []
     for t in schedule.instants():
         schedule.publish(t, vehicle)
-        loop.cycle(vehicle.sample)
+        record = loop.cycle(vehicle.sample)
+        est = record.estimate
+        if est is not None and record.time >= NEES_AFTER_S - 1e-9:
+            nees.append(position_nees(est.mean, est.cov, world.target.position))
         airframe.advance_to(round(t + schedule.period, 9))
     m = world.metrics
+    banks = [r.control.bank if r.commanded else float("nan") for r in records]
+    metrics = {
+        **m.per_run(),
+        "mode_switches": max(0, loop.announcer.changes - 1),
+        "bank_reversals": bank_reversals([b for b in banks if not np.isnan(b)]),
+        "position_nees_mean": float(np.mean(nees)) if nees else float("nan"),
+    }
     return RunResult(
-        run, seed, policy, m.per_run(),
+        run, seed, policy, metrics,
         times=[t for t, _, _ in vehicle.estimates],
         distance_errors=list(m.distance_errors),
         decision_times=list(m.decision_times),
         waypoints=[(n, e) for _, n, e in m.waypoints],
+        waypoint_times=[t for t, _, _ in m.waypoints],
         targets=[(n, e) for _, n, e in m.targets],
         estimates=[(n, e) for _, n, e in vehicle.estimates],
         modes=[r.policy_mode for r in records],
+        banks=banks,
         zones=[{"north": z.north, "east": z.east, "r_nofly": z.r_nofly,
                 "r_danger": z.r_danger, "vel_north": z.vel_north, "vel_east": z.vel_east,
                 "minor_ratio": z.minor_ratio, "orientation": z.orientation}
@@ -226,7 +262,7 @@ def run_one(
 def metrics_close(a: dict[str, float | int], b: dict[str, float | int], tol: float = 1e-6) -> bool:
     """Per-run metrics equal (decision times aside) within ``tol`` (relative on floats)."""
     for key in ("mean_distance_error_m", "danger_waypoints", "nofly_waypoints",
-                "min_nofly_clearance_m"):
+                "min_nofly_clearance_m", "min_danger_clearance_m"):
         x, y = float(a[key]), float(b[key])
         if not np.isclose(x, y, rtol=tol, atol=tol):
             return False

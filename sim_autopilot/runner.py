@@ -131,6 +131,7 @@ class SimRunner:
         self.endpoint = SimEndpoint(link, self.world, self.modes, fence=self.options.fence)
         self.truth = TruthHistory()
         self.reports = CompanionReports(self.world, self.truth)
+        self.max_airspeed_cmd = 0.0  # the largest GUIDED_CHANGE_SPEED airspeed received
         self.decisions_applied = 0
         self.decisions_missed = 0
         self._newest_stamp = -1
@@ -176,6 +177,7 @@ class SimRunner:
             "commands_rejected": dict(sorted(self.modes.rejected.items())),
             "guided_timeouts": self.modes.guided_timeouts,
             "max_abs_bank_deg_applied": math.degrees(self.modes.max_abs_bank),
+            "max_airspeed_cmd_mps": self.max_airspeed_cmd,  # GUIDED_CHANGE_SPEED received
             "sim_time_s": self.world.time,
             "wall_time_s": time.monotonic() - self._wall_start,
             "lockstep": self.options.lockstep,
@@ -270,6 +272,8 @@ class SimRunner:
                 log.warning("link closed: %s", exc)
                 return
             self._heard_companion.set()
+            if msg.name == "COMMAND_INT" and msg.get("command") == mav.MAV_CMD_GUIDED_CHANGE_SPEED:
+                self.max_airspeed_cmd = max(self.max_airspeed_cmd, float(msg.get("param2", 0.0)))
             if msg.name == "SET_ATTITUDE_TARGET":
                 self._on_attitude_target(msg)
             else:

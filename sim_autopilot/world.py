@@ -8,14 +8,16 @@ as Table I pairs its runs).
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from companion.maths.angles import wrap_pi
 from companion.types import FloatArray, RadarMeasurement, UAVState, Zone
-from companion.zones import signed_distance
+from companion.zones import danger_shape, nofly_shape, signed_distance
 from sim_autopilot.dynamics import VehicleDynamics
 from sim_autopilot.scenario import Scenario
 
@@ -84,6 +86,7 @@ class RunMetrics:
     danger_waypoints: int = 0
     nofly_waypoints: int = 0
     min_nofly_clearance: float = math.inf
+    min_danger_clearance: float = math.inf
     distance_errors: list[float] = field(default_factory=list)
     decision_times: list[float] = field(default_factory=list)
     waypoints: list[tuple[float, float, float]] = field(default_factory=list)  # t, n, e
@@ -106,7 +109,42 @@ class RunMetrics:
             "danger_waypoints": self.danger_waypoints,
             "nofly_waypoints": self.nofly_waypoints,
             "min_nofly_clearance_m": self.min_nofly_clearance,
+            "min_danger_clearance_m": self.min_danger_clearance,
         }
+
+
+#: A bank reversal swings the commanded bank through zero by more than this (deg).
+BANK_REVERSAL_DEG = 10.0
+#: The position NEES is averaged over the decisions from this time on (s): the
+#: filter's start-up transient is left out.
+NEES_AFTER_S = 20.0
+
+
+def bank_reversals(banks: Sequence[float], threshold_deg: float = BANK_REVERSAL_DEG) -> int:
+    """The bank reversals in ``banks``, the commanded banks (rad) of the decisions that
+    sent a command, in order.
+
+    Consecutive commands ``b[k-1]``, ``b[k]`` count as one reversal when they have
+    opposite signs (``b[k-1] * b[k] < 0``; a zero bank has no sign, so it neither
+    starts nor ends one) and the swing ``|b[k] - b[k-1]|`` exceeds ``threshold_deg``.
+    A turn tightened, eased or levelled is no reversal; left 6 deg to right 6 deg is.
+    """
+    limit = math.radians(threshold_deg)
+    return sum(1 for prev, cur in itertools.pairwise(banks)
+               if prev * cur < 0.0 and abs(cur - prev) > limit)
+
+
+def position_nees(mean: FloatArray, cov: FloatArray, truth: FloatArray) -> float:
+    """The 2-D position NEES ``e^T P^-1 e`` of an estimate (``mean`` and ``cov`` of the
+    state n, e, vn, ve, or of the position alone) against the true position, with
+    ``e`` the position error and ``P`` the position block of ``cov``; a consistent
+    filter averages 2 (the degrees of freedom)."""
+    e = np.asarray(mean, dtype=float)[:2] - np.asarray(truth, dtype=float)[:2]
+    p = np.asarray(cov, dtype=float)[:2, :2]
+    try:
+        return float(e @ np.linalg.solve(p, e))
+    except np.linalg.LinAlgError:
+        return math.inf
 
 
 class World:
@@ -134,6 +172,7 @@ class World:
         self.time = 0.0
         self._detected: set[int] = set()
         self.metrics = RunMetrics()
+        self._shapes = [(z, nofly_shape(z), danger_shape(z)) for z in self.zones]
         self._sample_clearance()
         self._update_detection()
 
@@ -166,11 +205,19 @@ class World:
         self._update_detection()
 
     def _sample_clearance(self) -> None:
+        """The smallest signed distances to the no-fly and the danger boundaries so far
+        (negative inside), sampled at every physics step; the shapes are built once
+        (:func:`companion.zones.signed_distance` without rebuilding them)."""
         p = self.vehicle.state.position
-        for z in self.zones:
-            d = signed_distance(z, z.r_nofly, p, self.time)
-            if d < self.metrics.min_nofly_clearance:
-                self.metrics.min_nofly_clearance = d
+        m = self.metrics
+        for z, nofly, danger in self._shapes:
+            rel = p - z.centre_at(self.time)
+            d = nofly.signed_distance(rel)
+            if d < m.min_nofly_clearance:
+                m.min_nofly_clearance = d
+            d = danger.signed_distance(rel)
+            if d < m.min_danger_clearance:
+                m.min_danger_clearance = d
 
     def _update_detection(self) -> None:
         p = self.vehicle.state.position
