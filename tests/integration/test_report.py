@@ -12,8 +12,6 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("sim_autopilot.runner")
-
 from companion.demo import DemoResult
 from companion.testing.processes import child_env, short_demo
 

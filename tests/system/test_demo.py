@@ -10,8 +10,6 @@ from pathlib import Path
 import pytest
 import yaml
 
-pytest.importorskip("sim_autopilot.runner")
-
 from companion.decision_log import read_decisions
 from companion.demo import DemoOptions, plot_trajectory, run_demo, sim_command
 from companion.testing.processes import child_env

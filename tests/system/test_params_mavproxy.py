@@ -24,8 +24,6 @@ from typing import Any
 import pytest
 import yaml
 
-pytest.importorskip("sim_autopilot.runner")
-
 from companion.decision_log import read_decisions
 from companion.mavlink import constants as mc
 from companion.testing.processes import (

@@ -14,8 +14,6 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("sim_autopilot.runner")
-
 from companion.testing.processes import short_demo
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")

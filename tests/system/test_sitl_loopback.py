@@ -21,10 +21,10 @@ import pytest
 
 from companion.config import load_config
 from companion.testing.processes import ProcessLoop
+from sim_autopilot.inprocess import run_one
+from sim_autopilot.scenario import load_scenario
 
 pytestmark = pytest.mark.sitl
-
-scenario_mod = pytest.importorskip("sim_autopilot.scenario")
 
 SEED = 1
 POLICY = "hierarchical"
@@ -38,14 +38,9 @@ CLEARANCE_ATOL = 1e-6
 
 def per_run_in_process(policy: str, seed: int, overrides: dict[str, Any]) -> dict[str, Any]:
     """The in-process campaign's metrics of the run (same guidance config as the companion)."""
-    try:
-        from sim_autopilot.campaign import run_one
-    except ImportError:
-        from sim_autopilot.inprocess import run_one
-    scenario = scenario_mod.load_scenario("reference")
+    scenario = load_scenario("reference")
     config = load_config(None, overrides).guidance_config()
-    result: Any = run_one(scenario, policy, seed, config)
-    return dict(result.metrics if hasattr(result, "metrics") else result)
+    return dict(run_one(scenario, policy, seed, config).metrics)
 
 
 @pytest.mark.timeout(240)
