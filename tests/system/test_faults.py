@@ -30,6 +30,7 @@ from companion.testing.rig import (
     run_network,
     run_radar_silence,
 )
+from sim_autopilot.params import autopilot_params
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(90)]
 T = 1.0  # the decision period of the scenarios and the companion, s
@@ -124,16 +125,32 @@ async def test_companion_sigkill_autopilot_loiters_restart_resumes(tmp_path: Pat
               for _, m in rig.messages(TO_CLIENT, mc.MSG_ID_ATTITUDE, delivered=None)
               if dropped_at + 0.5 <= m["time_boot_ms"] * 1e-3 <= resumed_at - 0.5]
     assert len(loiter) > 10
+    # The loiter circle: DO_REPOSITION's param3, else WP_LOITER_RAD (negative = anticlockwise).
+    signed = points[-1]["param3"] if points and abs(points[-1]["param3"]) > 1.0 else \
+        autopilot_params(rig.scenario.autopilot_overrides()).value("WP_LOITER_RAD")
+    radius, sense = abs(signed), math.copysign(1.0, signed)
     turning_back = 0
+    min_dist: float | None = None
     for t_ms, roll in loiter:
         m = states.get(t_ms) or states[min(states, key=lambda k: abs(k - t_ms))]
         n, e, _ = frame.to_ned(m["lat"] * 1e-7, m["lon"] * 1e-7)
         error = math.remainder(math.atan2(wp_e - e, wp_n - n) - math.atan2(m["vy"], m["vx"]),
                                2 * math.pi)
         assert abs(roll) <= 35.0 + 0.5  # ROLL_LIMIT_DEG of the scenario
-        if math.radians(45) < abs(error) < math.radians(160):  # banking towards the point
+        # update_loiter(): far from its circle ArduPlane heads for the point, turning
+        # towards it (with the point almost astern either sense is right, as in
+        # AP_L1_Control's indecision guard). Within two radii the loiter direction rules:
+        # clockwise is a right bank, and it never strays far.
+        dist = math.hypot(wp_n - n, wp_e - e)
+        if dist > 3.0 * radius and math.radians(45) < abs(error) < math.radians(150):
             assert math.copysign(1.0, roll) == math.copysign(1.0, error), (t_ms, roll, error)
             turning_back += 1
+        elif dist < 2.0 * radius:
+            assert sense * roll > -2.0, (t_ms, roll, dist)
+            turning_back += 1
+        if min_dist is not None:
+            assert dist < max(2.5 * radius, min_dist + 1.5 * radius), (t_ms, dist)
+        min_dist = dist if min_dist is None else min(min_dist, dist)
     assert turning_back > 0
     assert s["guided_timeouts"] >= 1
     # The sim re-locked onto the restarted companion (a new source port) once the old
