@@ -390,13 +390,23 @@ def _decision_ms(log: FlightLog) -> tuple[np.ndarray, np.ndarray]:
     return t[ok], ms[ok]
 
 
-def decision_time_histogram(log: FlightLog) -> Plot:
-    key, title = "decision_time_hist", "Decision time: histogram"
+def _decision_ms_or_note(log: FlightLog, key: str,
+                         title: str) -> tuple[np.ndarray, np.ndarray] | Plot:
+    """The decision times (ms) with their times, or the plot that says they are missing."""
     if not log.decisions:
         return _no_decisions(key, title)
-    _, ms = _decision_ms(log)
+    t, ms = _decision_ms(log)
     if ms.size == 0:
         return Plot(key, title, None, notes=["Not in this log: no decision times."])
+    return t, ms
+
+
+def decision_time_histogram(log: FlightLog) -> Plot:
+    key, title = "decision_time_hist", "Decision time: histogram"
+    found = _decision_ms_or_note(log, key, title)
+    if isinstance(found, Plot):
+        return found
+    _, ms = found
     fig = new_figure(6.5, 3.4)
     ax = fig.add_subplot()
     ax.hist(ms, bins=min(50, max(5, ms.size // 4)), color="tab:blue", alpha=0.8)
@@ -413,11 +423,10 @@ def decision_time_histogram(log: FlightLog) -> Plot:
 
 def decision_time_series(log: FlightLog) -> Plot:
     key, title = "decision_time_series", "Decision time: series"
-    if not log.decisions:
-        return _no_decisions(key, title)
-    t, ms = _decision_ms(log)
-    if ms.size == 0:
-        return Plot(key, title, None, notes=["Not in this log: no decision times."])
+    found = _decision_ms_or_note(log, key, title)
+    if isinstance(found, Plot):
+        return found
+    t, ms = found
     fig = new_figure(9.0, 3.0)
     ax = fig.add_subplot()
     colours = [MODE_COLOURS[mode_of(d)] for d in log.decisions

@@ -44,13 +44,18 @@ def _series_plot(log: FlightLog, key: str, title: str, ylabel: str,
     return Plot(key, title, to_png(fig), caption, missing)
 
 
+def _missing(tlog: object, quantity: str, stream: str, streamed: bool) -> list[str]:
+    """What the plot of ``quantity`` must say it lacks: the tlog, or its ``stream``."""
+    if tlog is None:
+        return [f"No tlog: only the commanded {quantity} is shown."]
+    if not streamed:
+        return [f"No {stream} stream in the tlog: the achieved {quantity} is not shown."]
+    return []
+
+
 def bank_plot(log: FlightLog) -> Plot:
     tl = log.tlog
-    missing = []
-    if tl is None:
-        missing.append("No tlog: only the commanded bank is shown.")
-    elif not tl.attitude:
-        missing.append("No ATTITUDE stream in the tlog: the achieved bank is not shown.")
+    missing = _missing(tl, "bank", "ATTITUDE", tl is not None and bool(tl.attitude))
     sent = [(t, math.degrees(b)) for t, b in tl.bank_targets] if tl else None
     achieved = [(t, math.degrees(r)) for t, r in tl.attitude] if tl else None
     return _series_plot(log, "bank", "Bank: commanded against achieved", "bank (deg)",
@@ -61,11 +66,7 @@ def bank_plot(log: FlightLog) -> Plot:
 
 def airspeed_plot(log: FlightLog) -> Plot:
     tl = log.tlog
-    missing = []
-    if tl is None:
-        missing.append("No tlog: only the commanded airspeed is shown.")
-    elif not tl.vfr_hud:
-        missing.append("No VFR_HUD stream in the tlog: the achieved airspeed is not shown.")
+    missing = _missing(tl, "airspeed", "VFR_HUD", tl is not None and bool(tl.vfr_hud))
     achieved = [(t, a) for t, a, _ in tl.vfr_hud] if tl else None
     return _series_plot(log, "airspeed", "Airspeed: commanded against achieved",
                         "airspeed (m/s)", lambda d: get(d, "airspeed_cmd"),

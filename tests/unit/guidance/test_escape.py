@@ -23,7 +23,7 @@ from companion.guidance.policies import (
 )
 from companion.guidance.policies.escape import Escape, plan_grid
 from companion.guidance.problem import AvoidanceProblem, build_avoidance, build_problem
-from companion.maths.models import G
+from companion.testing.numeric import fly_period
 from companion.types import TargetEstimate, UAVState, VehicleLimits, Zone
 
 LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
@@ -32,21 +32,10 @@ DT = 1.0
 EAST = UAVState(0.0, 0.0, 20.0, math.pi / 2)
 
 
-def fly(s: UAVState, accel: float, bank: float, n: int = 50
+def fly(s: UAVState, accel: float, bank: float
         ) -> tuple[UAVState, list[tuple[float, float, float]]]:
     """One period of the continuous kinematics: the end state and (dt, north, east)."""
-    x, y, v, th = s.north, s.east, s.speed, s.course
-    out = []
-    for k in range(n):
-        dt = DT / n
-        vm = min(max(v + accel * dt / 2, LIM.speed_min), LIM.speed_max)
-        w = G * math.tan(bank) / vm
-        x += vm * dt * math.cos(th + w * dt / 2)
-        y += vm * dt * math.sin(th + w * dt / 2)
-        th += w * dt
-        v = min(max(v + accel * dt, LIM.speed_min), LIM.speed_max)
-        out.append(((k + 1) * dt, x, y))
-    return UAVState(x, y, v, th), out
+    return fly_period(s, accel, bank, LIM, DT, n=50)
 
 
 def avoidance_loop(uav: UAVState, zone: Zone, escape: Escape, steps: int = 12,

@@ -12,7 +12,8 @@ import numpy as np
 from companion.estimation import RadarModel
 from companion.guidance.policies import HierarchicalParams, HierarchicalPolicy, TrackingPolicy
 from companion.guidance.problem import DecisionProblem, build_problem
-from companion.maths.models import G, kinematics
+from companion.maths.models import kinematics
+from companion.testing.numeric import fly_period
 from companion.types import Mode, TargetEstimate, UAVState, VehicleLimits, Zone
 from companion.zones import in_collision_cone
 
@@ -83,18 +84,9 @@ def test_the_hold_keeps_the_velocity_out_of_the_cone_and_restarts_the_clock() ->
     assert modes == [Mode.AVOID, Mode.TRACK]
 
 
-def _fly(s: UAVState, accel: float, bank: float, n: int = 20) -> UAVState:
+def _fly(s: UAVState, accel: float, bank: float) -> UAVState:
     """The continuous kinematics over one period (midpoint rule)."""
-    x, y, v, th = s.north, s.east, s.speed, s.course
-    for _ in range(n):
-        dt = DT / n
-        vm = min(max(v + accel * dt / 2, LIM.speed_min), LIM.speed_max)
-        w = G * math.tan(bank) / vm
-        x += vm * dt * math.cos(th + w * dt / 2)
-        y += vm * dt * math.sin(th + w * dt / 2)
-        th += w * dt
-        v = min(max(v + accel * dt, LIM.speed_min), LIM.speed_max)
-    return UAVState(x, y, v, th)
+    return fly_period(s, accel, bank, LIM, DT)[0]
 
 
 def closed_loop(hysteresis: float, steps: int = 80) -> tuple[int, float]:

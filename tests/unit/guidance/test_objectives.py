@@ -14,6 +14,7 @@ from companion.estimation import RadarModel
 from companion.guidance import GuidanceConfig, GuidanceCore
 from companion.guidance.problem import DecisionProblem, belief_information, build_problem
 from companion.maths.models import uav_step
+from companion.testing.numeric import central_gradient
 from companion.types import Control, RadarMeasurement, TargetEstimate, UAVState, VehicleLimits
 
 LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
@@ -73,12 +74,7 @@ def test_objective_gradient_matches_central_differences(objective: str) -> None:
         z = plan(10 + seed)
         value, grad = pb.tracking(z)
         assert value == pytest.approx(pb.tracking_value(z))
-        num = np.zeros_like(z)
-        for k in range(z.size):
-            zp, zm = z.copy(), z.copy()
-            zp[k] += 1e-6
-            zm[k] -= 1e-6
-            num[k] = (pb.tracking_value(zp) - pb.tracking_value(zm)) / 2e-6
+        num = central_gradient(pb.tracking_value, z)
         np.testing.assert_allclose(grad, num, rtol=1e-4, atol=1e-6 * np.abs(num).max())
 
 

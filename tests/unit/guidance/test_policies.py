@@ -25,6 +25,7 @@ from companion.guidance.policies import (
 )
 from companion.guidance.problem import DecisionProblem, build_avoidance, build_problem
 from companion.maths.models import uav_step
+from companion.testing.numeric import central_gradient
 from companion.types import (
     Control,
     Mode,
@@ -135,12 +136,7 @@ def test_problem_tracking_gradient_vs_finite_differences():
     z = np.concatenate([rng.uniform(-1.0, 1.0, H), rng.uniform(-0.4, 0.4, H)])
     val, grad = pb.tracking(z)[:2]
     assert val == pytest.approx(pb.tracking_value(z))
-    num = np.zeros_like(z)
-    for k in range(z.size):
-        zp, zm = z.copy(), z.copy()
-        zp[k] += 1e-6
-        zm[k] -= 1e-6
-        num[k] = (pb.tracking_value(zp) - pb.tracking_value(zm)) / 2e-6
+    num = central_gradient(pb.tracking_value, z)
     np.testing.assert_allclose(grad, num, rtol=1e-4, atol=1e-6 * np.abs(num).max())
 
 
