@@ -1,7 +1,10 @@
 """Loop-speed benchmark: the SITL loop as two real processes over loopback UDP.
 
 1. Lockstep, reference scenario: simulated seconds per wall second (target >= 30).
-2. Real time, 1 Hz decisions: the companion's CPU share of one core and its peak
+2. Lockstep, ``physical-jsbsim`` (the 6-DoF JSBSim aircraft; skipped, and said so, without
+   the jsbsim extra): simulated seconds per wall second (target >= 10), the share of
+   decisions applied (target >= 95 %) and the no-fly waypoints (target 0).
+3. Real time, 1 Hz decisions: the companion's CPU share of one core and its peak
    RSS (targets < 5 % and < 150 MB), read from /proc (Linux).
 
     python benchmarks/loop_speed.py [--scenario reference] [--policy hierarchical]
@@ -82,6 +85,26 @@ def run_loop(work: Path, scenario_file: Path, policy: str, seed: int, *, lockste
     return result
 
 
+def jsbsim_line(work: Path, policy: str, seed: int) -> None:
+    """The lockstep loop on ``physical-jsbsim`` (the JSBSim aircraft), one printed line."""
+    try:
+        import jsbsim  # noqa: F401
+    except ImportError:
+        print("lockstep physical-jsbsim: not run (pip install '.[jsbsim]')")
+        return
+    scenario = load_scenario("physical-jsbsim")
+    path = work / "physical-jsbsim.yaml"
+    path.write_text(yaml.safe_dump(scenario.model_dump()))
+    r = run_loop(work, path, policy, seed, lockstep=True)
+    decisions = r["decisions_applied"] + r["decisions_missed"]
+    print(f"lockstep physical-jsbsim ({policy}, seed {seed}): "
+          f"{r['sim_time_s'] / r['wall_time_s']:.1f} sim s per wall s (target >= 10); "
+          f"decisions applied {r['decisions_applied']} of {decisions} "
+          f"({100 * r['decisions_applied'] / max(decisions, 1):.0f} %, target >= 95 %), "
+          f"no-fly waypoints {r['nofly_waypoints']} (target 0), mean error "
+          f"{r['mean_distance_error_m']:.2f} m")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="reference")
@@ -103,6 +126,7 @@ def main() -> int:
               f"{ls['decisions_applied']}, missed {ls['decisions_missed']}, "
               f"no-fly waypoints {ls['nofly_waypoints']}; whole run with process start-up, "
               f"connection and settle time: {ls['loop_wall_s']:.1f} s")
+        jsbsim_line(work, args.policy, args.seed)
         data = scenario.model_dump()
         data["duration_s"] = args.realtime_s
         short = work / "realtime.yaml"

@@ -126,7 +126,11 @@ class RadarMeasurement:
     """A range/bearing measurement (4)-(6) of the target relative to the UAV.
 
     ``range_std`` / ``bearing_std`` of 0 mean "unknown": the configured radar model
-    (std proportional to range, eq. 6) is used instead.
+    (std proportional to range, eq. 6) is used instead. ``slant``: the range is the
+    3-D (slant) range from the UAV to the target on the ground, not the horizontal
+    one; the bearing is horizontal either way. ``height`` is the UAV's height above
+    the target's ground at the measurement time, which the companion attaches from
+    its own position (NaN: not known; a slant range then cannot be fused).
     """
 
     time: float  # s, autopilot clock
@@ -135,15 +139,23 @@ class RadarMeasurement:
     range_std: float = 0.0
     bearing_std: float = 0.0
     target_id: int = 0
+    slant: bool = False
+    height: float = math.nan  # m, UAV above the target's ground (slant ranges)
 
 
 @dataclass(frozen=True, slots=True)
 class Zone:
-    """A danger zone around a no-fly zone: circle or ellipse, static or moving.
+    """A danger zone around a no-fly zone: circle, ellipse or polygon, static or moving.
 
     For an ellipse ``r_nofly`` and ``r_danger`` are semi-major axes and
     ``minor_ratio`` the semi-minor / semi-major ratio; ``orientation`` is the major
     axis, clockwise from north. ``time`` is when (north, east) was observed.
+
+    A polygon (``vertices``: (north, east) offsets from the centre, in order) is the
+    no-fly boundary; ``r_nofly`` is its circumradius about the centre and the danger
+    boundary is the polygon grown by ``r_danger - r_nofly``. With ``inclusion`` the
+    polygon is a fence to stay inside: outside it is no-fly, and the danger band lies
+    within ``r_danger - r_nofly`` inside its edge (:mod:`companion.zones.polygon`).
     """
 
     zone_id: int
@@ -156,6 +168,8 @@ class Zone:
     minor_ratio: float = 1.0
     orientation: float = 0.0
     time: float = 0.0
+    vertices: tuple[tuple[float, float], ...] | None = None
+    inclusion: bool = False
 
     def centre_at(self, t: float) -> FloatArray:
         """Centre predicted at time ``t`` (constant velocity)."""

@@ -10,6 +10,7 @@ scenario's overrides on top (:meth:`Scenario.autopilot_overrides`, :mod:`sim_aut
 from __future__ import annotations
 
 from companion.mavlink.messages import f32
+from sim_autopilot.dynamics import ArduPlaneTuning
 from sim_autopilot.modes import GuidedModeMachine
 from sim_autopilot.navigation import NavState
 from sim_autopilot.params import autopilot_params
@@ -40,10 +41,12 @@ def mode_machine_for(
 
 
 def nav_state(world: World) -> NavState:
-    """What the autopilot's navigation sees of the world's vehicle (no wind yet: the
-    airspeed is the ground speed; altitude: the scenario's, above home)."""
+    """What the autopilot's navigation sees of the world's vehicle: the ground track
+    (course and ground speed, what ``AP_AHRS::groundspeed_vector()`` gives), the true
+    airspeed and heading (equal to them in calm air), the scenario's altitude above home."""
     v = world.vehicle
-    return NavState(v.north, v.east, v.course, v.speed, world.scenario.uav.altitude_m)
+    return NavState(v.north, v.east, v.course, v.speed, world.scenario.uav.altitude_m,
+                    airspeed=v.airspeed, heading=v.heading)
 
 
 class GuidedAirframe:
@@ -71,9 +74,10 @@ class GuidedAirframe:
         roll_tc = self.modes.params.value("SIM_ROLL_TC")
         if roll_tc != f32(vehicle.roll_time_constant):  # changed by PARAM_SET
             vehicle.roll_time_constant = max(0.0, roll_tc)
+        if vehicle.tuning is not None:  # uav.response: arduplane, tuned live by PARAM_SET
+            vehicle.tuning = ArduPlaneTuning.from_params(self.modes.params.value)
         vehicle.command_bank(sp.bank)
-        # No wind in the simulated world: the airspeed demand is the ground-speed demand.
-        vehicle.command_speed(sp.airspeed, sp.accel)
+        vehicle.command_speed(sp.airspeed, sp.accel)  # an airspeed, as ArduPlane's
 
     def on_segment(self) -> None:
         """Hook called after each integrated segment (the runner records truth here)."""

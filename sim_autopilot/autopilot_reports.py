@@ -35,12 +35,12 @@ _SENSORS = (
 
 
 def world_wind(world: World) -> tuple[float, float, float]:
-    """The air's velocity (m/s, NED, where it blows to) at the vehicle.
-
-    The simulated world has no wind yet, so zero; a wind model plugs in here, and WIND,
-    VFR_HUD's airspeed and the autopilot's airspeed follow."""
-    del world
-    return 0.0, 0.0, 0.0
+    """The air's velocity (m/s, NED, where it blows to) at the vehicle: the scenario's
+    wind and gust (:class:`sim_autopilot.wind.WindField`; zero in calm air). WIND,
+    VFR_HUD's airspeed and NAV_CONTROLLER_OUTPUT's airspeed error follow from it; the
+    sim reports the true wind, where ArduPlane reports its EKF's estimate of it."""
+    wn, we = world.wind.velocity
+    return wn, we, 0.0
 
 
 def airspeed(world: World) -> float:
@@ -86,7 +86,7 @@ def fence_status(modes: GuidedModeMachine) -> dict[str, Any] | None:
 
 
 def gps_raw_int(world: World, now: float, altitude: float) -> dict[str, Any]:
-    uav = world.uav
+    uav = world.reported_uav  # the GNSS fix, with the scenario's navigation error
     lat, lon, alt = world.scenario.origin.frame.to_geodetic(uav.north, uav.east, -altitude)
     return {
         "time_usec": round(now * 1e6),

@@ -24,8 +24,10 @@ and its frame. Each handler follows the named ArduPlane function:
 * ``MAV_CMD_DO_FENCE_ENABLE``: ``GCS_MAVLINK::handle_command_do_fence_enable()``.
 
 The airspeed demand is ``Plane::calc_airspeed_errors()``'s choice: GUIDED_CHANGE_SPEED's
-target in GUIDED, else DO_CHANGE_SPEED's (GUIDED, AUTO), else AIRSPEED_CRUISE; raised to
-MIN_GROUNDSPEED (no wind: ground speed is airspeed) and kept within AIRSPEED_MIN..MAX.
+target in GUIDED, else DO_CHANGE_SPEED's (GUIDED, AUTO), else AIRSPEED_CRUISE; raised by
+the ground-speed undershoot while MIN_GROUNDSPEED is set, and kept within
+AIRSPEED_MIN..MAX. Every speed here is an airspeed, as ArduPlane's: the wind acts through
+the MIN_GROUNDSPEED raise only (:meth:`GuidedCommands.min_groundspeed_offset`).
 """
 
 from __future__ import annotations
@@ -88,6 +90,7 @@ class GuidedCommands:
 
     def _init_demands(self, initial_airspeed: float | None) -> None:
         self._guided_speed: tuple[float, float] | None = None
+        self._undershoot_offset = 0.0  # last_groundspeed_undershoot_offset
         # The sim starts mid-flight: as if a DO_CHANGE_SPEED had set its start speed.
         self._new_airspeed: float | None = initial_airspeed
         self.guided_altitude: tuple[float, float] | None = None  # (m above home, m/s)
@@ -111,17 +114,43 @@ class GuidedCommands:
             target = self._new_airspeed
         else:
             target = p("AIRSPEED_CRUISE")
-        target = max(target, p("MIN_GROUNDSPEED"))
+        target += self.min_groundspeed_offset(target)
         lo, hi = sorted((p("AIRSPEED_MIN"), p("AIRSPEED_MAX")))
         return clamp(target, lo, hi), accel
 
+    def min_groundspeed_offset(self, target: float) -> float:
+        """The airspeed added to ``target`` to hold MIN_GROUNDSPEED (m/s).
+
+        ``Plane::calc_gndspeed_undershoot()``: the undershoot is MIN_GROUNDSPEED less the
+        ground velocity's component along the heading (a tail wind counts, a wind from
+        behind the wing's line does not run away with it). ``calc_airspeed_errors()``:
+        the offset is airspeed + undershoot - target when positive, rounded to whole
+        m/s, and a fall of less than 1.2 m/s keeps the previous offset (hysteresis
+        against a TECS oscillation). Calm air: ``max(target, MIN_GROUNDSPEED)`` to the
+        metre per second."""
+        min_gs = self.params.value("MIN_GROUNDSPEED")
+        state = self.state
+        if min_gs <= 0.0 or state is None:
+            self._undershoot_offset = 0.0
+            return 0.0
+        forward = state.speed * math.cos(state.course - state.yaw)
+        offset = max(state.air + (min_gs - forward) - target, 0.0)
+        offset = float(int(offset + 0.5))
+        last = self._undershoot_offset
+        if offset < last and last - offset < 1.2:
+            offset = last
+        self._undershoot_offset = offset
+        return offset
+
     def heading_bank(self, state: NavState) -> float | None:
-        """``ModeGuided::update()``'s GUIDED_CHANGE_HEADING bank, if a heading is set."""
+        """``ModeGuided::update()``'s GUIDED_CHANGE_HEADING bank, if a heading is set: the
+        error to the yaw (HEADING_TYPE_HEADING) or to the ground course (COURSE_OVER_GROUND)."""
         if self.guided_heading is None:
             return None
-        _, heading, accel = self.guided_heading
+        kind, heading, accel = self.guided_heading
         limit = math.atan(accel / G)
-        return clamp(math.radians(_HEADING_P * wrap_pi(heading - state.course)), -limit, limit)
+        own = state.yaw if kind == HEADING_TYPE_HEADING else state.course
+        return clamp(math.radians(_HEADING_P * wrap_pi(heading - own)), -limit, limit)
 
     # -- dispatch ---------------------------------------------------------------------
 

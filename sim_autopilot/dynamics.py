@@ -1,39 +1,136 @@
 """Vehicle dynamics: the continuous form of kinematic model (1), at the physics rate.
 
-``dn/dt = v cos(theta)``, ``de/dt = v sin(theta)``, ``dtheta/dt = g tan(phi) / v``;
-the speed ramps towards the commanded speed at the commanded rate (ArduPlane's
-GUIDED_CHANGE_SPEED semantics) within the speed limits, and the bank follows the
-command directly or through a first-order lag. Integrated with the midpoint rule at
-the physics step (the planner keeps the discrete model: a realistic mismatch).
+The aircraft flies through the air at airspeed ``v`` and heading ``psi``, and the air
+moves with the wind ``w`` (:meth:`VehicleDynamics.set_wind`; calm by default):
+``dn/dt = v cos(psi) + w_n``, ``de/dt = v sin(psi) + w_e``, ``dpsi/dt = g tan(phi) / v``
+(a coordinated turn). :attr:`VehicleDynamics.state` is the ground track (ground speed
+and course), what GNSS measures; in calm air it is model (1) itself. Integrated with the
+midpoint rule at the physics step (the planner keeps the discrete model: a realistic
+mismatch).
+
+How bank and airspeed follow the autopilot's demands (``uav.response`` in a scenario):
+
+* ``ideal`` (no :class:`ArduPlaneTuning`, the paper's vehicle): the bank follows the
+  demand at once or through the first-order lag ``roll_time_constant`` (SIM_ROLL_TC);
+  the airspeed ramps linearly to the demand at the demanded rate (at most
+  ``accel_max``).
+* ``arduplane``: the bank loop of ``AP_RollController::get_servo_out()`` -- the demanded
+  roll rate is the bank error over RLL2SRV_TCONST, limited to RLL2SRV_RMAX (0 = no
+  limit), and the rate loop is taken as ideal: a first-order bank response with that
+  time constant, rate limited. The airspeed as ArduPlane's GUIDED flies it: the demand
+  moves at the commanded acceleration (``Plane::calc_airspeed_errors()``, the
+  GUIDED_CHANGE_SPEED ramp of ``guided_state.target_airspeed_accel``); TECS rate-limits
+  it (``AP_TECS::_update_speed_demand()``: up by at most ``0.5 STEdot_max / V`` with
+  ``STEdot_max = TECS_CLMB_MAX g``, down by ``0.5 TECS_SINK_MIN g / V``,
+  ``_update_STE_rate_lim()``), and the airspeed follows that demand as a first-order lag
+  of time constant TECS_TIME_CONST (the energy loops of ``_update_throttle_with_airspeed()``
+  and ``_update_pitch()`` remove the errors over ``timeConstant()``), its rate within
+  ``accel_max``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from companion.maths.angles import wrap_pi
 from companion.maths.models import G, clamp
 from companion.types import UAVState, VehicleLimits
+from sim_autopilot.params import autopilot_params
+from sim_autopilot.scenario import Scenario
+
+#: ``AP_RollController::get_servo_out()`` never divides by less than this time constant.
+MIN_ROLL_TCONST = 0.05
+
+
+@dataclass(frozen=True, slots=True)
+class ArduPlaneTuning:
+    """ArduPlane's roll and TECS tuning, as the airframe response uses it (SI units)."""
+
+    roll_tc: float  # s, RLL2SRV_TCONST
+    roll_rate_max: float  # rad/s, RLL2SRV_RMAX (inf = no limit)
+    tecs_tc: float  # s, TECS_TIME_CONST
+    climb_max: float  # m/s, TECS_CLMB_MAX
+    sink_min: float  # m/s, TECS_SINK_MIN
+
+    @classmethod
+    def from_params(cls, value: Callable[[str], float]) -> ArduPlaneTuning:
+        """From a parameter lookup (``ParamTable.value``)."""
+        rmax = value("RLL2SRV_RMAX")
+        return cls(roll_tc=max(value("RLL2SRV_TCONST"), MIN_ROLL_TCONST),
+                   roll_rate_max=math.radians(rmax) if rmax > 0.0 else math.inf,
+                   tecs_tc=max(value("TECS_TIME_CONST"), 0.1),  # AP_TECS::timeConstant()
+                   climb_max=value("TECS_CLMB_MAX"), sink_min=value("TECS_SINK_MIN"))
+
+
+def response_tuning(scenario: Scenario) -> ArduPlaneTuning | None:
+    """The airframe response of ``scenario``: None for ``uav.response: ideal``, else the
+    tuning from ArduPlane's defaults under the scenario's ``autopilot_params``."""
+    if scenario.uav.response != "arduplane":
+        return None
+    return ArduPlaneTuning.from_params(autopilot_params(scenario.autopilot_overrides()).value)
 
 
 class VehicleDynamics:
-    """A fixed-wing UAV in coordinated, level flight at constant altitude."""
+    """A fixed-wing UAV in coordinated, level flight at constant altitude.
 
-    def __init__(self, state: UAVState, limits: VehicleLimits, roll_time_constant: float = 0.0):
+    ``airspeed`` and ``heading`` are its motion through the air; ``speed`` and ``course``
+    over the ground. ``tuning`` None: the ideal response; else ArduPlane's (module doc).
+    """
+
+    def __init__(self, state: UAVState, limits: VehicleLimits, roll_time_constant: float = 0.0,
+                 tuning: ArduPlaneTuning | None = None) -> None:
         self.limits = limits
         self.roll_time_constant = roll_time_constant
+        self.tuning = tuning
         self.north = state.north
         self.east = state.east
-        self.speed = clamp(state.speed, limits.speed_min, limits.speed_max)
-        self.course = state.course
+        self.airspeed = clamp(state.speed, limits.speed_min, limits.speed_max)
+        self.heading = state.course
         self.bank = 0.0
         self.bank_command = 0.0
-        self.speed_target = self.speed
+        self.speed_target = self.airspeed
         self.speed_rate = 0.0
+        self.airspeed_demand = self.airspeed  # Plane's target_airspeed_cm (arduplane)
+        self.tecs_demand = self.airspeed  # AP_TECS::_TAS_dem_adj (arduplane)
+        self.wind = (0.0, 0.0)
+
+    @property
+    def calm(self) -> bool:
+        return self.wind == (0.0, 0.0)
+
+    @property
+    def speed(self) -> float:
+        """Ground speed (m/s)."""
+        if self.calm:
+            return self.airspeed
+        return math.hypot(*self.ground_velocity)
+
+    @property
+    def course(self) -> float:
+        """Course over the ground (rad, clockwise from north)."""
+        if self.calm:
+            return self.heading
+        vn, ve = self.ground_velocity
+        return math.atan2(ve, vn)
+
+    @property
+    def ground_velocity(self) -> tuple[float, float]:
+        """(north, east) m/s: the air velocity plus the wind."""
+        return (self.airspeed * math.cos(self.heading) + self.wind[0],
+                self.airspeed * math.sin(self.heading) + self.wind[1])
 
     @property
     def state(self) -> UAVState:
+        """The ground track (what GNSS measures)."""
         return UAVState(self.north, self.east, self.speed, self.course)
+
+    def set_wind(self, north: float, east: float, down: float = 0.0) -> None:
+        """The wind at the vehicle (m/s, NED, where it blows to); the vertical is ignored
+        (the kinematic model holds its altitude)."""
+        del down
+        self.wind = (float(north), float(east))
 
     def command_bank(self, bank: float) -> float:
         """Set the demanded bank (clamped to the roll limit); returns what was accepted."""
@@ -42,25 +139,58 @@ class VehicleDynamics:
         return self.bank_command
 
     def command_speed(self, target: float, rate: float) -> None:
-        """Ramp the speed to ``target`` (clamped to limits) at ``rate`` m/s^2 (0 = at once... no:
-        0 = hold the current speed)."""
+        """Move the airspeed to ``target`` (clamped to the limits) at ``rate`` m/s^2
+        (0 = hold). Ideal: the airspeed itself ramps, at most at ``accel_max``;
+        arduplane: the demand ramps at ``rate`` and the airframe follows it."""
         self.speed_target = clamp(target, self.limits.speed_min, self.limits.speed_max)
-        self.speed_rate = min(abs(rate), self.limits.accel_max)
+        self.speed_rate = abs(rate) if self.tuning is not None else min(
+            abs(rate), self.limits.accel_max)
 
     def step(self, dt: float) -> None:
         """Advance by ``dt`` seconds."""
+        if self.tuning is not None:
+            self._roll_arduplane(dt, self.tuning)
+            new_speed = self._speed_arduplane(dt, self.tuning)
+        else:
+            self._roll_ideal(dt)
+            dv = self.speed_target - self.airspeed
+            max_dv = self.speed_rate * dt
+            new_speed = self.airspeed + clamp(dv, -max_dv, max_dv)
+        v_mid = 0.5 * (self.airspeed + new_speed)
+        rate = G * math.tan(self.bank) / max(v_mid, 1e-3)
+        th_mid = self.heading + 0.5 * rate * dt
+        self.north += v_mid * dt * math.cos(th_mid)
+        self.east += v_mid * dt * math.sin(th_mid)
+        if not self.calm:
+            self.north += self.wind[0] * dt
+            self.east += self.wind[1] * dt
+        self.heading = wrap_pi(self.heading + rate * dt)
+        self.airspeed = new_speed
+
+    def _roll_ideal(self, dt: float) -> None:
         if self.roll_time_constant > 0.0:
             alpha = 1.0 - math.exp(-dt / self.roll_time_constant)
             self.bank += alpha * (self.bank_command - self.bank)
         else:
             self.bank = self.bank_command
-        dv = self.speed_target - self.speed
-        max_dv = self.speed_rate * dt
-        new_speed = self.speed + clamp(dv, -max_dv, max_dv)
-        v_mid = 0.5 * (self.speed + new_speed)
-        rate = G * math.tan(self.bank) / max(v_mid, 1e-3)
-        th_mid = self.course + 0.5 * rate * dt
-        self.north += v_mid * dt * math.cos(th_mid)
-        self.east += v_mid * dt * math.sin(th_mid)
-        self.course = wrap_pi(self.course + rate * dt)
-        self.speed = new_speed
+
+    def _roll_arduplane(self, dt: float, tuning: ArduPlaneTuning) -> None:
+        """Bank error / RLL2SRV_TCONST as the roll rate, within RLL2SRV_RMAX: the exact
+        first-order step, its size capped by the rate limit."""
+        step = (1.0 - math.exp(-dt / tuning.roll_tc)) * (self.bank_command - self.bank)
+        cap = tuning.roll_rate_max * dt
+        self.bank += clamp(step, -cap, cap)
+
+    def _speed_arduplane(self, dt: float, tuning: ArduPlaneTuning) -> float:
+        """The airspeed after ``dt``: demand ramp, TECS rate limit, first-order lag."""
+        ramp = self.speed_rate * dt
+        self.airspeed_demand += clamp(self.speed_target - self.airspeed_demand, -ramp, ramp)
+        v = max(self.airspeed, 3.0)  # AP_TECS: the airspeed estimate is at least 3 m/s
+        up = 0.5 * tuning.climb_max * G / v * dt
+        down = 0.5 * tuning.sink_min * G / v * dt
+        self.tecs_demand += clamp(self.airspeed_demand - self.tecs_demand, -down, up)
+        lim = self.limits
+        self.tecs_demand = clamp(self.tecs_demand, lim.speed_min, lim.speed_max)
+        dv = (1.0 - math.exp(-dt / tuning.tecs_tc)) * (self.tecs_demand - self.airspeed)
+        cap = lim.accel_max * dt
+        return self.airspeed + clamp(dv, -cap, cap)

@@ -25,13 +25,15 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 from companion.errors import ConfigError
 from companion.frames import LocalFrame
 from companion.maths.angles import wrap_pi
 from companion.maths.models import G, clamp
 from companion.types import UAVState, VehicleLimits
+from sim_autopilot.dynamics import ArduPlaneTuning
 
 log = logging.getLogger(__name__)
 
@@ -69,13 +71,17 @@ class InnerLoopGains:
     throttle_i: float = 1.0
 
 
-def jsbsim_available() -> bool:
-    """Whether the optional ``jsbsim`` package is installed."""
+def airframe_problem(airframe: str) -> str | None:
+    """Why ``airframe`` can't be flown (the package missing, no such aircraft), or None."""
     try:
-        import jsbsim  # noqa: F401
+        import jsbsim
     except ImportError:
-        return False
-    return True
+        return "uav.dynamics jsbsim needs the jsbsim package: pip install '.[jsbsim]'"
+    root = Path(jsbsim.get_default_root_dir()) / "aircraft"
+    if not (root / airframe / f"{airframe}.xml").is_file():
+        shipped = sorted(p.name for p in root.iterdir() if (p / f"{p.name}.xml").is_file())
+        return f"no JSBSim aircraft named {airframe!r} (shipped: {', '.join(shipped)})"
+    return None
 
 
 class JSBSimDynamics:
@@ -84,6 +90,7 @@ class JSBSimDynamics:
     def __init__(self, state: UAVState, limits: VehicleLimits, *, frame: LocalFrame,
                  altitude_m: float, airframe: str = "J3Cub",
                  wind: tuple[float, float] = (0.0, 0.0),
+                 tuning: ArduPlaneTuning | None = None,
                  gains: InnerLoopGains | None = None) -> None:
         try:
             import jsbsim
@@ -93,7 +100,11 @@ class JSBSimDynamics:
         self.limits = limits
         self.gains = gains or InnerLoopGains()
         self.frame = frame
-        self.roll_time_constant = self.gains.roll_tc
+        #: SIM_ROLL_TC's lag belongs to the kinematic model; here the roll loop is the lag.
+        self.roll_time_constant = 0.0
+        self._tuning: ArduPlaneTuning | None = None
+        self.tuning = tuning
+        jsbsim.FGJSBBase().debug_lvl = 0  # no start-up banner on stdout
         fdm = jsbsim.FGFDMExec(jsbsim.get_default_root_dir())
         fdm.set_debug_level(0)
         if not fdm.load_model(airframe):
@@ -124,6 +135,7 @@ class JSBSimDynamics:
             for k, value in controls.items():
                 fdm[k] = value
         self.fdm = fdm
+        self.wind = (0.0, 0.0)
         self.set_wind(*wind)
         self.altitude_demand = altitude_m
         self.bank_command = 0.0
@@ -144,6 +156,29 @@ class JSBSimDynamics:
 
     # -- the interface the GUIDED mode machine drives ---------------------------------
     @property
+    def tuning(self) -> ArduPlaneTuning | None:
+        """ArduPlane's RLL2SRV_TCONST, RLL2SRV_RMAX and TECS_TIME_CONST, as the inner loops
+        use them (None: :class:`InnerLoopGains`' own); a PARAM_SET retunes them in flight."""
+        return self._tuning
+
+    @tuning.setter
+    def tuning(self, tuning: ArduPlaneTuning | None) -> None:
+        self._tuning = tuning
+        if tuning is not None:
+            self.gains = replace(self.gains, roll_tc=tuning.roll_tc,
+                                 roll_rate_max=min(tuning.roll_rate_max, math.radians(90.0)),
+                                 tecs_tc=tuning.tecs_tc)
+
+    @property
+    def calm(self) -> bool:
+        return self.wind == (0.0, 0.0)
+
+    @property
+    def ground_velocity(self) -> tuple[float, float]:
+        """(north, east) m/s over the ground."""
+        return self.velocity
+
+    @property
     def state(self) -> UAVState:
         return UAVState(self.north, self.east, self.speed, self.course)
 
@@ -159,7 +194,8 @@ class JSBSimDynamics:
         self.speed_rate = min(abs(rate), self.limits.accel_max)
 
     def set_wind(self, north: float, east: float, down: float = 0.0) -> None:
-        """The steady wind (m/s, NED, where it blows to) in JSBSim's atmosphere."""
+        """The wind (m/s, NED, where it blows to) in JSBSim's atmosphere."""
+        self.wind = (float(north), float(east))
         self.fdm["atmosphere/wind-north-fps"] = north / _FT
         self.fdm["atmosphere/wind-east-fps"] = east / _FT
         self.fdm["atmosphere/wind-down-fps"] = down / _FT

@@ -1,5 +1,9 @@
 """ArduPlane's own lateral navigation, simplified: loiter about a point, and the stall cap.
 
+Navigation works on the ground track, as ArduPlane's does: ``AP_L1_Control`` steers the
+ground velocity (``_ahrs.groundspeed_vector()``) and scales its demand by the ground
+speed, so in wind the aircraft crabs and the circle stays a circle over the ground.
+
 * :func:`loiter_bank` plays ``Plane::update_loiter()`` -> ``AP_L1_Control::update_loiter()``
   as GUIDED (once the 3 s forced roll lapses), LOITER and RTL fly it: head for the
   point, then circle it at the loiter radius in the loiter direction. Not the L1
@@ -39,14 +43,19 @@ class NavState:
 
     north: float
     east: float
-    course: float
+    course: float  # course over the ground, rad
     speed: float  # ground speed, m/s
     altitude: float = 0.0  # m above home
     airspeed: float | None = None  # None = no wind, the ground speed
+    heading: float | None = None  # rad, the yaw; None = no wind, the course
 
     @property
     def air(self) -> float:
         return self.speed if self.airspeed is None else self.airspeed
+
+    @property
+    def yaw(self) -> float:
+        return self.course if self.heading is None else self.heading
 
 
 @dataclass(frozen=True, slots=True)

@@ -11,6 +11,13 @@ exists once it is set, as ``AP_PARAM_FLAG_ENABLE`` hides it). Names are the curr
 (ArduPlane 4.5 and later): the older ``ARSPD_FBW_MIN`` / ``ARSPD_FBW_MAX`` / ``LIM_ROLL_CD``
 do not exist, so a ``PARAM_REQUEST_READ`` of them gets no answer, as on the real firmware.
 
+The roll and speed tuning (``RLL2SRV_TCONST``, ``RLL2SRV_RMAX`` from
+``libraries/APM_Control/AP_RollController.cpp``, group ``RLL2SRV_`` in Parameters.cpp;
+``TECS_TIME_CONST``, ``TECS_CLMB_MAX``, ``TECS_SINK_MIN`` from
+``libraries/AP_TECS/AP_TECS.cpp``) drives the airframe of a scenario with
+``uav.response: arduplane`` (:mod:`sim_autopilot.dynamics`); ArduPlane's default
+RLL2SRV_RMAX is 0, no roll-rate limit.
+
 ``SIM_*`` parameters are the simulator's own (as ArduPilot SITL has ``SIM_`` parameters):
 the airframe's roll lag and acceleration limit, and ``SIM_GUIDED_SLEW``, which plays a
 firmware built without ``AP_PLANE_OFFBOARD_GUIDED_SLEW_ENABLED`` (1 MB boards), where
@@ -143,7 +150,22 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("Q_GUIDED_MODE", _I8, 0, "",
               "QuadPlane: finish GUIDED with a VTOL hover at the waypoint, where forced roll "
               "no longer acts", values=(0, 1)),
-    ParamSpec("SIM_ROLL_TC", _F, 0, "s", "Simulator: first-order roll lag of the airframe",
+    ParamSpec("RLL2SRV_TCONST", _F, 0.5, "s",
+              "Roll time constant: the demanded roll rate is the bank error over it "
+              "(AP_RollController::get_servo_out; floored at 0.05)", 0.05, 10),
+    ParamSpec("RLL2SRV_RMAX", _I16, 0, "deg/s",
+              "Maximum roll rate the roll controller demands (0 = no limit)", 0, 180),
+    ParamSpec("TECS_TIME_CONST", _F, 5, "s",
+              "TECS time constant: how fast the energy errors (speed, height) are removed",
+              0.1, 20),
+    ParamSpec("TECS_CLMB_MAX", _F, 5, "m/s",
+              "Maximum climb rate; half its energy rate bounds the airspeed demand's rise "
+              "(AP_TECS::_update_speed_demand)", 0.1, 20),
+    ParamSpec("TECS_SINK_MIN", _F, 2, "m/s",
+              "Sink rate at minimum throttle; half its energy rate bounds the airspeed "
+              "demand's fall", 0.1, 10),
+    ParamSpec("SIM_ROLL_TC", _F, 0, "s",
+              "Simulator: first-order roll lag of the airframe (uav.response: ideal only)",
               0, 10),
     ParamSpec("SIM_ACCEL_MAX", _F, 1000, "m/s/s",
               "Simulator: airspeed ramp of demands that carry no rate (cruise resets, "

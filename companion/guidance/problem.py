@@ -9,6 +9,12 @@ waypoint time, the radar model and the tracking objective (``guidance.objective`
 Waypoint ``i`` is the UAV position ``p_i`` at ``t + i T``; the tracking objective uses
 ``p_2 .. p_{H+1}`` (the positions the H controls move, see
 :mod:`companion.maths.trajectory`).
+
+Every rollout a policy asks of the problem is in the problem's planner model
+(``guidance.model``: ``paper`` (1) as printed, ``exact`` the control held over each step)
+and wind (air-relative kinematics plus the wind's drift; speeds in a rollout are then
+airspeeds); the tracking objective uses the slant geometry when the radar is ``height``
+m above the target's ground (0: the paper's planar radar).
 """
 
 from __future__ import annotations
@@ -24,7 +30,8 @@ from companion.errors import ConfigError
 from companion.estimation import RadarModel
 from companion.guidance.settings import Objective
 from companion.maths.adjoint import Path, backward, forward, information
-from companion.maths.trajectory import Rollout, rollout
+from companion.maths.models import air_relative
+from companion.maths.trajectory import NO_WIND, Model, Rollout, Wind, rollout
 from companion.types import FloatArray, TargetEstimate, UAVState, VehicleLimits, Zone
 from companion.zones import ZoneShape, danger_shape
 
@@ -46,7 +53,8 @@ class ZoneTrack:
 @dataclass(frozen=True, slots=True)
 class AvoidanceProblem:
     """The UAV, the zones in sensor range over the horizon, and the vehicle limits;
-    ``margin`` (m) is how far the zones' danger boundaries were grown."""
+    ``margin`` (m) is how far the zones' danger boundaries were grown; ``model`` and
+    ``wind`` (n/e m/s, the velocity it blows towards) are the planner's."""
 
     time: float
     uav: UAVState
@@ -55,6 +63,13 @@ class AvoidanceProblem:
     horizon: int
     limits: VehicleLimits
     margin: float
+    model: Model = field(default="paper", kw_only=True)
+    wind: Wind = field(default=NO_WIND, kw_only=True)
+
+    @property
+    def air(self) -> UAVState:
+        """The UAV with airspeed and heading (the planner's speed and course in a wind)."""
+        return air_relative(self.uav, self.wind)
 
     @property
     def bounds(self) -> list[tuple[float, float]]:
@@ -64,7 +79,7 @@ class AvoidanceProblem:
         ] * self.horizon
 
     def rollout(self, z: FloatArray, jacobian: bool = True) -> Rollout:
-        return rollout(self.uav, z, self.dt, self.limits, jacobian)
+        return rollout(self.uav, z, self.dt, self.limits, jacobian, self.model, self.wind)
 
     def threats(self) -> list[tuple[float, ZoneTrack]]:
         """Zones whose collision cone holds the UAV's current velocity, most imminent first.
@@ -88,22 +103,25 @@ class DecisionProblem(AvoidanceProblem):
     """An :class:`AvoidanceProblem` with the predicted target: the tracking objective (12)
     or a variant of it (``objective``: ``d-optimal``, ``a-optimal``, ``belief``, whose
     ``G_0`` is ``prior``, the components (11, 12, 22) of the belief's position
-    information)."""
+    information); ``height`` (m) the radar's above the target's ground for a slant range
+    (0: planar)."""
 
     target_positions: FloatArray  # (H+2, 2) predicted target positions at t + iT
     radar: RadarModel
     objective: Objective = "d-optimal"
     prior: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    height: float = field(default=0.0, kw_only=True)
     _targets: list[list[float]] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_targets", self.target_positions.tolist())
 
     def path(self, z: FloatArray) -> Path:
-        """Scalar rollout of (1) under controls ``z`` (for the adjoint objectives)."""
+        """Scalar rollout of the planner's model under controls ``z`` (for the adjoint
+        objectives)."""
         u = self.uav
         return forward(u.north, u.east, u.speed, u.course, z.tolist(), self.dt,
-                       self.limits.speed_min, self.limits.speed_max)
+                       self.limits.speed_min, self.limits.speed_max, self.model, self.wind)
 
     def information(
         self, path: Path, want_grad: bool = True
@@ -112,7 +130,7 @@ class DecisionProblem(AvoidanceProblem):
         adjoints of its positions."""
         r = self.radar
         return information(path, self._targets, r.sigma_r, r.sigma_phi, r.r_floor, want_grad,
-                           self.prior, self.objective == "a-optimal")
+                           self.prior, self.objective == "a-optimal", self.height)
 
     def tracking(self, z: FloatArray) -> tuple[float, FloatArray]:
         """The tracking objective at controls ``z`` and its gradient wrt ``z`` (adjoint)."""
@@ -134,20 +152,26 @@ def build_avoidance(
     limits: VehicleLimits,
     sensor_range: float = math.inf,
     margin: float = 0.0,
+    model: Model = "paper",
+    wind: Wind = NO_WIND,
 ) -> AvoidanceProblem:
     """Predict the zones over the horizon, keeping those in sensor range, their danger
     boundaries grown by ``margin``: the problem of avoidance alone (no target, e.g.
-    once the track is lost)."""
+    once the track is lost), in the planner ``model`` (default (1) as printed; the
+    field config's default is ``guidance.model``) and ``wind``."""
+    if not all(math.isfinite(w) for w in wind):
+        wind = NO_WIND
     steps = np.arange(horizon + 2) * dt
     tracks: list[ZoneTrack] = []
     pos = uav.position
     for z in zones:
         shape = danger_shape(z)
         centres = shape.track(time, steps)
-        if float(np.hypot(*(centres[0] - pos))) > sensor_range:
-            continue
+        if shape.range_to(pos - centres[0]) > sensor_range:
+            continue  # the centre's distance; a polygon's own, and a fence always kept
         tracks.append(ZoneTrack(z, centres, shape.grown(margin)))
-    return AvoidanceProblem(time, uav, tuple(tracks), dt, horizon, limits, margin)
+    return AvoidanceProblem(time, uav, tuple(tracks), dt, horizon, limits, margin,
+                            model=model, wind=wind)
 
 
 def belief_information(target: TargetEstimate) -> tuple[float, float, float]:
@@ -175,15 +199,22 @@ def build_problem(
     sensor_range: float = math.inf,
     margin: float = 0.0,
     objective: Objective = "d-optimal",
+    model: Model = "paper",
+    wind: Wind = NO_WIND,
+    height: float = 0.0,
 ) -> DecisionProblem:
     """:func:`build_avoidance` plus the target mean predicted over the horizon and the
-    tracking objective (for ``belief``, ``G_0`` from the target's covariance)."""
+    tracking objective (for ``belief``, ``G_0`` from the target's covariance; slant
+    geometry from a radar ``height`` m above the target's ground)."""
     if objective not in get_args(Objective):
         raise ConfigError(f"unknown objective {objective!r}", key="objective")
+    if model not in get_args(Model):
+        raise ConfigError(f"unknown planner model {model!r}", key="model")
+    height = height if math.isfinite(height) and height > 0.0 else 0.0
     base = build_avoidance(time, uav, zones, dt=dt, horizon=horizon, limits=limits,
-                           sensor_range=sensor_range, margin=margin)
+                           sensor_range=sensor_range, margin=margin, model=model, wind=wind)
     steps = np.arange(horizon + 2) * dt
     tgt = target.mean[:2] + np.outer(steps + (time - target.time), target.mean[2:])
     prior = belief_information(target) if objective == "belief" else (0.0, 0.0, 0.0)
     return DecisionProblem(time, uav, base.zones, dt, horizon, limits, margin, tgt, radar,
-                           objective, prior)
+                           objective, prior, model=model, wind=base.wind, height=height)

@@ -1,11 +1,12 @@
-"""Ground speed <-> airspeed: the planner's model (1) speaks ground speed, ArduPlane takes
-airspeed (it DENIES a ground-speed GUIDED_CHANGE_SPEED)."""
+"""Ground speed <-> airspeed: ArduPlane takes airspeed (it DENIES a ground-speed
+GUIDED_CHANGE_SPEED). The planner plans in air-relative terms when it has a wind
+estimate (its acceleration is then the airspeed's); without one air and ground agree."""
 
 from __future__ import annotations
 
 import math
 
-from companion.maths.models import clamp
+from companion.maths.models import air_relative, clamp
 from companion.types import UAVState, VehicleLimits
 
 __all__ = ["airspeed_for_groundspeed", "airspeed_setpoint"]
@@ -27,10 +28,13 @@ def airspeed_setpoint(
 ) -> float:
     """The airspeed to command for a decision's acceleration ``accel``.
 
-    The ground speed ``clamp(v + a T)`` of model (1), converted to airspeed with the
-    wind estimate (n, e), and kept within the speed limits: ArduPlane refuses
-    airspeeds outside AIRSPEED_MIN..MAX, and a wild wind report must not produce one.
+    The planner's speed ``clamp(v + a T)``, with ``v`` the airspeed of the ground state
+    ``uav`` in the wind estimate (n, e) (the planner plans air-relative kinematics plus
+    the wind's drift, so ``a`` is the airspeed's rate), kept within the speed limits:
+    ArduPlane refuses airspeeds outside AIRSPEED_MIN..MAX, and a wild wind report must
+    not produce one. In zero wind it is the ground speed of model (1).
     """
-    v_target = clamp(uav.speed + accel * period, limits.speed_min, limits.speed_max)
-    airspeed = airspeed_for_groundspeed(v_target, uav.course, *wind)
+    air = air_relative(uav, wind) if all(map(math.isfinite, wind)) else uav
+    v_target = clamp(air.speed + accel * period, limits.speed_min, limits.speed_max)
+    airspeed = airspeed_for_groundspeed(v_target, air.course)
     return clamp(airspeed, limits.speed_min, limits.speed_max)

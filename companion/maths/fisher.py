@@ -12,6 +12,15 @@ covariance (6): the ``4/s`` term comes from the covariance's own dependence on r
 above the target (r -> 0); with ``r_floor`` well below the ranges flown, the
 objective is unchanged where it matters.
 
+A radar at ``height`` h above the target's ground measures the slant range
+``rho = sqrt(s + h^2)`` (std ``sigma_r rho``) and the horizontal bearing (std
+``sigma_phi rho``). With ``q = s + h^2`` the information on the ground position is
+
+    dG = (4 + 1/sigma_r^2) [[x^2, xy], [xy, y^2]] / q^2
+         + 1/sigma_phi^2 [[y^2, -xy], [-xy, x^2]] / (q s^2)
+
+(``docs/algorithm.md`` derives it); ``height = 0`` is (9)-(11) exactly.
+
 Increments are returned as their three distinct components (11, 12, 22), vectorised
 over a leading axis of waypoints.
 """
@@ -24,41 +33,49 @@ from companion.types import FloatArray
 
 
 def fim_increment(
-    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0
+    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0,
+    height: float = 0.0,
 ) -> FloatArray:
-    """dG of (9) for relative positions ``rel`` (shape (N, 2)) -> (N, 3) as (g11, g12, g22)."""
+    """dG of (9) for relative positions ``rel`` (shape (N, 2)) -> (N, 3) as (g11, g12, g22);
+    slant geometry from a radar ``height`` m above the target's ground (0: planar)."""
     x = rel[..., 0]
     y = rel[..., 1]
     s = x * x + y * y + r_floor * r_floor
+    q = s + height * height
     kr = 4.0 + 1.0 / (sigma_r * sigma_r)
     kp = 1.0 / (sigma_phi * sigma_phi)
-    s2 = s * s
-    s3 = s2 * s
-    g11 = kr * x * x / s2 + kp * y * y / s3
-    g12 = kr * x * y / s2 - kp * x * y / s3
-    g22 = kr * y * y / s2 + kp * x * x / s3
+    a2 = kr / (q * q)
+    a3 = kp / (q * s * s)
+    g11 = a2 * x * x + a3 * y * y
+    g12 = (a2 - a3) * x * y
+    g22 = a2 * y * y + a3 * x * x
     return np.stack([g11, g12, g22], axis=-1)
 
 
 def fim_increment_grad(
-    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0
+    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0,
+    height: float = 0.0,
 ) -> FloatArray:
     """d(dG)/d(rel): shape (N, 3, 2), components (g11, g12, g22) by (x, y)."""
     x = rel[..., 0]
     y = rel[..., 1]
     s = x * x + y * y + r_floor * r_floor
+    q = s + height * height
     kr = 4.0 + 1.0 / (sigma_r * sigma_r)
     kp = 1.0 / (sigma_phi * sigma_phi)
-    s2 = s * s
-    s3 = s2 * s
-    s4 = s3 * s
+    a2 = kr / (q * q)
+    a3 = kp / (q * s * s)
+    # d a2 / dx = -b2 x and d a3 / dx = -b3 x (the same with y)
+    b2 = 4.0 * a2 / q
+    b3 = 2.0 * a3 * (1.0 / q + 2.0 / s)
+    xx, yy = x * x, y * y
     out = np.empty((*x.shape, 3, 2))
-    out[..., 0, 0] = kr * (2 * x / s2 - 4 * x**3 / s3) - 6 * kp * x * y * y / s4
-    out[..., 0, 1] = -4 * kr * x * x * y / s3 + kp * (2 * y / s3 - 6 * y**3 / s4)
-    out[..., 1, 0] = kr * (y / s2 - 4 * x * x * y / s3) - kp * (y / s3 - 6 * x * x * y / s4)
-    out[..., 1, 1] = kr * (x / s2 - 4 * x * y * y / s3) - kp * (x / s3 - 6 * x * y * y / s4)
-    out[..., 2, 0] = -4 * kr * x * y * y / s3 + kp * (2 * x / s3 - 6 * x**3 / s4)
-    out[..., 2, 1] = kr * (2 * y / s2 - 4 * y**3 / s3) - 6 * kp * x * x * y / s4
+    out[..., 0, 0] = 2.0 * a2 * x - b2 * xx * x - b3 * x * yy
+    out[..., 0, 1] = -b2 * xx * y + 2.0 * a3 * y - b3 * yy * y
+    out[..., 1, 0] = (a2 - a3) * y - (b2 - b3) * xx * y
+    out[..., 1, 1] = (a2 - a3) * x - (b2 - b3) * x * yy
+    out[..., 2, 0] = -b2 * x * yy + 2.0 * a3 * x - b3 * xx * x
+    out[..., 2, 1] = 2.0 * a2 * y - b2 * yy * y - b3 * xx * y
     return out
 
 
@@ -76,23 +93,25 @@ def det_components(g: FloatArray) -> FloatArray:
 
 
 def tracking_objective(
-    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0
+    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0,
+    height: float = 0.0,
 ) -> float:
     """f_tracking of (12): sum over the horizon of |G_i|, G_0 = 0."""
-    g = accumulated_information(fim_increment(rel, sigma_r, sigma_phi, r_floor))
+    g = accumulated_information(fim_increment(rel, sigma_r, sigma_phi, r_floor, height))
     return float(np.sum(det_components(g)))
 
 
 def log_tracking_objective_and_grad(
-    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0
+    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0,
+    height: float = 0.0,
 ) -> tuple[float, FloatArray]:
     """log f_tracking (12) and its gradient wrt each relative position, shape (N, 2).
 
     The log is a monotone transform (same argmax) that keeps the optimiser's scale
     sane while det(G) spans orders of magnitude with range (about r^-6).
     """
-    inc = fim_increment(rel, sigma_r, sigma_phi, r_floor)
-    dinc = fim_increment_grad(rel, sigma_r, sigma_phi, r_floor)
+    inc = fim_increment(rel, sigma_r, sigma_phi, r_floor, height)
+    dinc = fim_increment_grad(rel, sigma_r, sigma_phi, r_floor, height)
     g = np.cumsum(inc, axis=0)
     f = float(np.sum(det_components(g)))
     f = max(f, 1e-300)

@@ -2,7 +2,9 @@
 
 - UAV kinematics (1): ``x += v T cos(theta)``, ``y += v T sin(theta)``,
   ``v = clamp(v + a T)``, ``theta += g T tan(phi) / v`` (x north, y east, theta
-  clockwise from north, bank positive = turn right).
+  clockwise from north, bank positive = turn right); the planner's exact alternative
+  is in :mod:`companion.maths.arcs`, and :func:`air_relative` gives the air-relative
+  state the planner uses in a wind.
 - Target constant-velocity model (2)-(3) with white-acceleration noise.
 - Radar range/bearing model (4)-(6) with range-proportional standard deviations.
 """
@@ -41,14 +43,38 @@ def uav_step(s: UAVState, u: Control, dt: float, limits: VehicleLimits) -> UAVSt
     return UAVState(float(north), float(east), float(speed), wrap_pi(float(course)))
 
 
+def air_relative(s: UAVState, wind: tuple[float, float]) -> UAVState:
+    """The state with airspeed and heading for speed and course: ground velocity less the
+    wind (the velocity it blows towards, n/e m/s); ``s`` itself in zero wind."""
+    if wind[0] == 0.0 and wind[1] == 0.0:
+        return s
+    vn = s.speed * math.cos(s.course) - wind[0]
+    ve = s.speed * math.sin(s.course) - wind[1]
+    return UAVState(s.north, s.east, math.hypot(vn, ve), math.atan2(ve, vn))
+
+
 def kinematics(
     north: ArrayLike, east: ArrayLike, speed: ArrayLike, course: ArrayLike,
     accel: ArrayLike, bank: ArrayLike, dt: float, limits: VehicleLimits,
+    model: str = "paper", wind: tuple[float, float] = (0.0, 0.0),
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Model (1), once: ``(north, east, speed, course)`` one step ``dt`` on under the
     control ``(accel, bank)``, for floats or broadcasting arrays (e.g. one state under
     a grid of controls). The speed is clamped to the limits and floored at 1 mm/s in
-    the turn; the course is not wrapped."""
+    the turn; the course is not wrapped. ``model="exact"`` holds the control over the
+    step (:func:`companion.maths.arcs.exact_steps`); with a ``wind``, speed and course are
+    air-relative and the position drifts by ``wind * dt``."""
+    if model == "exact":
+        from companion.maths.arcs import exact_steps  # arcs imports G from here
+
+        st = exact_steps(np.maximum(speed, 1e-3), accel, np.multiply(G, np.tan(bank)), dt,
+                         limits.speed_min, limits.speed_max, grad=False)
+        d = np.exp(1j * np.asarray(course, dtype=float)) * st.move
+        return (np.add(north, d.real + wind[0] * dt), np.add(east, d.imag + wind[1] * dt),
+                st.speed, np.add(course, st.turn))
+    if wind[0] != 0.0 or wind[1] != 0.0:
+        n, e, v, th = kinematics(north, east, speed, course, accel, bank, dt, limits)
+        return np.add(n, wind[0] * dt), np.add(e, wind[1] * dt), v, th
     return (
         np.add(north, np.multiply(np.multiply(speed, dt), np.cos(course))),
         np.add(east, np.multiply(np.multiply(speed, dt), np.sin(course))),

@@ -13,11 +13,11 @@
       <description>Range/bearing measurement of a ground target by the onboard radar (paper eqs. 4-6).</description>
       <field type="uint64_t" name="time_usec" units="us">Measurement time on the autopilot's clock (time since boot).</field>
       <field type="uint16_t" name="target_id">Radar track id of the target.</field>
-      <field type="float" name="range" units="m">Slant-free ground range from the UAV to the target.</field>
+      <field type="float" name="range" units="m">Range from the UAV to the target: the slant range as a radar measures it, or the horizontal range when flags bit 1 is set.</field>
       <field type="float" name="bearing" units="rad">Bearing of the target from the UAV, clockwise from true north, in (-pi, pi].</field>
       <field type="float" name="range_std" units="m">Range standard deviation; 0 = unknown (use the configured radar model).</field>
       <field type="float" name="bearing_std" units="rad">Bearing standard deviation; 0 = unknown (use the configured radar model).</field>
-      <field type="uint8_t" name="flags">Bit 0: measurement valid.</field>
+      <field type="uint8_t" name="flags">Bit 0: measurement valid. Bit 1: range is horizontal (planar, the paper's model); clear: slant range.</field>
     </message>
     <message id="53001" name="NO_FLY_ZONE">
       <description>A no-fly zone and the danger zone around it, as seen by the obstacle sensor; circle or ellipse, static or moving.</description>

@@ -1,12 +1,15 @@
-"""Radar measurements awaiting fusion, each paired with the UAV state at its own time."""
+"""Radar measurements awaiting fusion, each paired with the UAV state at its own time
+(and, for a slant range, with the UAV's height above the target's ground then)."""
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
 import itertools
+import math
 from collections import deque
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 from companion.maths.motion import carry
 from companion.stats import ServiceStats
@@ -78,12 +81,24 @@ class RadarCadence:
         return s[-1] + n * period - tol
 
 
-class RadarQueue:
-    """Pending measurements, their cadence, and the wait for one that is due."""
+def _ground_unknown() -> float | None:
+    return None
 
-    def __init__(self, history: StateHistory, stats: ServiceStats) -> None:
+
+class RadarQueue:
+    """Pending measurements, their cadence, and the wait for one that is due.
+
+    ``ground_altitude`` gives the altitude of the target's ground on the datum of the
+    history's ``altitude_m`` (None: not known yet, the default). A slant measurement is
+    taken with the UAV's height above that ground (``RadarMeasurement.height``; NaN if
+    the ground is unknown, and the tracker then rejects it rather than guess).
+    """
+
+    def __init__(self, history: StateHistory, stats: ServiceStats,
+                 ground_altitude: Callable[[], float | None] = _ground_unknown) -> None:
         self._history = history
         self._stats = stats
+        self._ground_altitude = ground_altitude
         self._pending: list[tuple[int, RadarMeasurement]] = []
         self.cadence = RadarCadence()
         self._news = asyncio.Event()  # set on every measurement and position taken
@@ -111,7 +126,8 @@ class RadarQueue:
         """Remove the measurements up to ``t_us``, oldest first, each paired with the UAV
         state at its time: the state latest at/before it carried forward (gap <=
         MAX_STATE_GAP_S), else the state on the turn joining the states either side (a
-        position was lost). A measurement with no such state is rejected and counted."""
+        position was lost). A measurement with no such state is rejected and counted.
+        A slant measurement gets the height of that latest sample above the ground."""
         due = sorted((p for p in self._pending if p[0] <= t_us), key=lambda p: p[0])
         self._pending = [p for p in self._pending if p[0] > t_us]
         fixes = []
@@ -126,6 +142,10 @@ class RadarQueue:
             if uav is None:
                 self._stats.reject("radar_no_recent_state")
                 continue
+            if meas.slant:
+                ground = self._ground_altitude()
+                height = math.nan if ground is None else sample.altitude_m - ground
+                meas = replace(meas, height=height)
             fixes.append(RadarFix(m_us, meas, uav))
         return fixes
 

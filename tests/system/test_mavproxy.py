@@ -32,11 +32,14 @@ def free_udp_port() -> int:
 
 @pytest.mark.sitl
 @pytest.mark.timeout(90)
-def test_mavproxy_sees_guided_and_position(tmp_path: Path) -> None:
+@pytest.mark.parametrize("name", ["reference", "physical-jsbsim"])
+def test_mavproxy_sees_guided_and_position(tmp_path: Path, name: str) -> None:
     mavproxy = mavproxy_path()
     if mavproxy is None:
         pytest.skip("mavproxy.py is not installed (pip install MAVProxy)")
-    scenario = load_scenario("reference")
+    if name == "physical-jsbsim":
+        pytest.importorskip("jsbsim")  # the declared optional extra; the test extra has it
+    scenario = load_scenario(name)
     data = scenario.model_dump()
     data["duration_s"] = 14.0
     data["autopilot_params"]["AIRSPEED_MAX"] = 27  # a scenario override, served as ArduPlane's
@@ -73,6 +76,8 @@ def test_mavproxy_sees_guided_and_position(tmp_path: Path) -> None:
         north, east, _ = scenario.origin.frame.to_ned(int(match[1]) * 1e-7, int(match[2]) * 1e-7)
         assert abs(north) < 1000 and abs(east) < 1000, (north, east)
 
+        if name != "reference":  # the JSBSim aircraft: seen, in GUIDED, where it should be
+            return
         gcs.stdin.write("fence list\n")
         gcs.stdin.flush()
         assert out.wait_for(r"5004 0 [-\d.]+ [-\d.]+ [-\d.]+ p1=80", 15), out.text

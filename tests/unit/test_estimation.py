@@ -12,30 +12,34 @@ from companion.errors import EstimationError
 from companion.estimation import RadarModel, RadarTargetTracker, TrackerConfig
 from companion.types import RadarMeasurement
 
+#: Per-axis variance of the degE7 rounding of the UAV position (uniform over a step of
+#: 1e-7 deg of latitude on the WGS-84 equator radius), written out independently.
+QUANT_VAR = (1e-7 * math.pi / 180.0 * 6378137.0) ** 2 / 12.0
 
-def _meas(t, r, b, rs=0.0, bs=0.0):
+
+def _meas(t: float, r: float, b: float, rs: float = 0.0, bs: float = 0.0) -> RadarMeasurement:
     return RadarMeasurement(time=t, range=r, bearing=b, range_std=rs, bearing_std=bs)
 
 
-def _polar(rel):
+def _polar(rel: np.ndarray) -> tuple[float, float]:
     return math.hypot(rel[0], rel[1]), math.atan2(rel[1], rel[0])
 
 
-def _jac_cart(r, b):
+def _jac_cart(r: float, b: float) -> np.ndarray:
     """d(n, e)/d(r, b) by central differences of n = r cos b, e = r sin b."""
-    def f(rr, bb):
+    def f(rr: float, bb: float) -> np.ndarray:
         return np.array([rr * math.cos(bb), rr * math.sin(bb)])
     hr, hb = 1e-6 * r, 1e-7
     return np.column_stack([(f(r + hr, b) - f(r - hr, b)) / (2 * hr),
                             (f(r, b + hb) - f(r, b - hb)) / (2 * hb)])
 
 
-def _spd(p):
+def _spd(p: np.ndarray) -> None:
     np.testing.assert_array_equal(p, p.T)
     assert np.all(np.linalg.eigvalsh(p) > 0.0)
 
 
-def _truth_q(dt, q):
+def _truth_q(dt: float, q: float) -> np.ndarray:
     """White-acceleration Q, written out independently (per axis, interleaved state)."""
     out = np.zeros((4, 4))
     for pos, vel in ((0, 2), (1, 3)):
@@ -45,14 +49,15 @@ def _truth_q(dt, q):
     return out
 
 
-def test_estimate_before_any_measurement_raises():
+def test_estimate_before_any_measurement_raises() -> None:
     with pytest.raises(EstimationError):
         RadarTargetTracker().estimate(0.0)
 
 
-def test_initialisation_polar_to_cartesian():
+def test_initialisation_polar_to_cartesian() -> None:
     cfg = TrackerConfig(init_speed_std=7.0)
-    trk = RadarTargetTracker(cfg, RadarModel(sigma_r=0.01, sigma_phi=1e-4))
+    trk = RadarTargetTracker(cfg, RadarModel(sigma_r=0.01, sigma_phi=1e-4,
+                                             uav_position_std_m=0.3))
     uav = np.array([100.0, -50.0])
     r, b = 500.0, 0.6
     assert trk.update(_meas(3.0, r, b), uav)
@@ -66,14 +71,18 @@ def test_initialisation_polar_to_cartesian():
     np.testing.assert_allclose(est.velocity, [0.0, 0.0])
     jac = _jac_cart(lam * r, b)
     rcov = np.diag([(0.01 * r) ** 2, (1e-4 * r) ** 2])
-    np.testing.assert_allclose(est.cov[:2, :2], jac @ rcov @ jac.T, rtol=1e-5, atol=1e-5)
+    # plus the UAV position's error: its degE7 rounding and the navigation noise
+    uav_cov = np.eye(2) * (QUANT_VAR + 0.3**2)
+    np.testing.assert_allclose(est.cov[:2, :2], jac @ rcov @ jac.T + uav_cov, rtol=1e-5,
+                               atol=1e-5)
     np.testing.assert_allclose(est.cov[2:, 2:], np.eye(2) * 49.0)
     np.testing.assert_allclose(est.cov[:2, 2:], 0.0)
     _spd(est.cov)
     assert not est.stale and est.time == 3.0
 
 
-def _ekf_update(x, p, z, uav, rcov):
+def _ekf_update(x: np.ndarray, p: np.ndarray, z: tuple[float, float], uav: np.ndarray,
+                rcov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One textbook EKF range/bearing update, written independently of the source."""
     dn, de = x[0] - uav[0], x[1] - uav[1]
     r2 = dn * dn + de * de
@@ -99,10 +108,12 @@ def _ekf_update(x, p, z, uav, rcov):
         (0.0, 0.01, None, 0.01),  # only bearing std given
     ],
 )
-def test_update_matches_independent_ekf_with_the_right_noise(rs, bs, expected_r_std,
-                                                              expected_b_std):
+def test_update_matches_independent_ekf_with_the_right_noise(
+    rs: float, bs: float, expected_r_std: float | None, expected_b_std: float | None
+) -> None:
     cfg = TrackerConfig(accel_noise=0.4, method="ekf")
-    trk = RadarTargetTracker(cfg, RadarModel(sigma_r=0.02, sigma_phi=2e-4))
+    trk = RadarTargetTracker(cfg, RadarModel(sigma_r=0.02, sigma_phi=2e-4,
+                                             uav_position_std_m=0.4))
     uav0 = np.array([0.0, 0.0])
     trk.update(_meas(0.0, 400.0, 0.5), uav0)
     prior = trk.estimate(1.0)  # predicted belief at the next measurement time
@@ -112,26 +123,29 @@ def test_update_matches_independent_ekf_with_the_right_noise(rs, bs, expected_r_
     post = trk.estimate(1.0)
     r_std = expected_r_std if expected_r_std is not None else 0.02 * z[0]
     b_std = expected_b_std if expected_b_std is not None else 2e-4 * z[0]
-    xn, pn = _ekf_update(prior.mean, prior.cov, z, uav1, np.diag([r_std**2, b_std**2]))
+    # the UAV position variance enters R through the polar Jacobian at the prediction
+    uav_var = QUANT_VAR + 0.4**2
+    r_pred2 = float(np.sum((prior.mean[:2] - uav1) ** 2))
+    rcov = np.diag([r_std**2 + uav_var, b_std**2 + uav_var / r_pred2])
+    xn, pn = _ekf_update(prior.mean, prior.cov, z, uav1, rcov)
     np.testing.assert_allclose(post.mean, xn, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(post.cov, pn, rtol=1e-7, atol=1e-9)
     # and a different R would have given a measurably different posterior
-    _, p_other = _ekf_update(prior.mean, prior.cov, z, uav1,
-                             np.diag([(2 * r_std) ** 2, (2 * b_std) ** 2]))
+    _, p_other = _ekf_update(prior.mean, prior.cov, z, uav1, 1.5 * rcov)
     assert not np.allclose(post.cov, p_other, rtol=1e-3)
 
 
-def test_noise_floors_apply_for_tiny_stds():
+def test_noise_floors_apply_for_tiny_stds() -> None:
     cfg = TrackerConfig(min_std_range=0.5, min_std_bearing=1e-3)
-    trk = RadarTargetTracker(cfg)
+    trk = RadarTargetTracker(cfg, RadarModel(uav_position_std_m=0.0))
     trk.update(_meas(0.0, 10.0, 0.2), np.zeros(2))  # 6) gives 0.1 m, 1e-3 rad
     est = trk.estimate(0.0)
     jac = _jac_cart(10.0, 0.2)
-    np.testing.assert_allclose(est.cov[:2, :2], jac @ np.diag([0.25, 1e-6]) @ jac.T,
-                               rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(est.cov[:2, :2], jac @ np.diag([0.25, 1e-6]) @ jac.T
+                               + np.eye(2) * QUANT_VAR, rtol=1e-5, atol=1e-6)
 
 
-def test_prediction_is_constant_velocity_with_white_acceleration_q():
+def test_prediction_is_constant_velocity_with_white_acceleration_q() -> None:
     cfg = TrackerConfig(accel_noise=0.7)
     trk = RadarTargetTracker(cfg)
     trk.update(_meas(0.0, 300.0, 0.0), np.zeros(2))
@@ -144,7 +158,7 @@ def test_prediction_is_constant_velocity_with_white_acceleration_q():
     np.testing.assert_allclose(e4.cov, a @ e1.cov @ a.T + _truth_q(3.0, 0.7), rtol=1e-10)
 
 
-def test_coasting_grows_covariance_and_does_not_move_the_filter():
+def test_coasting_grows_covariance_and_does_not_move_the_filter() -> None:
     trk = RadarTargetTracker()
     for k in range(10):
         trk.update(_meas(float(k), 300.0 + k, 0.1), np.array([5.0 * k, 0.0]))
@@ -161,7 +175,7 @@ def test_coasting_grows_covariance_and_does_not_move_the_filter():
     assert trk.update(_meas(10.0, 310.0, 0.1), np.array([50.0, 0.0]))
 
 
-def test_out_of_order_and_invalid_measurements_are_rejected():
+def test_out_of_order_and_invalid_measurements_are_rejected() -> None:
     trk = RadarTargetTracker()
     assert trk.update(_meas(5.0, 300.0, 0.1), np.zeros(2))
     before = trk.estimate(5.0)
@@ -174,7 +188,7 @@ def test_out_of_order_and_invalid_measurements_are_rejected():
     np.testing.assert_array_equal(after.mean, before.mean)
 
 
-def test_stale_flag():
+def test_stale_flag() -> None:
     cfg = TrackerConfig(stale_after_s=5.0)
     trk = RadarTargetTracker(cfg)
     trk.update(_meas(10.0, 300.0, 0.1), np.zeros(2))
@@ -186,7 +200,7 @@ def test_stale_flag():
     assert trk.last_measurement_time == 15.5
 
 
-def test_reset_forgets_track():
+def test_reset_forgets_track() -> None:
     trk = RadarTargetTracker()
     trk.update(_meas(10.0, 300.0, 0.1), np.zeros(2))
     trk.reset()
@@ -198,7 +212,7 @@ def test_reset_forgets_track():
                                [200.0 * math.cos(-0.3), 200.0 * math.sin(-0.3)], rtol=1e-3)
 
 
-def test_bearing_wraparound_due_south():
+def test_bearing_wraparound_due_south() -> None:
     """Target due south: bearings straddle +-pi. Without a wrapped residual the
     2 pi jump would throw the estimate hundreds of metres east/west."""
     rng = np.random.default_rng(5)
@@ -224,7 +238,7 @@ def test_bearing_wraparound_due_south():
     assert float(err @ np.linalg.solve(est.cov[:2, :2], err)) < chi2.ppf(0.999, 2)
 
 
-def test_bearing_alternating_plus_minus_pi_noise_free():
+def test_bearing_alternating_plus_minus_pi_noise_free() -> None:
     trk = RadarTargetTracker(TrackerConfig(accel_noise=0.05))
     for k in range(20):
         b = math.pi - 1e-3 if k % 2 == 0 else -math.pi + 1e-3
@@ -234,7 +248,7 @@ def test_bearing_alternating_plus_minus_pi_noise_free():
         assert abs(est.position[1]) < 5.0
 
 
-def test_covariance_spd_after_many_updates():
+def test_covariance_spd_after_many_updates() -> None:
     rng = np.random.default_rng(9)
     trk = RadarTargetTracker(TrackerConfig(accel_noise=0.2))
     tgt = np.array([0.0, 0.0, 3.0, -2.0])
@@ -253,7 +267,7 @@ def test_covariance_spd_after_many_updates():
     assert est.position_std == pytest.approx(math.sqrt(est.cov[0, 0] + est.cov[1, 1]))
 
 
-def test_nees_consistency_monte_carlo():
+def test_nees_consistency_monte_carlo() -> None:
     """A CV target driven by the same white acceleration the filter assumes, seen from
     a circling UAV with the range-proportional noise of (6): the average NEES of the
     full state after convergence lies in the two-sided 95 % chi-square bounds."""
@@ -262,7 +276,7 @@ def test_nees_consistency_monte_carlo():
     q, sig_r, sig_p, v_std = 0.3, 0.01, 1e-4, 5.0
     cfg = TrackerConfig(accel_noise=q, init_speed_std=v_std, stale_after_s=100.0,
                         lost_after_s=100.0)
-    radar = RadarModel(sigma_r=sig_r, sigma_phi=sig_p)
+    radar = RadarModel(sigma_r=sig_r, sigma_phi=sig_p, uav_position_std_m=0.0)
     a = np.eye(4)
     a[0, 2] = a[1, 3] = dt
     lq = np.linalg.cholesky(_truth_q(dt, q))
@@ -292,10 +306,11 @@ def test_nees_consistency_monte_carlo():
     assert np.mean((per_step > lo) & (per_step < hi)) > 0.8
 
 
-def test_converted_update_matches_independent_linear_kalman_update():
+def test_converted_update_matches_independent_linear_kalman_update() -> None:
     """The default update: the measurement as a debiased position, fused linearly."""
     cfg = TrackerConfig(accel_noise=0.4)
-    trk = RadarTargetTracker(cfg, RadarModel(sigma_r=0.02, sigma_phi=2e-4))
+    trk = RadarTargetTracker(cfg, RadarModel(sigma_r=0.02, sigma_phi=2e-4,
+                                             uav_position_std_m=0.7))
     trk.update(_meas(0.0, 400.0, 0.5), np.zeros(2))
     prior = trk.estimate(1.0)
     uav = np.array([30.0, 10.0])
@@ -305,7 +320,7 @@ def test_converted_update_matches_independent_linear_kalman_update():
     lam = math.exp(0.5 * var_b)
     z = uav + lam * r * np.array([math.cos(b), math.sin(b)])
     jac = _jac_cart(lam * r, b)
-    rc = jac @ np.diag([var_r, var_b]) @ jac.T
+    rc = jac @ np.diag([var_r, var_b]) @ jac.T + np.eye(2) * (QUANT_VAR + 0.7**2)
     hmat = np.hstack([np.eye(2), np.zeros((2, 2))])
     s = hmat @ prior.cov @ hmat.T + rc
     k = prior.cov @ hmat.T @ np.linalg.inv(s)
@@ -317,13 +332,14 @@ def test_converted_update_matches_independent_linear_kalman_update():
     np.testing.assert_allclose(post.cov, p, rtol=1e-7, atol=1e-9)
 
 
-def test_converted_update_survives_a_target_turning_under_the_uav():
+def test_converted_update_survives_a_target_turning_under_the_uav() -> None:
     """The EKF linearises about the prediction; with the UAV a few metres from a target
     that turns, the prediction error is comparable to the range and the EKF's update
     goes wrong, while the converted update stays within centimetres."""
     errors = {}
     for method in ("converted", "ekf"):
-        trk = RadarTargetTracker(TrackerConfig(accel_noise=0.5, method=method))
+        trk = RadarTargetTracker(TrackerConfig(accel_noise=0.5, method=method),
+                                 RadarModel(uav_position_std_m=0.0))  # exact UAV positions
         rng = np.random.default_rng(3)
         worst = 0.0
         for k in range(40):
@@ -347,7 +363,7 @@ def test_converted_update_survives_a_target_turning_under_the_uav():
     assert errors["ekf"] > 5 * errors["converted"]
 
 
-def test_settings_are_validated_where_declared():
+def test_settings_are_validated_where_declared() -> None:
     """The radar model and the filter tuning are the field config's sections: the same
     bounds hold when the code builds them."""
     from pydantic import ValidationError

@@ -105,7 +105,8 @@ def test_the_core_decides_with_the_configured_objective() -> None:
         assert est is not None
         pb = build_problem(0.0, UAV, est, [], dt=1.0, horizon=core.config.horizon,
                            limits=core.config.limits, radar=core.config.radar,
-                           objective=objective)  # type: ignore[arg-type]
+                           objective=objective,  # type: ignore[arg-type]
+                           model=core.config.model)
         assert d.info_gain == pytest.approx(pb.tracking_value(np.concatenate(d.plan)))
         gains[objective] = d.info_gain
     assert len({round(v, 6) for v in gains.values()}) == 3

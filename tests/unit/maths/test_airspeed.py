@@ -48,7 +48,11 @@ def test_the_setpoint_follows_the_acceleration_and_stays_in_the_limits() -> None
     assert airspeed_setpoint(uav, -1.0, lim, 2.0) == pytest.approx(max(18.0, lim.speed_min))
     assert airspeed_setpoint(uav, 100.0, lim, 1.0) == lim.speed_max
     assert airspeed_setpoint(uav, -100.0, lim, 1.0) == lim.speed_min
-    # the ground speed is clamped before the wind: at speed_max into a headwind, still max
+    # in a wind the planner's speed is the airspeed, clamped to the limits either way
     assert airspeed_setpoint(uav, 100.0, lim, 1.0, (-3.0, 0.0)) == lim.speed_max
-    # a tailwind at the lowest ground speed would ask for less than speed_min
     assert airspeed_setpoint(uav, -100.0, lim, 1.0, (3.0, 0.0)) == lim.speed_min
+    # the airspeed (23 m/s into a 3 m/s headwind) plus a T; a wild report is ignored
+    assert airspeed_setpoint(uav, 1.0, lim, 2.0, (-3.0, 0.0)) == pytest.approx(
+        min(25.0, lim.speed_max))
+    assert airspeed_setpoint(uav, 1.0, lim, 2.0, (math.nan, 0.0)) == pytest.approx(
+        min(22.0, lim.speed_max))

@@ -1,0 +1,89 @@
+"""The error of the UAV position the simulated autopilot reports (scenario ``navigation``).
+
+A GNSS-aided navigation solution is off by a slowly wandering bias plus fast noise.
+Per horizontal axis the error is a first-order Gauss-Markov bias ``b`` of std
+``bias_std_m`` and correlation time ``bias_tau_s``, discretised exactly over each
+physics step ``dt``::
+
+    b[k+1] = a b[k] + sqrt(1 - a^2) bias_std_m w[k],   a = exp(-dt / bias_tau_s),
+
+started from its stationary distribution, plus white noise of std ``white_std_m``
+drawn afresh each physics step. The error is a function of the physics steps only,
+not of how often it is read, so a MAVLink run (GLOBAL_POSITION_INT at its stream
+rate) and an in-process run of the same seed report the same positions at the same
+times. The radar measures from the true position.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from companion.estimation import RadarModel
+from companion.types import FloatArray, UAVState
+from sim_autopilot.scenario import Navigation, Scenario
+
+__all__ = ["NAVIGATION_STREAM", "NavigationError", "navigation_rng", "radar_model_for"]
+
+#: Spawn key of the navigation error's random stream (apart from the world's others).
+NAVIGATION_STREAM = 1002
+
+
+def navigation_rng(seed: int) -> np.random.Generator:
+    """The navigation error's random stream of run ``seed``."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(NAVIGATION_STREAM,)))
+
+
+class NavigationError:
+    """Gauss-Markov bias plus white noise on the reported north/east position."""
+
+    def __init__(self, spec: Navigation | None, rng: np.random.Generator) -> None:
+        self._spec = spec
+        self._rng = rng
+        self._bias = np.zeros(2)
+        self._white = np.zeros(2)
+        if spec is not None:
+            self._bias = rng.standard_normal(2) * spec.bias_std_m
+            self._white = rng.standard_normal(2) * spec.white_std_m
+
+    @property
+    def active(self) -> bool:
+        return self._spec is not None
+
+    @property
+    def offset(self) -> FloatArray:
+        """The current error (m, north and east): reported minus true position."""
+        return self._bias + self._white
+
+    def step(self, dt: float) -> None:
+        """Advance the bias by ``dt`` and draw the white noise of the new step."""
+        spec = self._spec
+        if spec is None:
+            return
+        a = math.exp(-dt / spec.bias_tau_s)
+        w = self._rng.standard_normal(4)
+        self._bias = a * self._bias + math.sqrt(1.0 - a * a) * spec.bias_std_m * w[:2]
+        self._white = spec.white_std_m * w[2:]
+
+    def reported(self, state: UAVState) -> UAVState:
+        """``state`` as the navigation solution reports it (the velocity is exact)."""
+        if self._spec is None:
+            return state
+        dn, de = self.offset
+        return UAVState(state.north + float(dn), state.east + float(de), state.speed,
+                        state.course)
+
+
+def radar_model_for(scenario: Scenario) -> RadarModel:
+    """The companion's radar model for a sim run of ``scenario``: its radar stds and
+    the navigation error it flies with (the white part in R, the bias as a consider
+    variance). The sim holds the altitude exactly, so the height is taken as exact."""
+    nav = scenario.navigation
+    return RadarModel(
+        scenario.radar.sigma_r,
+        scenario.radar.sigma_phi,
+        uav_position_std_m=0.0 if nav is None else nav.white_std_m,
+        uav_position_bias_std_m=0.0 if nav is None else nav.bias_std_m,
+        uav_height_std_m=0.0,
+    )

@@ -1,0 +1,46 @@
+# The `physical` world flown by a 6-DoF aircraft: JSBSim's J3Cub (shipped with the jsbsim
+# package; pip install '.[jsbsim]'), under ArduPlane-like inner loops (roll rate loop,
+# sideslip damper, TECS-like throttle and pitch). The limits come from its envelope: it
+# stalls near 17 m/s and cruises at 25-33 m/s, so AIRSPEED_MIN 20 and AIRSPEED_MAX 32;
+# its wind and gusts go through JSBSim's atmosphere.
+name: physical-jsbsim
+description: "The physical world flown by JSBSim's J3Cub under ArduPlane-like inner loops; 5 m/s wind, 120 m altitude, UAV faster than its target, a zone astride the road after a bend."
+duration_s: 150
+origin: {lat_deg: 47.397742, lon_deg: 8.545594, alt_m: 488.0}
+uav:
+  north: -150
+  east: -250
+  speed: 24
+  heading_deg: 90
+  altitude_m: 120
+  limits: {speed_min: 20, speed_max: 32, accel_max: 1.5, bank_max_deg: 35}
+  dynamics: jsbsim
+  airframe: J3Cub
+target:
+  path: [[0, 0], [0, 1000], [700, 1700], [700, 3200]]
+  speed: 15
+radar: {sigma_r: 0.01, sigma_phi: 0.0001, period_s: 1.0, geometry: slant}
+navigation: {white_std_m: 1.0, bias_std_m: 1.5, bias_tau_s: 60}
+wind: {speed_mps: 5, from_deg: 240, gust_std_mps: 0.5}
+obstacle_detection_range_m: 500
+obstacles:
+  - {north: 350, east: 1350, r_nofly: 60, r_danger: 120}
+randomize:
+  uav_position_std_m: 50
+  obstacle_position_std_m: 20
+# ArduPlane's parameters for this airframe: the airspeed envelope and roll limit of
+# uav.limits (the J3Cub's envelope); cruise at the start airspeed; stall prevention on (ArduPlane's default:
+# the bank is capped by the load factor near AIRSPEED_MIN). Roll: RLL2SRV_TCONST at
+# ArduPlane's 0.5 s, and a 45 deg/s roll-rate limit (ArduPlane's default RLL2SRV_RMAX is
+# 0, no limit; a large airframe rolls no faster). TECS at its defaults.
+autopilot_params:
+  AIRSPEED_MIN: 20
+  AIRSPEED_MAX: 32
+  AIRSPEED_CRUISE: 24
+  ROLL_LIMIT_DEG: 35
+  STALL_PREVENTION: 1
+  RLL2SRV_TCONST: 0.5
+  RLL2SRV_RMAX: 45
+  TECS_TIME_CONST: 5
+  TECS_CLMB_MAX: 5
+  TECS_SINK_MIN: 2

@@ -1,0 +1,65 @@
+"""The paper's reference scenarios fly as they did before the ArduPlane-like response and wind
+existed: a scripted GUIDED flight of each (forced rolls, speed changes, the 3 s lapse into
+the autopilot's own loiter) ends in the state pinned here, computed before those models
+were added. A scenario that sets none of ``uav.response``, ``wind`` keeps today's model.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from companion.mavlink import constants as mav
+from companion.mavlink.messages import attitude_target_fields, change_speed_params
+from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
+from sim_autopilot.scenario import load_scenario
+from sim_autopilot.world import World
+
+
+def scripted_flight(name: str, seed: int = 3) -> tuple[float, ...]:
+    """(north, east, speed, course, bank) of the vehicle after a 16 s scripted flight."""
+    scenario = load_scenario(name)
+    world = World(scenario, seed)
+    modes = mode_machine_for(world, scenario.uav.speed)
+    airframe = GuidedAirframe(world, modes)
+    lim = scenario.uav.limits
+    for k in range(10):
+        bank = math.radians(20.0 if k < 5 else -25.0)
+        modes.set_attitude_target(attitude_target_fields(bank, k * 1000), world.time)
+        if k in (0, 6):
+            target = lim.speed_max if k == 0 else lim.speed_min
+            modes.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED,
+                          change_speed_params(target, 0.5 * lim.accel_max), world.time)
+        airframe.advance_to(k + 1.0)
+    airframe.advance_to(16.0)  # the forced roll lapses at 12 s: the autopilot's loiter
+    v = world.vehicle
+    return v.north, v.east, v.speed, v.course, v.bank
+
+
+PINNED = {
+    'corridor': (-54.352174652191444, 59.96991216430958, 13.999999999999892,
+        -1.1224726779095429, -0.6108652381980153),
+    'crossing': (-100.11582771225295, 137.05671373274225, 13.999999999999892,
+        -0.7734068275106805, -0.6108652381980153),
+    'ellipse': (-194.82207982590532, 188.23903347177384, 13.999999999999892,
+        -0.5988739023112513, -0.6108652381980153),
+    'fast-obstacle': (-194.82207982590532, 188.23903347177384, 13.999999999999892,
+        -0.5988739023112513, -0.6108652381980153),
+    'reference': (-194.82207982590532, 188.23903347177384, 13.999999999999892,
+        -0.5988739023112513, -0.6108652381980153),
+    'standoff': (-189.2761372170836, 189.1859820701323, 18.0,
+        -0.46569472498021147, -0.6108652381980153),
+    'start-inside': (-215.77963600035886, 186.27705281310358, 13.999999999999892,
+        -0.5988739023112513, -0.6108652381980153),
+}
+
+
+@pytest.mark.parametrize("name", sorted(PINNED))
+def test_reference_scenarios_fly_as_before(name: str) -> None:
+    assert scripted_flight(name) == pytest.approx(PINNED[name], rel=1e-12, abs=1e-9)
+
+
+def test_the_papers_reference_scenarios_are_pinned() -> None:
+    assert set(PINNED) == {"reference", "crossing", "corridor", "ellipse", "fast-obstacle",
+                           "start-inside", "standoff"}
