@@ -64,6 +64,28 @@ def _num(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def _zone_json(z: Zone) -> dict[str, Any]:
+    """One zone of a record: a circle or an ellipse by its centre and radii; a fence
+    polygon also by its absolute (north, east) ``vertices`` and whether it is the
+    ``inclusion`` fence (the report draws it from them)."""
+    out: dict[str, Any] = {
+        "id": z.zone_id,
+        "north": _num(z.north),
+        "east": _num(z.east),
+        "r_nofly": _num(z.r_nofly),
+        "r_danger": _num(z.r_danger),
+        "vel_north": _num(z.vel_north),
+        "vel_east": _num(z.vel_east),
+        "minor_ratio": _num(z.minor_ratio),
+        "orientation_deg": _num(math.degrees(z.orientation)),
+        "time": _num(z.time),
+    }
+    if z.vertices is not None:
+        out["vertices"] = [[_num(z.north + dn), _num(z.east + de)] for dn, de in z.vertices]
+        out["inclusion"] = z.inclusion
+    return out
+
+
 def record_to_json(rec: DecisionRecord) -> dict[str, Any]:
     """The JSON object of one decision (stable keys; documented in docs/field-config.md)."""
     est: dict[str, Any] | None = None
@@ -87,21 +109,7 @@ def record_to_json(rec: DecisionRecord) -> dict[str, Any]:
             "altitude_m": _num(rec.altitude_m),
         },
         "target": est,
-        "obstacles": [
-            {
-                "id": z.zone_id,
-                "north": _num(z.north),
-                "east": _num(z.east),
-                "r_nofly": _num(z.r_nofly),
-                "r_danger": _num(z.r_danger),
-                "vel_north": _num(z.vel_north),
-                "vel_east": _num(z.vel_east),
-                "minor_ratio": _num(z.minor_ratio),
-                "orientation_deg": _num(math.degrees(z.orientation)),
-                "time": _num(z.time),
-            }
-            for z in rec.zones
-        ],
+        "obstacles": [_zone_json(z) for z in rec.zones],
         "control": {"accel": _num(rec.control.accel),
                     "bank_deg": _num(math.degrees(rec.control.bank))},
         "airspeed_cmd": _num(rec.airspeed_cmd),

@@ -5,8 +5,10 @@ Follows ``libraries/AC_Fence/AC_Fence.cpp`` with the ``FENCE_*`` parameters of
 
 * The fence types in play are ``FENCE_TYPE`` (Plane's default: the polygon fence only)
   while ``FENCE_ENABLE`` is set, and only those present (``AC_Fence::present()``): the
-  polygon fence is present when exclusion circles are loaded (the sim serves its static
-  obstacles as exclusion circles with ``--fence``); the circle about home
+  polygon fence is present when fence items are loaded (the sim serves its static
+  obstacles with ``--fence``: exclusion circles, exclusion polygons and inclusion
+  polygons); it is breached inside any exclusion or outside any inclusion polygon
+  (``AC_PolyFence_loader::breached()``, FENCE_OPTIONS' union bit clear); the circle about home
   (``FENCE_RADIUS``) and the altitude limits (``FENCE_ALT_MAX`` / ``FENCE_ALT_MIN``) are
   always present. The minimum-altitude fence arms itself once the vehicle is
   ``FENCE_MARGIN`` above it (``auto_enable_fence_floor()``).
@@ -16,8 +18,9 @@ Follows ``libraries/AC_Fence/AC_Fence.cpp`` with the ``FENCE_*`` parameters of
   vehicle is back inside.
 * :meth:`SimFence.location_within` is ``check_destination_within_fence()`` (what
   DO_REPOSITION refuses), :meth:`SimFence.return_point` the target of
-  ``Plane::fence_check()``'s GUIDED action: the polygon fence's return point if there is
-  one (the sim loads none: exclusion circles only), else home; at ``FENCE_RET_ALT``
+  ``Plane::fence_check()``'s GUIDED action: the polygon fence's return point (no
+  FENCE_RETURN_POINT item is loaded, so with an inclusion polygon the centre of its
+  bounding box, ``AC_PolyFence_loader::calculate_centroid()``), else home; at ``FENCE_RET_ALT``
   above home if set, else half way between the safe minimum and maximum altitudes, or
   ``RTL_ALTITUDE`` when those are inconsistent.
 
@@ -63,6 +66,42 @@ class ExclusionCircle:
     def contains(self, north: float, east: float) -> bool:
         return math.hypot(north - self.north, east - self.east) < self.radius
 
+    def breached(self, north: float, east: float) -> bool:
+        return self.contains(north, east)
+
+
+@dataclass(frozen=True, slots=True)
+class FencePolygon:
+    """A loaded polygon: MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION (5002) or, with
+    ``inclusion``, _INCLUSION (5001) items; vertices (north, east) in order."""
+
+    vertices: tuple[tuple[float, float], ...]
+    inclusion: bool = False
+
+    def contains(self, north: float, east: float) -> bool:
+        """``Polygon_outside()`` negated: the even-odd rule."""
+        inside = False
+        pts = self.vertices
+        for (n0, e0), (n1, e1) in zip(pts, pts[1:] + pts[:1], strict=True):
+            if (n0 > north) != (n1 > north) and \
+                    east < e0 + (north - n0) * (e1 - e0) / (n1 - n0):
+                inside = not inside
+        return inside
+
+    def breached(self, north: float, east: float) -> bool:
+        """Inside an exclusion, outside an inclusion."""
+        return self.contains(north, east) != self.inclusion
+
+    def return_point(self) -> tuple[float, float]:
+        """``calculate_centroid()``: the middle of the bounding box."""
+        ns = [n for n, _ in self.vertices]
+        es = [e for _, e in self.vertices]
+        return 0.5 * (min(ns) + max(ns)), 0.5 * (min(es) + max(es))
+
+
+#: One loaded fence item group.
+FenceShape = ExclusionCircle | FencePolygon
+
 
 def fence_names(types: int) -> str:
     """``AC_Fence::get_fence_names()``: "Circle fence", "Max Alt and Polygon fences"."""
@@ -76,9 +115,9 @@ def fence_names(types: int) -> str:
 class SimFence:
     """Fence state of one vehicle (see the module docstring)."""
 
-    def __init__(self, params: ParamTable, circles: Iterable[ExclusionCircle] = ()) -> None:
+    def __init__(self, params: ParamTable, circles: Iterable[FenceShape] = ()) -> None:
         self.params = params
-        self.circles: tuple[ExclusionCircle, ...] = tuple(circles)
+        self.circles: tuple[FenceShape, ...] = tuple(circles)
         self.breaches = 0
         self.breach_count = 0
         self.breach_time_ms = 0
@@ -88,8 +127,9 @@ class SimFence:
 
     # -- configuration -----------------------------------------------------------------
 
-    def load(self, circles: Iterable[ExclusionCircle]) -> None:
-        """Replace the polygon fence (the fence items a ground station can download)."""
+    def load(self, circles: Iterable[FenceShape]) -> None:
+        """Replace the polygon fence (the fence items a ground station can download):
+        exclusion circles and exclusion or inclusion polygons."""
         self.circles = tuple(circles)
 
     def disable_floor(self) -> None:
@@ -147,7 +187,7 @@ class SimFence:
         if on & FENCE_TYPE_CIRCLE:
             new |= self._check_circle(math.hypot(north, east), now)
         if on & FENCE_TYPE_POLYGON:
-            inside = any(c.contains(north, east) for c in self.circles)
+            inside = any(c.breached(north, east) for c in self.circles)
             new |= self._simple(FENCE_TYPE_POLYGON, inside, now)
         return new
 
@@ -203,7 +243,7 @@ class SimFence:
                 return False
         if on & FENCE_TYPE_CIRCLE and math.hypot(north, east) > self._p("FENCE_RADIUS"):
             return False
-        return not (on & FENCE_TYPE_POLYGON and any(c.contains(north, east)
+        return not (on & FENCE_TYPE_POLYGON and any(c.breached(north, east)
                                                    for c in self.circles))
 
     def return_point(self) -> tuple[float, float, float]:
@@ -221,7 +261,10 @@ class SimFence:
             alt = self.rtl_altitude()
         else:
             alt = 0.5 * (safe_min + safe_max)
-        # No FENCE_RETURN_POINT item and no inclusion polygon: home (fence_check()).
+        # No FENCE_RETURN_POINT item: an inclusion polygon's centroid, else home.
+        for c in self.circles:
+            if isinstance(c, FencePolygon) and c.inclusion:
+                return (*c.return_point(), alt)
         return 0.0, 0.0, alt
 
     def rtl_altitude(self) -> float:

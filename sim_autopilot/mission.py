@@ -2,14 +2,20 @@
 
 With ``--fence`` the static obstacles are the vehicle's loaded fence: one
 ``MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION`` of radius r_nofly (the semi-major axis for an
-ellipse) per static zone, downloadable with MISSION_REQUEST_LIST / MISSION_REQUEST(_INT)
-(mission_type FENCE) as ``MissionItemProtocol_Fence`` serves it, and the same circles are
-what the vehicle's own fence checks (:class:`sim_autopilot.fence.SimFence`). Missions and
-rally points are empty; uploads are refused (MAV_MISSION_UNSUPPORTED).
+ellipse) per static circle or ellipse, and per polygon a run of
+``MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION`` (or ``_INCLUSION`` for an inclusion
+fence) items, one per vertex, each with param1 = the vertex count
+(``AC_PolyFence_loader::write_fence()``), downloadable with MISSION_REQUEST_LIST /
+MISSION_REQUEST(_INT) (mission_type FENCE) as ``MissionItemProtocol_Fence`` serves it,
+and the same shapes are what the vehicle's own fence checks
+(:class:`sim_autopilot.fence.SimFence`). Missions and rally points are empty; uploads are
+refused (MAV_MISSION_UNSUPPORTED).
 
 Without ``--fence`` the fence list is empty: a fenced zone is known to the companion from
 the start, before its obstacle sensor reports it, which is a different experiment from
-the paper's (and from the campaign's).
+the paper's (and from the campaign's). Polygons exist only as fence items (the obstacle
+sensor's NO_FLY_ZONE carries circles and ellipses): without ``--fence`` the companion
+never learns of them.
 """
 
 from __future__ import annotations
@@ -18,39 +24,63 @@ from typing import Any
 
 from companion.frames import LocalFrame
 from companion.mavlink import constants as mav
+from companion.mavlink.fence import POLYGON_VERTEX_EXCLUSION, POLYGON_VERTEX_INCLUSION
 from companion.mavlink.messages import f32
 from companion.mavlink.transports.base import Link, Message
 from companion.types import Zone
-from sim_autopilot.fence import ExclusionCircle
+from sim_autopilot.fence import ExclusionCircle, FencePolygon, FenceShape
 
 
 def static_zones(zones: list[Zone]) -> list[Zone]:
     return [z for z in zones if z.vel_north == 0.0 and z.vel_east == 0.0]
 
 
-def exclusion_circles(zones: list[Zone]) -> list[ExclusionCircle]:
-    """The fence the vehicle loads: the static zones' no-fly circles, as served."""
-    return [ExclusionCircle(z.north, z.east, f32(z.r_nofly)) for z in static_zones(zones)]
+def _absolute(zone: Zone) -> tuple[tuple[float, float], ...]:
+    assert zone.vertices is not None
+    return tuple((zone.north + n, zone.east + e) for n, e in zone.vertices)
+
+
+def fence_shapes(zones: list[Zone]) -> list[FenceShape]:
+    """The fence the vehicle loads, as served: the static circles' and ellipses' no-fly
+    circles, and the polygons (exclusion and inclusion)."""
+    return [ExclusionCircle(z.north, z.east, f32(z.r_nofly)) if z.vertices is None
+            else FencePolygon(_absolute(z), z.inclusion) for z in static_zones(zones)]
+
+
+#: The fence shapes under the name :mod:`sim_autopilot.endpoint` loads them by.
+exclusion_circles = fence_shapes
+
+
+def _item(command: int, lat: float, lon: float, param1: float) -> dict[str, Any]:
+    return {
+        "frame": mav.MAV_FRAME_GLOBAL,
+        "command": command,
+        "current": 0,
+        "autocontinue": 0,
+        "param1": param1,  # circle: radius; polygon vertex: the polygon's vertex count
+        "param2": 0.0,  # inclusion group (all inclusions in group 0)
+        "param3": 0.0,
+        "param4": 0.0,
+        "x": round(lat * 1e7),
+        "y": round(lon * 1e7),
+        "z": 0.0,
+    }
 
 
 def fence_items(zones: list[Zone], frame: LocalFrame) -> list[dict[str, Any]]:
     """MISSION_ITEM_INT fields (less targets and seq) of the fence."""
     items: list[dict[str, Any]] = []
     for zone in static_zones(zones):
-        lat, lon, _ = frame.to_geodetic(zone.north, zone.east)
-        items.append({
-            "frame": mav.MAV_FRAME_GLOBAL,
-            "command": mav.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
-            "current": 0,
-            "autocontinue": 0,
-            "param1": f32(zone.r_nofly),
-            "param2": 0.0,  # inclusion group (unused for exclusions)
-            "param3": 0.0,
-            "param4": 0.0,
-            "x": round(lat * 1e7),
-            "y": round(lon * 1e7),
-            "z": 0.0,
-        })
+        if zone.vertices is None:
+            lat, lon, _ = frame.to_geodetic(zone.north, zone.east)
+            items.append(_item(mav.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, lat, lon,
+                               f32(zone.r_nofly)))
+            continue
+        command = (POLYGON_VERTEX_INCLUSION if zone.inclusion
+                   else POLYGON_VERTEX_EXCLUSION)
+        for n, e in _absolute(zone):
+            lat, lon, _ = frame.to_geodetic(n, e)
+            items.append(_item(command, lat, lon, float(len(zone.vertices))))
     return items
 
 

@@ -38,7 +38,8 @@ def draw_zones(ax: Axes, zones: Sequence[dict[str, Any]], times: Sequence[float]
             a = 1.0 if not _moving(z) else 0.25 + 0.75 * k / max(1, len(ts) - 1)
             n, e = _centre(z, t)
             add_zone(ax, n, e, z["r_danger"], z["r_nofly"], minor_ratio=z["minor_ratio"],
-                     orientation=z["orientation"], alpha=a)
+                     orientation=z["orientation"], alpha=a, vertices=z.get("vertices"),
+                     inclusion=bool(z.get("inclusion")))
 
 
 def encounter_time(zone: dict[str, Any], runs: Sequence[RunResult]) -> float:
@@ -106,8 +107,13 @@ def plot_trajectories(path: Path, scenario: Scenario, runs: Sequence[RunResult],
 
 def _fit_view(ax: Axes, runs: Sequence[RunResult], tgt: np.ndarray) -> None:
     """Equal axes around the paths and the target, with room for a zone's boundary."""
-    pts = np.vstack([tgt, *(np.asarray(r.waypoints) for r in runs)])
-    pad = max([150.0, *(float(z["r_danger"]) for z in runs[0].zones)])
+    polygons = [z for z in runs[0].zones if z.get("vertices") is not None]
+    corners = [np.asarray(z["vertices"], dtype=float) + np.array([z["north"], z["east"]])
+               for z in polygons]
+    pts = np.vstack([tgt, *(np.asarray(r.waypoints) for r in runs), *corners])
+    pad = max([150.0, *(float(z["r_danger"]) for z in runs[0].zones
+                        if z.get("vertices") is None),
+               *(float(z["r_danger"] - z["r_nofly"]) + 50.0 for z in polygons)])
     (n0, e0), (n1, e1) = pts.min(axis=0) - pad, pts.max(axis=0) + pad
     # widen the shorter side to the axes' 3:2 shape, so equal axes fill the figure
     width, height = e1 - e0, n1 - n0

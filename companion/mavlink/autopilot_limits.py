@@ -18,12 +18,17 @@ from dataclasses import replace
 
 from companion.maths.models import VehicleLimits
 
-__all__ = ["LIMIT_PARAMS", "QUADPLANE_PARAMS", "AutopilotLimits", "load_factor_bank_cap"]
+__all__ = ["FENCE_PARAMS", "LIMIT_PARAMS", "QUADPLANE_PARAMS", "AutopilotLimits",
+           "load_factor_bank_cap"]
 
 #: Parameters that must be known before commanding (ArduPlane 4.5+ names).
 LIMIT_PARAMS = ("AIRSPEED_MIN", "AIRSPEED_MAX", "ROLL_LIMIT_DEG", "STALL_PREVENTION")
 #: Read too; Q_GUIDED_MODE exists only on a QuadPlane (no answer otherwise).
 QUADPLANE_PARAMS = ("Q_ENABLE", "Q_GUIDED_MODE")
+#: The circle fence about home (AC_Fence: FENCE_TYPE bit AC_FENCE_TYPE_CIRCLE = 2), a
+#: boundary every policy keeps inside; optional (no fence: nothing to keep inside).
+FENCE_PARAMS = ("FENCE_ENABLE", "FENCE_TYPE", "FENCE_RADIUS")
+FENCE_TYPE_CIRCLE = 2
 STALL_MIN_BANK = math.radians(25.0)
 REQUEST_EVERY_S = 1.0
 MAX_REQUESTS = 10  # per name: a firmware without it never answers
@@ -46,7 +51,8 @@ class AutopilotLimits:
         self._asked_at = -math.inf
 
     def missing(self) -> list[str]:
-        names = [n for n in (*LIMIT_PARAMS, *QUADPLANE_PARAMS) if n not in self.values]
+        names = [n for n in (*LIMIT_PARAMS, *QUADPLANE_PARAMS, *FENCE_PARAMS)
+                 if n not in self.values]
         if self.values.get("Q_ENABLE", 1.0) == 0.0 and "Q_GUIDED_MODE" in names:
             names.remove("Q_GUIDED_MODE")  # no QuadPlane: it does not exist
         return names
@@ -66,11 +72,26 @@ class AutopilotLimits:
 
     def on_value(self, name: str, value: float) -> bool:
         """Take a PARAM_VALUE; True when it is one of ours and new or changed."""
-        if name not in (*LIMIT_PARAMS, *QUADPLANE_PARAMS) or not math.isfinite(value):
+        if name not in (*LIMIT_PARAMS, *QUADPLANE_PARAMS, *FENCE_PARAMS) or \
+                not math.isfinite(value):
             return False
         changed = self.values.get(name) != value
         self.values[name] = float(value)
         return changed
+
+    @property
+    def fence_radius(self) -> float | None:
+        """FENCE_RADIUS (m) while the circle fence about home is on, else None.
+
+        ``AC_Fence::check_fence_circle()`` breaches beyond it whenever FENCE_ENABLE is set
+        and FENCE_TYPE has the circle bit (Plane's default FENCE_TYPE is the polygon only).
+        """
+        v = self.values
+        circle = int(v.get("FENCE_TYPE", 0.0)) & FENCE_TYPE_CIRCLE
+        if v.get("FENCE_ENABLE", 0.0) != 1.0 or not circle:
+            return None
+        radius = v.get("FENCE_RADIUS", 0.0)
+        return radius if radius > 0.0 else None
 
     @property
     def refusal(self) -> str:

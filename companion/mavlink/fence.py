@@ -1,21 +1,29 @@
-"""The fence, downloaded over the mission protocol (mission_type FENCE), as zones."""
+"""The fence, downloaded over the mission protocol (mission_type FENCE), as zones:
+exclusion circles and polygons become no-fly zones with a danger band, inclusion
+polygons and circles a fence the guidance keeps inside (:mod:`companion.zones.polygon`)."""
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Iterable, Mapping
-from typing import Any
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any, Final
 
 from companion.frames import LocalFrame
 from companion.mavlink import constants as mc
-from companion.mavlink.messages import fence_zone
+from companion.mavlink.messages import FENCE_ZONE_BASE, fence_item_ned, fence_zone
 from companion.stats import ServiceStats
 from companion.types import Zone
+from companion.zones import circle_boundary, polygon_zone
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FenceDownloader", "fence_zones"]
+__all__ = ["POLYGON_VERTEX_EXCLUSION", "POLYGON_VERTEX_INCLUSION", "FenceDownloader",
+           "boundary_summary", "fence_zones"]
+
+#: MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION / _EXCLUSION (common.xml).
+POLYGON_VERTEX_INCLUSION: Final = 5001
+POLYGON_VERTEX_EXCLUSION: Final = 5002
 
 
 class FenceDownloader:
@@ -100,19 +108,95 @@ class FenceDownloader:
         self._ask(now)
 
 
+def _polygon(run: Sequence[Mapping[str, Any]], frame: LocalFrame, buffer_m: float) -> Zone:
+    """A run of vertex items -> an exclusion polygon or an inclusion fence."""
+    try:
+        pts = [fence_item_ned(item, frame) for item in run]
+        return polygon_zone(FENCE_ZONE_BASE + int(run[0]["seq"]), pts, buffer_m,
+                            inclusion=int(run[0]["command"]) == POLYGON_VERTEX_INCLUSION)
+    except ValueError as exc:
+        if str(exc).startswith("fence_"):
+            raise
+        raise ValueError("fence_bad_polygon") from None
+
+
+def _inclusion_circle(item: Mapping[str, Any], frame: LocalFrame, buffer_m: float) -> Zone:
+    radius = float(item["param1"])
+    if not (math.isfinite(radius) and 0.0 < radius <= 50_000.0):
+        raise ValueError("fence_bad_radius")
+    n, e = fence_item_ned(item, frame)
+    return circle_boundary(FENCE_ZONE_BASE + int(item["seq"]), n, e, radius, buffer_m)
+
+
 def fence_zones(items: Iterable[Mapping[str, Any]], frame: LocalFrame, buffer_m: float,
                 stats: ServiceStats) -> list[Zone]:
-    """The zones of a downloaded fence; a bad item is counted and skipped."""
+    """The zones of a downloaded fence; a bad item (or polygon) is counted and skipped.
+
+    - ``MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION`` (5004): a no-fly circle, danger radius
+      ``buffer_m`` more (:func:`~companion.mavlink.messages.fence_zone`);
+    - a run of ``param1`` items ``MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION`` (5002), the
+      vertices in order (``AC_PolyFence_loader``'s storage): a no-fly polygon, the danger
+      zone the polygon grown by ``buffer_m``;
+    - the same of ``_INCLUSION`` (5001), and ``MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION`` (5003,
+      as its inscribed polygon): an inclusion fence, kept inside by ``buffer_m`` (the danger
+      band) and the guidance margin;
+    - anything else (the return point 5000, mission items) is ignored.
+    """
+    todo = list(items)
     zones: list[Zone] = []
-    for item in items:
+    k = 0
+    while k < len(todo):
+        item = todo[k]
         try:
+            command = int(item["command"])
+            if command in (POLYGON_VERTEX_EXCLUSION, POLYGON_VERTEX_INCLUSION):
+                count = int(float(item["param1"]))
+                run = todo[k:k + max(count, 1)]
+                k += max(count, 1)
+                if count < 3 or len(run) < count or any(
+                        int(x["command"]) != command or int(float(x["param1"])) != count
+                        for x in run):
+                    raise ValueError("fence_bad_polygon")
+                zones.append(_polygon(run, frame, buffer_m))
+                continue
+            k += 1
+            if command == mc.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION:
+                zones.append(_inclusion_circle(item, frame, buffer_m))
+                continue
             z = fence_zone(item, frame, buffer_m)
         except ValueError as exc:
             stats.reject(str(exc))
             continue
-        except (KeyError, TypeError):
+        except (KeyError, TypeError, OverflowError):
             stats.reject("fence_item_malformed")
             continue
         if z is not None:
             zones.append(z)
     return zones
+
+
+#: The zone id of the FENCE_RADIUS circle about home.
+RADIUS_FENCE_ID: Final = FENCE_ZONE_BASE - 1
+
+
+def boundary_zones(items: Iterable[Mapping[str, Any]] | None, frame: LocalFrame,
+                   buffer_m: float, stats: ServiceStats, radius: float | None,
+                   home: tuple[float, float] | None) -> list[Zone]:
+    """Every fence zone: the downloaded items (:func:`fence_zones`, none if not downloaded)
+    and, with FENCE_RADIUS in force and home known (NED m), the circle about home as an
+    inclusion fence with the danger band ``buffer_m``."""
+    zones = fence_zones(items, frame, buffer_m, stats) if items is not None else []
+    if radius is not None and home is not None and radius > buffer_m:
+        zones.append(circle_boundary(RADIUS_FENCE_ID, home[0], home[1], radius, buffer_m))
+    return zones
+
+
+def boundary_summary(zones: Sequence[Zone]) -> str:
+    """"2 exclusion circles, 1 exclusion polygon, 1 inclusion fence" for the log."""
+    kinds = {"exclusion circle": 0, "exclusion polygon": 0, "inclusion fence": 0}
+    for z in zones:
+        kind = ("inclusion fence" if z.inclusion else
+                "exclusion circle" if z.vertices is None else "exclusion polygon")
+        kinds[kind] += 1
+    return ", ".join(f"{n} {k}{'s' if n != 1 else ''}" for k, n in kinds.items() if n) \
+        or "no zones"

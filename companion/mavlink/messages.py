@@ -37,6 +37,10 @@ MAX_BEARING_STD_RAD = 1.0
 #: Ids of zones that do not come from NO_FLY_ZONE (whose ids are uint16) stay apart.
 ADSB_ZONE_BASE = 1 << 24
 FENCE_ZONE_BASE = 1 << 26
+#: RADAR_TARGET_MEASUREMENT.flags: bit 0 the measurement is valid; bit 1 the range is
+#: horizontal (the paper's planar model), clear: the slant range a real radar measures.
+RADAR_FLAG_VALID = 1
+RADAR_FLAG_PLANAR = 2
 ADSB_FLAGS_VALID_COORDS = 1
 ADSB_FLAGS_VALID_HEADING = 4
 ADSB_FLAGS_VALID_VELOCITY = 8
@@ -96,9 +100,11 @@ def radar_from_fields(fields: Mapping[str, Any], time_offset_s: float = 0.0) -> 
 
     Accepted: range in [0, 1e6] m, bearing in (-pi, pi] (float32 rounding of pi
     allowed), stds in [0, ``MAX_RANGE_STD_M``] m and [0, ``MAX_BEARING_STD_RAD``] rad
-    (0 = unknown: the configured radar model applies).
+    (0 = unknown: the configured radar model applies). ``flags`` bit 0: valid; bit 1
+    (``RADAR_FLAG_PLANAR``): the range is horizontal, else it is the slant range.
     """
-    if not int(fields.get("flags", 0)) & 1:
+    flags = int(fields.get("flags", 0))
+    if not flags & RADAR_FLAG_VALID:
         raise ValueError("radar_invalid_flag")
     r = float(fields["range"])
     b = float(fields["bearing"])
@@ -119,6 +125,7 @@ def radar_from_fields(fields: Mapping[str, Any], time_offset_s: float = 0.0) -> 
         range_std=rs,
         bearing_std=bs,
         target_id=int(fields.get("target_id", 0)),
+        slant=not flags & RADAR_FLAG_PLANAR,
     )
 
 
@@ -200,6 +207,13 @@ def fence_zone(fields: Mapping[str, Any], frame: LocalFrame, buffer_m: float) ->
     radius = float(fields["param1"])
     if not (math.isfinite(radius) and 0.0 < radius <= 50_000.0):
         raise ValueError("fence_bad_radius")
+    n, e = fence_item_ned(fields, frame)
+    return Zone(FENCE_ZONE_BASE + int(fields["seq"]), n, e, radius, radius + buffer_m)
+
+
+def fence_item_ned(fields: Mapping[str, Any], frame: LocalFrame) -> tuple[float, float]:
+    """(north, east) of a fence item's point (MISSION_ITEM_INT x, y in degE7); raises
+    ValueError ``fence_bad_position`` or ``fence_too_far``."""
     lat = int(fields["x"]) * 1e-7
     lon = int(fields["y"]) * 1e-7
     if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
@@ -207,7 +221,7 @@ def fence_zone(fields: Mapping[str, Any], frame: LocalFrame, buffer_m: float) ->
     n, e, _ = frame.to_ned(lat, lon)
     if abs(n) > MAX_ABS_NED_M or abs(e) > MAX_ABS_NED_M:
         raise ValueError("fence_too_far")
-    return Zone(FENCE_ZONE_BASE + int(fields["seq"]), n, e, radius, radius + buffer_m)
+    return n, e
 
 
 def wind_vector(direction_deg: float, speed: float) -> tuple[float, float]:
@@ -304,16 +318,19 @@ def global_position_int(
     }
 
 
-def attitude(state: UAVState, bank: float, time_boot_ms: int) -> dict[str, Any]:
-    """ATTITUDE: roll = bank, level pitch, yaw = course (no wind: yaw equals course)."""
+def attitude(state: UAVState, bank: float, time_boot_ms: int, *,
+             heading: float | None = None, airspeed: float | None = None) -> dict[str, Any]:
+    """ATTITUDE: roll = bank, level pitch, yaw = the heading (None: the course, as in calm
+    air) turning at the coordinated rate g tan(bank) / airspeed (None: the ground speed)."""
+    v = state.speed if airspeed is None else airspeed
     return {
         "time_boot_ms": int(time_boot_ms),
         "roll": f32(bank),
         "pitch": 0.0,
-        "yaw": f32(state.course),
+        "yaw": f32(state.course if heading is None else heading),
         "rollspeed": 0.0,
         "pitchspeed": 0.0,
-        "yawspeed": f32(G * math.tan(bank) / max(state.speed, 1e-3)),
+        "yawspeed": f32(G * math.tan(bank) / max(v, 1e-3)),
     }
 
 
@@ -332,7 +349,9 @@ def vfr_hud(
 
 
 def radar_target_measurement(m: RadarMeasurement, valid: bool = True) -> dict[str, Any]:
-    """RADAR_TARGET_MEASUREMENT (private dialect, id 53000)."""
+    """RADAR_TARGET_MEASUREMENT (private dialect, id 53000); a planar measurement sets
+    ``RADAR_FLAG_PLANAR`` (the measurement's ``height`` stays on this side)."""
+    flags = (RADAR_FLAG_VALID if valid else 0) | (0 if m.slant else RADAR_FLAG_PLANAR)
     return {
         "time_usec": round(m.time * 1e6),
         "target_id": m.target_id,
@@ -340,7 +359,7 @@ def radar_target_measurement(m: RadarMeasurement, valid: bool = True) -> dict[st
         "bearing": f32(m.bearing),
         "range_std": f32(m.range_std),
         "bearing_std": f32(m.bearing_std),
-        "flags": 1 if valid else 0,
+        "flags": flags,
     }
 
 

@@ -20,6 +20,7 @@ from companion.mavlink import constants as mc
 from companion.mavlink.messages import (
     attitude_target_fields,
     change_speed_params,
+    f32,
     follow_target_fields,
 )
 from companion.mavlink.transports.base import Link
@@ -54,6 +55,9 @@ class Outbox:
         self._link = link
         self._target = target
         self.failures = 0
+        #: The autopilot answered GUIDED_CHANGE_SPEED UNSUPPORTED (an ArduPlane built
+        #: without AP_PLANE_OFFBOARD_GUIDED_SLEW_ENABLED): speeds go as DO_CHANGE_SPEED.
+        self.speed_by_do_change = False
 
     def send(self, name: str, /, **fields: Any) -> bool:
         try:
@@ -86,7 +90,14 @@ class Outbox:
                           param5=p[4], param6=p[5], param7=p[6])
 
     def change_speed(self, airspeed: float, rate: float) -> None:
-        """MAV_CMD_GUIDED_CHANGE_SPEED: airspeed (ArduPlane denies groundspeed), ramp |a|."""
+        """MAV_CMD_GUIDED_CHANGE_SPEED: airspeed (ArduPlane denies groundspeed), ramp |a|.
+
+        Where it is unsupported, MAV_CMD_DO_CHANGE_SPEED (airspeed type, throttle
+        unchanged): ``Plane::do_change_speed()`` takes the new airspeed at once, with no
+        ramp of ours; TECS then limits the rate."""
+        if self.speed_by_do_change:
+            self.command_long(mc.MAV_CMD_DO_CHANGE_SPEED, 0.0, f32(airspeed), -1.0)
+            return
         p1, p2, p3 = change_speed_params(airspeed, rate)
         self.to_autopilot("COMMAND_INT", frame=mc.MAV_FRAME_GLOBAL,
                           command=mc.MAV_CMD_GUIDED_CHANGE_SPEED, current=0, autocontinue=0,

@@ -2,8 +2,9 @@
 
 One reader takes every received message. The vehicle's system id (and a ``udpin``
 link's peer) comes from its autopilot stream (:mod:`companion.mavlink.identity`);
-only that system is listened to (others are rejected and counted), and commanding
-waits until its position stream has confirmed it. Bad input is decoded by
+only that system is listened to (others are rejected and counted; the target's GPS
+beacon is :mod:`companion.mavlink.beacon`'s), and commanding waits until its position
+stream has confirmed it. Bad input is decoded by
 :mod:`companion.mavlink.messages`, whose ``ValueError(reason)`` is counted by reason,
 and the small state holders of :mod:`companion.vehicle` keep what was learned. Around
 it run the heartbeat (1 Hz), the bank re-sender (ArduPlane drops a forced roll after
@@ -22,7 +23,8 @@ from companion.config import FieldConfig
 from companion.mavlink import constants as mc
 from companion.mavlink import inputs
 from companion.mavlink.autopilot_limits import AutopilotLimits
-from companion.mavlink.fence import FenceDownloader, fence_zones
+from companion.mavlink.beacon import BeaconInput
+from companion.mavlink.fence import FenceDownloader, boundary_summary, boundary_zones
 from companion.mavlink.identity import reports_autopilot_state
 from companion.mavlink.messages import (
     MAX_BEARING_STD_RAD,
@@ -36,11 +38,12 @@ from companion.mavlink.transports.base import Link, Message
 from companion.mavlink.vehicle_identity import VehicleIdentity
 from companion.stats import ServiceStats
 from companion.types import TargetEstimate
+from companion.vehicle.beacon import Fix, merge_fixes
 from companion.vehicle.clock import CLOCK_RESET_MS, ClockOrder
 from companion.vehicle.history import StateHistory, StateSample
 from companion.vehicle.origin import OriginResolver
 from companion.vehicle.port import Authority, Severity, Snapshot, VehiclePort
-from companion.vehicle.radar import RadarFix, RadarQueue
+from companion.vehicle.radar import RadarQueue
 from companion.vehicle.trigger import DecisionTrigger
 from companion.vehicle.watch import AutopilotWatch
 from companion.vehicle.zones import ZoneBook
@@ -82,9 +85,13 @@ class MavlinkVehicle(VehiclePort):
             config.origin.frame() if config.origin is not None else None, mav.home_wait_s)
         self.zones = ZoneBook(config.obstacles.zone_timeout_s)
         self.history = StateHistory()
-        self.radar = RadarQueue(self.history, stats)
+        # Slant ranges need the height above home: altitudes here are above sea level.
+        self.radar = RadarQueue(self.history, stats, lambda: None if self.origin.frame is None
+                                else self.origin.frame.alt_m)
         self.fence = FenceDownloader(self.outbox.to_autopilot)
+        self.beacon = BeaconInput(config.target, stats, clock, lambda: self.origin.frame)
         self.autopilot_limits = AutopilotLimits()
+        self.home: tuple[float, float] | None = None  # lat, lon of HOME_POSITION
         self.limits_changed = False  # new autopilot limits for the decision step
         self.refused = False  # the vehicle is one the companion must not fly
         self.wind = (0.0, 0.0)
@@ -101,6 +108,7 @@ class MavlinkVehicle(VehiclePort):
         self._handlers: dict[str, Callable[[Message], None]] = {
             "GLOBAL_POSITION_INT": self._on_position,
             "RADAR_TARGET_MEASUREMENT": self._on_radar,
+            "FOLLOW_TARGET": self.beacon.not_beacon,  # the beacon's: companion.mavlink.beacon
             "NO_FLY_ZONE": lambda m: inputs.on_zone(self, m),
             "ADSB_VEHICLE": lambda m: inputs.on_adsb(self, m),
             "WIND": self._on_wind,
@@ -132,8 +140,8 @@ class MavlinkVehicle(VehiclePort):
         return Snapshot(sample, self.zones.in_view(sample.t_ms * 1e-3), self.wind,
                         self.authority())
 
-    def take_radar(self, t_us: int) -> list[RadarFix]:
-        return self.radar.take(t_us)
+    def take_radar(self, t_us: int) -> list[Fix]:
+        return merge_fixes(self.radar.take(t_us), self.beacon.take(t_us))
 
     async def await_radar(self, t_ms: int, period_ms: int) -> None:
         await self.radar.await_due(t_ms, period_ms)
@@ -297,8 +305,11 @@ class MavlinkVehicle(VehiclePort):
         mav = self.config.mavlink
         if self.vehicle_id is None:
             self.stats.reject("no_vehicle_yet")
-        elif msg.src_system != self.vehicle_id:
-            self.stats.reject("foreign_system")
+        elif (msg.name == "ADSB_VEHICLE"
+              and msg.src_system in self.config.obstacles.adsb_receiver_sysids):
+            self._guarded(handler, msg)  # a MAVLink ADS-B receiver with its own system id
+        elif msg.src_system != self.vehicle_id:  # the target's beacon, else foreign_system
+            self._guarded(self.beacon.handler(msg, self.vehicle_id), msg)
         elif msg.src_component == mav.component_id:
             self.stats.reject("own_identity")  # an echo of our own traffic, or a spoof
         elif msg.name in AUTOPILOT_ONLY and msg.src_component != mav.autopilot_component:
@@ -387,13 +398,14 @@ class MavlinkVehicle(VehiclePort):
         for msg_id in STREAM_IDS:
             self.outbox.command_long(mc.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
         self.outbox.command_long(mc.MAV_CMD_SET_MESSAGE_INTERVAL, mc.MSG_ID_HEARTBEAT, 1e6)
-        if self.origin.frame is None:
+        if self.home is None:  # the origin (unless configured) and FENCE_RADIUS's centre
             self.outbox.command_long(mc.MAV_CMD_REQUEST_MESSAGE, mc.MSG_ID_HOME_POSITION)
 
     def _on_home(self, msg: Message) -> None:
-        if self.origin.on_home(int(msg["latitude"]) * 1e-7, int(msg["longitude"]) * 1e-7,
-                               int(msg["altitude"]) * 1e-3):
-            self._refresh_fence()
+        lat, lon = int(msg["latitude"]) * 1e-7, int(msg["longitude"]) * 1e-7
+        self.origin.on_home(lat, lon, int(msg["altitude"]) * 1e-3)
+        self.home = (lat, lon)  # the centre of FENCE_RADIUS
+        self.refresh_fence()
 
     def _on_position(self, msg: Message) -> None:
         if msg.src_component != self.config.mavlink.autopilot_component:
@@ -406,7 +418,7 @@ class MavlinkVehicle(VehiclePort):
             self.stats.reject("waiting_for_origin")
             return
         if not had_frame:
-            self._refresh_fence()
+            self.refresh_fence()
         _, state, alt = uav_state_from_global_position(msg.fields, frame)
         if not all(math.isfinite(v) for v in (state.north, state.east, state.speed, alt)):
             raise ValueError("position_not_finite")
@@ -414,6 +426,7 @@ class MavlinkVehicle(VehiclePort):
         if not self._in_clock_order(sample):
             return
         self.history.add(sample)
+        self.beacon.on_autopilot(sample.t_ms, self._clock())
         self.radar.poke()
         self.trigger.offer(sample)
 
@@ -444,6 +457,7 @@ class MavlinkVehicle(VehiclePort):
         """A new clock or a new vehicle: no track, no setpoint; radar before the cut goes."""
         self.history.clear()
         self.radar.restart(radar_cut_us)
+        self.beacon.restart()
         self.zones.clear_live()
         self.hold = None
         self._epoch += 1
@@ -463,17 +477,19 @@ class MavlinkVehicle(VehiclePort):
 
     def _on_mission_count(self, msg: Message) -> None:
         if self.fence.on_count(msg.fields, self._clock()):
-            self._refresh_fence()
+            self.refresh_fence()
 
     def _on_mission_item(self, msg: Message) -> None:
         if self.fence.on_item(msg.fields, self._clock()):
-            self._refresh_fence()
+            self.refresh_fence()
 
-    def _refresh_fence(self) -> None:
-        frame = self.origin.frame
-        if frame is None or self.fence.items is None:
+    def refresh_fence(self) -> None:
+        frame, radius = self.origin.frame, self.autopilot_limits.fence_radius
+        if frame is None or (self.fence.items is None and radius is None):
             return
-        zones = fence_zones(self.fence.items, frame,
-                            self.config.obstacles.fence_danger_buffer_m, self.stats)
+        home = None if self.home is None else frame.to_ned(*self.home)[:2]
+        zones = boundary_zones(self.fence.items, frame,
+                               self.config.obstacles.fence_danger_buffer_m, self.stats,
+                               radius, home)
         self.zones.set_static(zones)
-        log.info("%d fence exclusion circles in use", len(zones))
+        log.info("fence in use: %s", boundary_summary(zones))

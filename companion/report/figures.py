@@ -146,6 +146,10 @@ def draw_zone(ax: Any, z: dict[str, Any], alpha: float = 1.0) -> None:
 
     verts = zone_vertices(z)
     if verts is not None:
+        if z.get("inclusion"):  # the fence to stay inside: its edge, the area left clear
+            ax.add_patch(Polygon([(e, n) for n, e in verts], closed=True, fill=False,
+                                 edgecolor="tab:red", lw=1.2, alpha=alpha))
+            return
         ax.add_patch(Polygon([(e, n) for n, e in verts], closed=True,
                              **{**NOFLY_STYLE, "alpha": NOFLY_STYLE["alpha"] * alpha}))
         return

@@ -2,8 +2,9 @@
 test and the simulator's metrics ask of a danger or no-fly boundary.
 
 :func:`shape_of` picks the class for a :class:`~companion.types.Zone`; a new kind of
-zone (e.g. a fence polygon) is one more :class:`ZoneShape` subclass and its branch
-there.
+zone is one more :class:`ZoneShape` subclass and its branch there. A zone with
+``vertices`` is a :class:`Polygon` (an exclusion polygon, or with ``inclusion`` a fence
+to stay inside).
 """
 
 from __future__ import annotations
@@ -13,14 +14,19 @@ import numpy as np
 from companion.types import FloatArray, Zone
 from companion.zones.base import ZoneShape
 from companion.zones.ellipse import Circle, Ellipse
+from companion.zones.polygon import Polygon, circle_boundary, polygon_problem, polygon_zone
 
 __all__ = [
     "Circle",
     "Ellipse",
+    "Polygon",
     "ZoneShape",
+    "circle_boundary",
     "danger_shape",
     "in_collision_cone",
     "nofly_shape",
+    "polygon_problem",
+    "polygon_zone",
     "shape_of",
     "signed_distance",
 ]
@@ -28,7 +34,10 @@ __all__ = [
 
 def shape_of(zone: Zone, radius: float) -> ZoneShape:
     """The zone's boundary of (semi-major) ``radius``: a circle or an ellipse of the
-    zone's axis ratio and orientation."""
+    zone's axis ratio and orientation; for a polygon, the polygon grown by ``radius -
+    r_nofly`` (so ``r_nofly`` gives the polygon and ``r_danger`` its danger band)."""
+    if zone.vertices is not None:
+        return Polygon(zone, radius - zone.r_nofly)
     cls = Circle if zone.is_circle else Ellipse
     return cls(zone, radius, zone.axis_ratio)
 

@@ -7,8 +7,8 @@ in question, so a caller predicting centres over a horizon (:meth:`ZoneShape.tra
 evaluates every waypoint against its own centre.
 
 Every method is answerable by any closed shape: circles and ellipses implement them
-through the map to the unit circle (:mod:`companion.zones.ellipse`); a polygon would
-implement them with its exact signed distance.
+through the map to the unit circle (:mod:`companion.zones.ellipse`); polygons and
+inclusion fences through their exact signed distance (:mod:`companion.zones.polygon`).
 """
 
 from __future__ import annotations
@@ -62,6 +62,11 @@ class ZoneShape(ABC):
     def clearance_bound(self, rel: FloatArray) -> float:
         """A lower bound on the distance to the boundary from the offset ``rel`` (shape
         (1, 2)) outside it (zones that cannot be reached need not be constrained)."""
+
+    def range_to(self, rel: FloatArray) -> float:
+        """How far the zone is for the obstacle sensor's range (``guidance`` keeps zones
+        within it): the centre's distance (the paper's reading of the sensor range)."""
+        return float(np.hypot(rel[0], rel[1]))
 
     @abstractmethod
     def time_to_collision(self, rel: FloatArray, rel_vel: FloatArray) -> float | None:

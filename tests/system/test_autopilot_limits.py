@@ -36,3 +36,32 @@ async def test_no_airspeed_demand_above_the_autopilots_max(tmp_path: Path) -> No
     assert s["decisions_missed"] == 0
     assert 0.0 < s["max_airspeed_cmd_mps"] <= 22.0 + 1e-3
     assert not [k for k in s["commands_rejected"] if k.startswith("cmd_178_")]
+
+
+async def test_without_guided_change_speed_airspeeds_go_as_do_change_speed(
+        tmp_path: Path) -> None:
+    """An ArduPlane built without the GUIDED slew commands answers GUIDED_CHANGE_SPEED
+    UNSUPPORTED; the companion then sends DO_CHANGE_SPEED, which the autopilot takes."""
+    from companion.mavlink import constants as mc
+    from companion.testing.faultproxy import TO_SERVER
+
+    text = (resources.files("sim_autopilot") / "scenarios" / "reference.yaml").read_text()
+    data = yaml.safe_load(text)
+    data["duration_s"] = 40
+    data["autopilot_params"]["SIM_GUIDED_SLEW"] = 0
+    path = tmp_path / "no-slew.yaml"
+    path.write_text(yaml.safe_dump(data))
+    async with Rig(tmp_path, scenario=str(path),
+                   clock=Clock(lockstep=True, decision_timeout_s=2.0)) as rig:
+        await rig.start()
+        s = await rig.wait_sim(timeout=200)
+        await rig.stop_companion()
+        sent = [m for _, m in rig.messages(TO_SERVER, mc.MSG_ID_COMMAND_LONG)
+                if m["command"] == mc.MAV_CMD_DO_CHANGE_SPEED]
+        guided = [m for _, m in rig.messages(TO_SERVER, mc.MSG_ID_COMMAND_INT)
+                  if m["command"] == mc.MAV_CMD_GUIDED_CHANGE_SPEED]
+    assert s["decisions_missed"] == 0
+    assert len(guided) <= 2  # refused once (and perhaps once in flight), then never again
+    assert len(sent) >= 30  # one a decision from then on
+    assert all(m["param1"] == 0 and 12.0 <= m["param2"] <= 30.0 for m in sent)  # airspeed
+    assert not [k for k in s["commands_rejected"] if k.startswith("cmd_178_")]

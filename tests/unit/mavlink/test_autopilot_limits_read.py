@@ -9,6 +9,7 @@ import pytest
 
 from companion.maths.models import VehicleLimits
 from companion.mavlink.autopilot_limits import (
+    FENCE_PARAMS,
     LIMIT_PARAMS,
     AutopilotLimits,
     load_factor_bank_cap,
@@ -20,7 +21,8 @@ FIELD = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 def known(**values: float) -> AutopilotLimits:
     lim = AutopilotLimits()
     base = {"AIRSPEED_MIN": 12.0, "AIRSPEED_MAX": 30.0, "ROLL_LIMIT_DEG": 35.0,
-            "STALL_PREVENTION": 0.0, "Q_ENABLE": 0.0}
+            "STALL_PREVENTION": 0.0, "Q_ENABLE": 0.0, "FENCE_ENABLE": 0.0, "FENCE_TYPE": 4.0,
+            "FENCE_RADIUS": 300.0}
     for name, value in {**base, **values}.items():
         lim.on_value(name, value)
     return lim
@@ -28,7 +30,7 @@ def known(**values: float) -> AutopilotLimits:
 
 def test_asks_for_what_is_missing_once_a_second() -> None:
     lim = AutopilotLimits()
-    assert set(LIMIT_PARAMS) <= set(lim.due(0.0))
+    assert set(LIMIT_PARAMS) | set(FENCE_PARAMS) <= set(lim.due(0.0))
     assert lim.due(0.5) == []
     assert not lim.complete and lim.intersect(FIELD) == FIELD
     assert known().due(10.0) == []  # Q_ENABLE 0: no Q_GUIDED_MODE to ask for
@@ -56,3 +58,16 @@ def test_a_quadplane_guiding_as_vtol_is_refused() -> None:
     assert known().refusal == ""
     assert known(Q_ENABLE=1.0).refusal == ""
     assert "Q_GUIDED_MODE" in known(Q_ENABLE=1.0, Q_GUIDED_MODE=1.0).refusal
+
+
+@pytest.mark.parametrize(("enable", "fence_type", "radius", "expected"), [
+    (1.0, 2.0, 250.0, 250.0),   # the circle fence on
+    (1.0, 7.0, 250.0, 250.0),   # circle among altitude and polygon
+    (1.0, 4.0, 250.0, None),    # Plane's default FENCE_TYPE: polygon only
+    (0.0, 2.0, 250.0, None),    # fence off
+    (1.0, 2.0, 0.0, None),
+])
+def test_the_circle_fence_about_home(enable: float, fence_type: float, radius: float,
+                                     expected: float | None) -> None:
+    lim = known(FENCE_ENABLE=enable, FENCE_TYPE=fence_type, FENCE_RADIUS=radius)
+    assert lim.fence_radius == expected
