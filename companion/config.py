@@ -33,6 +33,7 @@ from companion.frames import LocalFrame
 from companion.guidance import GuidanceConfig, GuidanceSection
 from companion.guidance.fallback import FallbackSettings
 from companion.types import VehicleSection, section
+from companion.vehicle.beacon import TargetSection
 
 __all__ = [
     "COMMAND_LINE",
@@ -45,6 +46,7 @@ __all__ = [
     "RadarSection",
     "SetpointsSection",
     "SigningSection",
+    "TargetSection",
     "TrackerSection",
     "VehicleSection",
     "load_config",
@@ -132,7 +134,7 @@ class MavlinkSection:
 
 @section
 class ObstaclesSection:
-    """Obstacle inputs besides NO_FLY_ZONE: ADS-B traffic and fence exclusion circles."""
+    """Obstacle inputs besides NO_FLY_ZONE: ADS-B traffic and the autopilot's fence."""
 
     adsb_protection_radius_m: float = Field(default=150.0, gt=0, description="No-fly radius "
                                             "around ADS-B traffic.")
@@ -143,11 +145,24 @@ class ObstaclesSection:
                            "coordinates required) as moving zones; velocity from `hor_velocity` "
                            "and `heading` when both are flagged valid.")
     use_fence: bool = Field(default=True, description="Download the fence (mission protocol, "
-                            "mission_type FENCE) on every connection; each "
-                            "`MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION` becomes a static zone. Other "
-                            "fence items are ignored.")
-    fence_danger_buffer_m: float = Field(default=70.0, ge=0, description="A fence circle's "
-                                         "danger radius is its radius plus this.")
+                            "mission_type FENCE) on every connection: exclusion circles and "
+                            "polygons become static no-fly zones, inclusion polygons and "
+                            "circles a boundary every policy keeps inside. Other fence items "
+                            "(the return point) are ignored.")
+    fence_danger_buffer_m: float = Field(default=70.0, ge=0, description="m, the danger band "
+                                         "of a fence zone: an exclusion circle's or polygon's "
+                                         "danger zone is it grown by this; an inclusion "
+                                         "fence's lies this far inside its edge.")
+    adsb_vertical_band_m: float | None = Field(default=None, gt=0, description="m: ADS-B "
+                                               "traffic whose altitude (flagged valid) is more "
+                                               "than this above or below ours is ignored (its "
+                                               "zone dropped). `null`: every report counts, "
+                                               "whatever its altitude (the planar model).")
+    adsb_receiver_sysids: tuple[int, ...] = Field(default=(), description="System ids of "
+                                                  "MAVLink ADS-B receivers whose ADSB_VEHICLE "
+                                                  "reports are taken besides the vehicle's own "
+                                                  "(a receiver with its own system id); "
+                                                  "anything else from them is still refused.")
     zone_timeout_s: float = Field(default=5.0, gt=0, description="A NO_FLY_ZONE or ADS-B zone "
                                   "not refreshed for this long (autopilot clock) is forgotten; "
                                   "fence zones stay.")
@@ -158,6 +173,13 @@ class ObstaclesSection:
         prot = info.data.get("adsb_protection_radius_m")
         if prot is not None and v < prot:
             raise ValueError("adsb_danger_radius_m must not be below adsb_protection_radius_m")
+        return v
+
+    @field_validator("adsb_receiver_sysids")
+    @classmethod
+    def _system_ids(cls, v: tuple[int, ...]) -> tuple[int, ...]:
+        if any(not 1 <= s <= 255 for s in v):
+            raise ValueError("system ids are 1..255")
         return v
 
 
@@ -246,6 +268,15 @@ class FieldConfig(BaseModel):
                                          "HOME_POSITION, else its first position. It never "
                                          "changes during a run.")
     logging: LoggingSection = Field(default_factory=LoggingSection)
+    target: TargetSection = Field(default_factory=TargetSection)
+
+    @field_validator("target")
+    @classmethod
+    def _beacon_not_vehicle(cls, v: TargetSection, info: ValidationInfo) -> TargetSection:
+        mav = info.data.get("mavlink")
+        if v.beacon and mav is not None and v.beacon_system_id == mav.system_id:
+            raise ValueError("beacon_system_id is the vehicle's mavlink.system_id")
+        return v
 
     def guidance_config(self) -> GuidanceConfig:
         """The :class:`GuidanceConfig` the service (and an equivalent campaign) runs with."""

@@ -19,9 +19,9 @@ from typing import Protocol
 from companion.decision_log import DecisionRecord
 from companion.step import DecisionStep, StepResult
 from companion.types import Mode
+from companion.vehicle.beacon import Fix
 from companion.vehicle.history import StateSample
 from companion.vehicle.port import Severity, Snapshot, VehiclePort
-from companion.vehicle.radar import RadarFix
 
 log = logging.getLogger(__name__)
 
@@ -88,8 +88,8 @@ class DecisionLoop:
         self._sinks = tuple(sinks)
         self._fault: str | None = None
 
-    def prepare(self, sample: StateSample) -> tuple[Snapshot, list[RadarFix]]:
-        """The port's view at ``sample`` and the radar measurements due by then."""
+    def prepare(self, sample: StateSample) -> tuple[Snapshot, Sequence[Fix]]:
+        """The port's view at ``sample`` and the radar (and beacon) fixes due by then."""
         return self.port.snapshot(sample), self.port.take_radar(sample.t_ms * 1000)
 
     def cycle(self, sample: StateSample) -> DecisionRecord:

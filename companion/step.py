@@ -5,7 +5,8 @@ companion service over MAVLink, the in-process campaign over the simulated world
 so the lockstep sim through the service. For the UAV state of decision instant k*T:
 
 1. every radar measurement up to that time is fused, each with the UAV state at its own
-   time (:meth:`DecisionStep.fuse`);
+   time, and every GPS-beacon fix (``target.source: beacon``) in the same time order
+   (:meth:`DecisionStep.fuse`);
 2. the policy decides (:meth:`DecisionStep.decide`, the expensive part, which a service
    may run in a worker thread);
 3. the safety rules make it a command (:meth:`DecisionStep.conclude`).
@@ -47,8 +48,8 @@ from companion.maths.airspeed import airspeed_setpoint
 from companion.maths.models import clamp_control
 from companion.stats import ServiceStats
 from companion.types import Control, Decision, Mode, TargetEstimate
+from companion.vehicle.beacon import Fix, PositionFix
 from companion.vehicle.port import Authority, Snapshot
-from companion.vehicle.radar import RadarFix
 
 log = logging.getLogger(__name__)
 
@@ -128,18 +129,23 @@ class DecisionStep:
         self.config = config
         self.lost_after_s = config.tracker.lost_after_s
 
-    def __call__(self, snapshot: Snapshot, fixes: Sequence[RadarFix]) -> StepResult:
+    def __call__(self, snapshot: Snapshot, fixes: Sequence[Fix]) -> StepResult:
         """The whole step with the snapshot's authority (the in-process path)."""
         self.fuse(fixes)
         return self.conclude(self.decide(snapshot), snapshot.authority)
 
     # -- 1. fuse ----------------------------------------------------------------------
 
-    def fuse(self, fixes: Sequence[RadarFix]) -> None:
+    def fuse(self, fixes: Sequence[Fix]) -> None:
         """Fuse measurements in time order. One stamped like the last one fused is a
         duplicate (the link repeated it) and is dropped; a filter failure costs the
-        measurement, never the loop."""
+        measurement, never the loop. A beacon fix is a position update of the same
+        belief (``beacon_rejected_by_filter`` counts the ones refused)."""
         for fix in fixes:
+            if isinstance(fix, PositionFix):
+                if not self.core.on_position(fix.t_us * 1e-6, fix.position, fix.cov):
+                    self.stats.reject("beacon_rejected_by_filter")
+                continue
             if fix.t_us == self._last_fused_us:
                 self.stats.reject("radar_duplicate")
                 continue
@@ -181,6 +187,7 @@ class DecisionStep:
         t = snapshot.time
         state, zones = snapshot.sample.state, snapshot.zones
         self.stats.decisions += 1
+        self.core.on_vehicle(snapshot.sample.altitude_m, snapshot.wind)
         if self.track_lost(t):
             escape = self.core.avoid_only(t, state, zones)
             note = "target lost: " + ("avoiding" if escape is not None else

@@ -32,8 +32,9 @@ from sim_autopilot.statistics import compare_policies
 log = logging.getLogger(__name__)
 
 PER_RUN_KEYS = ("mean_distance_error_m", "mean_decision_time_s", "danger_waypoints",
-                "nofly_waypoints", "min_nofly_clearance_m", "min_danger_clearance_m",
-                "mode_switches", "bank_reversals", "position_nees_mean")
+                "nofly_waypoints", "fence_waypoints", "min_nofly_clearance_m",
+                "min_danger_clearance_m", "mode_switches", "bank_reversals",
+                "position_nees_mean")
 #: The per-run metrics every pair of policies is compared on (``comparisons``).
 COMPARED_METRICS = ("mean_distance_error_m", "danger_waypoints", "nofly_waypoints",
                     "min_danger_clearance_m")
@@ -130,6 +131,8 @@ def summarise(scenario: Scenario, results: Sequence[RunResult], runs: int, seed:
             "danger_waypoints_mean": float(np.mean([p["danger_waypoints"] for p in per_run])),
             "nofly_waypoints_total": int(sum(p["nofly_waypoints"] for p in per_run)),
             "runs_with_nofly": int(sum(1 for p in per_run if p["nofly_waypoints"] > 0)),
+            # waypoints outside the inclusion fence (counted among the no-fly ones too)
+            "fence_waypoints_total": int(sum(p["fence_waypoints"] for p in per_run)),
             "min_nofly_clearance_m": float(min(p["min_nofly_clearance_m"] for p in per_run)),
             "min_danger_clearance_m": float(min(p["min_danger_clearance_m"] for p in per_run)),
             "mode_switches_mean": float(np.mean([p["mode_switches"] for p in per_run])),
@@ -139,7 +142,9 @@ def summarise(scenario: Scenario, results: Sequence[RunResult], runs: int, seed:
         }
     comparisons = compare_policies({name: pol["per_run"] for name, pol in policies.items()},
                                    COMPARED_METRICS, seed=seed)
+    beacon = beacon_noise(scenario, policies)
     return {
+        **beacon,
         "scenario": scenario.name,
         "runs": runs,
         "seed": seed,
@@ -149,6 +154,19 @@ def summarise(scenario: Scenario, results: Sequence[RunResult], runs: int, seed:
         "policies": policies,
         "comparisons": [c.as_dict() for c in comparisons],
     }
+
+
+def beacon_noise(scenario: Scenario, policies: dict[str, Any]) -> dict[str, Any]:
+    """With a target beacon: its noise std (per axis), the mean distance error of its raw
+    fixes (Rayleigh: std * sqrt(pi / 2)), and per policy ``error_over_beacon_std``, the
+    mean distance error in units of that std (added to ``policies``)."""
+    spec = scenario.target.beacon
+    if spec is None:
+        return {}
+    for pol in policies.values():
+        pol["error_over_beacon_std"] = pol["mean_distance_error_m"] / spec.std_m
+    return {"beacon_std_m": spec.std_m,
+            "beacon_fix_error_m": spec.std_m * math.sqrt(math.pi / 2.0)}
 
 
 def table_markdown(summary: dict[str, Any]) -> str:
@@ -180,6 +198,12 @@ def table_markdown(summary: dict[str, Any]) -> str:
     lines.append("")
     margin = _num(summary.get("margin_m"), ".1f")
     lines.append(f"Safety margin of the avoidance policies: {margin} m.")
+    if "beacon_std_m" in summary:
+        ratios = ", ".join(f"{p} {summary['policies'][p]['error_over_beacon_std']:.3f}"
+                           for p in pols)
+        lines += ["", f"Target beacon: std {summary['beacon_std_m']:g} m per axis (its raw "
+                  f"fixes' mean error {summary['beacon_fix_error_m']:.2f} m). Mean distance "
+                  f"error / beacon std: {ratios}."]
     lines.append("")
     lines.append("| policy | runs with no-fly waypoints | min no-fly clearance (m) | "
                  "min danger clearance (m) | mode switches / run | bank reversals / run | "

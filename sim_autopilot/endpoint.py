@@ -34,6 +34,7 @@ from companion.mavlink.transports.base import Link, Message
 from companion.types import RadarMeasurement, Zone
 from sim_autopilot import autopilot_reports as report
 from sim_autopilot.airframe import nav_state
+from sim_autopilot.beacon import BeaconPlayer
 from sim_autopilot.commands import LOCATION_COMMANDS
 from sim_autopilot.mission import MissionServer, exclusion_circles, fence_items
 from sim_autopilot.modes import GuidedModeMachine
@@ -92,6 +93,9 @@ class SimEndpoint:
         self.mission = MissionServer(link, items)
         self._breaches_seen = 0
         self._last_breach_push = -math.inf
+        spec = world.scenario.target.beacon  # the target's beacon, relayed (sim_autopilot.beacon)
+        self.beacon = BeaconPlayer(world, spec) if spec and spec.sysid != self.system_id else None
+        self._radar_on = spec is None or spec.radar
 
     # -- time -----------------------------------------------------------------------
 
@@ -139,6 +143,7 @@ class SimEndpoint:
                 continue
             if self.send_message(msg_id):
                 sent.append(STREAM_NAMES[msg_id])
+        self.publish_beacon()  # last: right before a lockstep step's position
         return sent
 
     def flush_messages(self) -> None:
@@ -173,7 +178,9 @@ class SimEndpoint:
         return True
 
     def _attitude(self) -> dict[str, Any]:
-        return wire.attitude(self.world.uav, self.world.vehicle.bank, self.time_boot_ms)
+        v = self.world.vehicle
+        return wire.attitude(self.world.uav, v.bank, self.time_boot_ms, heading=v.heading,
+                             airspeed=v.airspeed)
 
     def _vfr_hud(self) -> dict[str, Any]:
         return wire.vfr_hud(self.world.uav, report.airspeed(self.world), self.altitude)
@@ -194,14 +201,28 @@ class SimEndpoint:
     }
 
     def publish_position(self) -> None:
-        """GLOBAL_POSITION_INT of the vehicle now."""
+        """GLOBAL_POSITION_INT of the vehicle now, as its GNSS has it (the scenario's
+        navigation error; the in-process port reports the same)."""
         fields = wire.global_position_int(
-            self.world.uav, self.frame, self.time_boot_ms, self.altitude
+            self.world.reported_uav, self.frame, self.time_boot_ms, self.altitude
         )
         self.link.send("GLOBAL_POSITION_INT", **fields)
 
+    def publish_beacon(self) -> None:
+        """The target beacon's GLOBAL_POSITION_INT when one is due, from its system id."""
+        fields = self.beacon.due() if self.beacon is not None else None
+        if self.beacon is None or fields is None:
+            return
+        self.link.set_system_id(self.beacon.sysid)
+        try:
+            self.link.send("GLOBAL_POSITION_INT", **fields)
+        finally:
+            self.link.set_system_id(self.system_id)
+
     def publish_radar(self, measurement: RadarMeasurement) -> None:
-        """RADAR_TARGET_MEASUREMENT from the radar component."""
+        """RADAR_TARGET_MEASUREMENT from the radar component (none: a silent radar)."""
+        if not self._radar_on:
+            return
         self.link.send_as(
             mav.RADAR_COMPONENT_ID,
             "RADAR_TARGET_MEASUREMENT",

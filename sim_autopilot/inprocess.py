@@ -19,10 +19,11 @@ from typing import Any
 import numpy as np
 
 from companion.decision_log import DecisionRecord
-from companion.guidance import GuidanceConfig, RadarModel
+from companion.guidance import GuidanceConfig
 from companion.guidance.fallback import FallbackSettings
 from companion.loop import DecisionLoop
 from companion.mavlink import constants as mc
+from companion.mavlink.beacon import BeaconFixes
 from companion.mavlink.messages import (
     attitude_target_fields,
     change_speed_params,
@@ -33,16 +34,21 @@ from companion.mavlink.messages import (
     radar_from_fields,
     radar_target_measurement,
     uav_state_from_global_position,
+    wind_vector,
     zone_from_fields,
 )
 from companion.mavlink.outbox import reposition_params
 from companion.step import DecisionStep
 from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
+from companion.vehicle.beacon import Fix, merge_fixes
 from companion.vehicle.history import StateSample
 from companion.vehicle.port import Authority, Severity, Snapshot, VehiclePort
 from companion.vehicle.radar import RadarFix
 from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
+from sim_autopilot.autopilot_reports import wind_fields
+from sim_autopilot.beacon import BeaconPlayer, target_settings
 from sim_autopilot.modes import GuidedModeMachine
+from sim_autopilot.nav_error import radar_model_for
 from sim_autopilot.scenario import Scenario
 from sim_autopilot.schedule import DecisionSchedule
 from sim_autopilot.world import NEES_AFTER_S, World, bank_reversals, position_nees
@@ -58,7 +64,7 @@ def guidance_config_for(
     base is given — the scenario's radar model and obstacle sensor range."""
     if base is None:
         base = GuidanceConfig(
-            radar=RadarModel(scenario.radar.sigma_r, scenario.radar.sigma_phi),
+            radar=radar_model_for(scenario),
             sensor_range=scenario.obstacle_detection_range_m,
         )
     return replace(base, policy=policy, limits=scenario.uav.limits.to_limits())
@@ -82,6 +88,10 @@ class SimVehicle(VehiclePort):
         self._sample: StateSample | None = None
         self.estimates: list[tuple[float, float, float]] = []  # (t, north, east) reported
         self.status: list[str] = []
+        spec = world.scenario.target.beacon
+        self._beacon = None if spec is None else (BeaconPlayer(world, spec),
+                                                  BeaconFixes(target_settings(spec)))
+        self._radar_on = spec is None or spec.radar
 
     # -- the quantising adapter -------------------------------------------------------
 
@@ -89,23 +99,41 @@ class SimVehicle(VehiclePort):
         return round(self.world.time * 1000.0)
 
     def _uav(self) -> UAVState:
-        fields = global_position_int(self.world.uav, self.frame, self._ms(), self.altitude)
+        """The position as GLOBAL_POSITION_INT reports it: with the navigation error."""
+        fields = global_position_int(self.world.reported_uav, self.frame, self._ms(),
+                                     self.altitude)
         return uav_state_from_global_position(fields, self.frame)[1]
 
     # -- the sim side -----------------------------------------------------------------
 
     def publish_radar(self, measurement: RadarMeasurement) -> None:
+        if not self._radar_on:
+            return  # a beacon-only scenario: the radar is silent
         fields = radar_target_measurement(measurement)
-        self._fixes.append(RadarFix(int(fields["time_usec"]), radar_from_fields(fields),
-                                    self._uav()))
+        meas = radar_from_fields(fields)
+        if meas.slant:  # the height above the target's ground, as RadarQueue.take adds it
+            meas = replace(meas, height=self.altitude)
+        self._fixes.append(RadarFix(int(fields["time_usec"]), meas, self._uav()))
 
     def publish_zones(self, zones: Sequence[Zone]) -> None:
         t = self.world.time
-        self._zones = tuple(zone_from_fields(no_fly_zone(z, self.frame, t), self.frame)[0]
-                            for z in zones)
+        self._zones = (*(zone_from_fields(no_fly_zone(z, self.frame, t), self.frame)[0]
+                         for z in zones), *self.world.fence_polygons())
 
     def publish_position(self) -> None:
+        self._publish_beacon()
         self._sample = StateSample(self._ms(), self._uav(), self.altitude)
+
+    def _publish_beacon(self) -> None:
+        """The beacon's report due now, decoded and stamped as the MAVLink vehicle does
+        it, then this step's position for the beacon clock (a lockstep run's order)."""
+        if self._beacon is None:
+            return
+        player, fixes = self._beacon
+        fields = player.due()
+        if fields is not None:
+            fixes.report("GLOBAL_POSITION_INT", fields, self.frame, self.world.time)
+        fixes.on_autopilot(self._ms(), self.world.time)
 
     @property
     def sample(self) -> StateSample:
@@ -130,12 +158,19 @@ class SimVehicle(VehiclePort):
         return Authority(True)
 
     def snapshot(self, sample: StateSample) -> Snapshot:
-        return Snapshot(sample, self._zones, (0.0, 0.0), self.authority())
+        return Snapshot(sample, self._zones, self._wind(), self.authority())
 
-    def take_radar(self, t_us: int) -> list[RadarFix]:
+    def _wind(self) -> tuple[float, float]:
+        """The wind as the companion decodes ArduPlane's WIND message (calm: none)."""
+        if not self.world.wind.active:
+            return 0.0, 0.0
+        fields = wind_fields(self.world)
+        return wind_vector(fields["direction"], fields["speed"])
+
+    def take_radar(self, t_us: int) -> list[Fix]:
         due = [f for f in self._fixes if f.t_us <= t_us]
         self._fixes = [f for f in self._fixes if f.t_us > t_us]
-        return due
+        return merge_fixes(due, self._beacon[1].take(t_us) if self._beacon else [])
 
     # -- the port: commands -----------------------------------------------------------
 
@@ -254,7 +289,9 @@ def run_one(
         banks=banks,
         zones=[{"north": z.north, "east": z.east, "r_nofly": z.r_nofly,
                 "r_danger": z.r_danger, "vel_north": z.vel_north, "vel_east": z.vel_east,
-                "minor_ratio": z.minor_ratio, "orientation": z.orientation}
+                "minor_ratio": z.minor_ratio, "orientation": z.orientation,
+                "vertices": None if z.vertices is None else [list(v) for v in z.vertices],
+                "inclusion": z.inclusion}
                for z in world.zones],
     )
 

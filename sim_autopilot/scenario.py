@@ -10,14 +10,24 @@ from __future__ import annotations
 import math
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from companion.config import parse_yaml
 from companion.errors import ConfigError
 from companion.frames import LocalFrame
 from companion.types import VehicleLimits, Zone
+from companion.zones import polygon_problem, polygon_zone
 from sim_autopilot.params import ParamError, validate_overrides
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
@@ -53,6 +63,19 @@ class Limits(BaseModel):
 
 
 class UAV(BaseModel):
+    """The UAV's start, limits and how the sim flies it.
+
+    ``dynamics``: ``kinematic`` (model (1) integrated at the physics rate) or ``jsbsim``
+    (design section 10: the 6-DoF JSBSim aircraft named by ``airframe``, one that ships
+    with the ``jsbsim`` package, flown by ArduPlane-like inner loops, see
+    :mod:`sim_autopilot.jsbsim_dynamics`; needs ``pip install '.[jsbsim]'``).
+    ``response``: ``ideal`` (default, the paper's vehicle: the bank follows the demand at
+    once, or through SIM_ROLL_TC's lag, and the airspeed ramps at the demanded rate) or
+    ``arduplane`` (ArduPlane's roll controller and a TECS-like airspeed response, tuned
+    by RLL2SRV_TCONST / RLL2SRV_RMAX / TECS_* from the parameter table; see
+    :mod:`sim_autopilot.dynamics`). ``speed`` is the start airspeed.
+    """
+
     model_config = _STRICT
     north: float
     east: float
@@ -60,6 +83,20 @@ class UAV(BaseModel):
     heading_deg: float
     altitude_m: float = 100.0
     limits: Limits
+    dynamics: Literal["kinematic", "jsbsim"] = "kinematic"
+    response: Literal["ideal", "arduplane"] = "ideal"
+
+    airframe: str = "J3Cub"
+
+    @model_validator(mode="after")
+    def _jsbsim_installed(self) -> UAV:
+        if self.dynamics == "jsbsim":
+            from sim_autopilot.jsbsim_dynamics import airframe_problem
+
+            problem = airframe_problem(self.airframe)
+            if problem:
+                raise ValueError(problem)
+        return self
 
     @model_validator(mode="after")
     def _speed_in_limits(self) -> UAV:
@@ -68,8 +105,23 @@ class UAV(BaseModel):
         return self
 
 
+class Beacon(BaseModel):
+    """A GPS beacon on the target (design section 10): GLOBAL_POSITION_INT of the target
+    from system ``sysid`` at ``rate_hz``, with white noise of ``std_m`` per axis, stamped
+    on a clock that booted ``clock_offset_s`` before the autopilot's. ``radar: false``:
+    the radar is silent (the beacon is the only target source)."""
+
+    model_config = _STRICT
+    sysid: int = Field(ge=2, le=255)  # 1 is the simulated vehicle's
+    rate_hz: float = Field(gt=0, le=50)
+    std_m: float = Field(gt=0, le=1000)
+    clock_offset_s: float = Field(default=0.0, ge=0, le=4_000_000)
+    radar: bool = True
+
+
 class Target(BaseModel):
-    """Either constant velocity with noise, or a road ``path`` driven at ``speed``."""
+    """Either constant velocity with noise, or a road ``path`` driven at ``speed``;
+    ``beacon``: it also carries a GPS beacon (absent: none)."""
 
     model_config = _STRICT
     north: float | None = None
@@ -79,6 +131,7 @@ class Target(BaseModel):
     accel_noise_std: float = Field(default=0.0, ge=0)
     path: list[tuple[float, float]] | None = None
     speed: float | None = Field(default=None, gt=0)
+    beacon: Beacon | None = None
 
     @model_validator(mode="after")
     def _one_kind(self) -> Target:
@@ -91,10 +144,27 @@ class Target(BaseModel):
 
 
 class Radar(BaseModel):
+    """The radar model (6): range and bearing stds are ``sigma_r`` and ``sigma_phi`` per
+    metre of the measured range. ``geometry``: ``planar`` (the paper's: the horizontal
+    range) or ``slant`` (the 3-D range from the UAV at ``uav.altitude_m`` to the target
+    on flat ground at the origin's altitude; the bearing stays horizontal)."""
+
     model_config = _STRICT
     sigma_r: float = Field(gt=0)
     sigma_phi: float = Field(gt=0)
     period_s: float = Field(default=1.0, gt=0)
+    geometry: Literal["planar", "slant"] = "planar"
+
+
+class Navigation(BaseModel):
+    """Error of the UAV position the autopilot reports (GNSS), per horizontal axis:
+    white noise plus a first-order Gauss-Markov bias of std ``bias_std_m`` and
+    correlation time ``bias_tau_s``. The radar measures from the true position."""
+
+    model_config = _STRICT
+    white_std_m: float = Field(default=0.0, ge=0)
+    bias_std_m: float = Field(default=0.0, ge=0)
+    bias_tau_s: float = Field(default=60.0, gt=0)
 
 
 class Obstacle(BaseModel):
@@ -120,6 +190,60 @@ class Obstacle(BaseModel):
                     math.radians(self.orientation_deg), 0.0)
 
 
+class Wind(BaseModel):
+    """A steady wind plus a random horizontal gust (absent: calm air).
+
+    ``speed_mps`` from ``from_deg`` (clockwise from north, where it blows FROM, as
+    MAVLink's WIND reports it); ``gust_std_mps``: the standard deviation of each
+    horizontal gust component, a first-order Gauss-Markov process with the Dryden
+    model's correlation time (:class:`sim_autopilot.wind.WindField`).
+    """
+
+    model_config = _STRICT
+    speed_mps: float = Field(ge=0, le=100)
+    from_deg: float = 0.0
+    gust_std_mps: float = Field(default=0.0, ge=0, le=30)
+
+
+class PolygonObstacle(BaseModel):
+    """A static polygon (design section 10): ``polygon`` [[north, east], ...] is the
+    no-fly boundary and the danger zone is it grown by ``danger_margin_m``; with
+    ``inclusion: true`` it is a fence to stay inside instead (outside is no-fly, the
+    danger band lies ``danger_margin_m`` inside its edge). Served as fence polygons."""
+
+    model_config = _STRICT
+    polygon: list[tuple[float, float]]
+    danger_margin_m: float = Field(ge=0)
+    inclusion: bool = False
+
+    @field_validator("polygon")
+    @classmethod
+    def _simple(cls, v: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        why = polygon_problem(v)
+        if why:
+            raise ValueError(why)
+        return v
+
+    def to_zone(self, zone_id: int, dn: float = 0.0, de: float = 0.0) -> Zone:
+        """The zone; an exclusion polygon moved by (dn, de), a fence where it is."""
+        if self.inclusion:
+            dn = de = 0.0
+        return polygon_zone(zone_id, [(n + dn, e + de) for n, e in self.polygon],
+                            self.danger_margin_m, inclusion=self.inclusion)
+
+
+def _obstacle_kind(v: Any) -> str:
+    has_polygon = "polygon" in v if isinstance(v, dict) else isinstance(v, PolygonObstacle)
+    return "polygon" if has_polygon else "circle"
+
+
+#: A scenario obstacle: a circle or ellipse (:class:`Obstacle`) or a polygon.
+AnyObstacle = Annotated[
+    Annotated[Obstacle, Tag("circle")] | Annotated[PolygonObstacle, Tag("polygon")],
+    Discriminator(_obstacle_kind),
+]
+
+
 class Randomize(BaseModel):
     model_config = _STRICT
     uav_position_std_m: float = Field(default=0.0, ge=0)
@@ -136,15 +260,19 @@ class Scenario(BaseModel):
     target: Target
     radar: Radar
     obstacle_detection_range_m: float = Field(gt=0)
-    obstacles: list[Obstacle] = Field(default_factory=list)
+    obstacles: list[AnyObstacle] = Field(default_factory=list)
     randomize: Randomize = Field(default_factory=Randomize)
+    #: Error of the reported UAV position (absent: exact, the paper's).
+    navigation: Navigation | None = None
+    #: The air's motion (absent: calm, the paper's world).
+    wind: Wind | None = None
     #: ArduPlane parameters overriding the sim autopilot's defaults (design section 10);
     #: absent: the paper's vehicle (see :meth:`autopilot_overrides`).
     autopilot_params: dict[str, float] | None = None
 
     @field_validator("obstacles")
     @classmethod
-    def _few(cls, v: list[Obstacle]) -> list[Obstacle]:
+    def _few(cls, v: list[AnyObstacle]) -> list[AnyObstacle]:
         if len(v) > 1000:
             raise ValueError("at most 1000 obstacles")
         return v
@@ -211,7 +339,10 @@ def parse_scenario(data: Any, source: str) -> Scenario:
         return Scenario.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
-        key = ".".join(str(x) for x in err["loc"]) or "(top)"
+        loc = list(err["loc"])
+        if len(loc) > 2 and loc[0] == "obstacles" and loc[2] in ("circle", "polygon"):
+            del loc[2]  # the obstacle kind's tag (:data:`AnyObstacle`) is no key
+        key = ".".join(str(x) for x in loc) or "(top)"
         msg = err["msg"]
         cause = (err.get("ctx") or {}).get("error")
         if isinstance(cause, ParamError):  # name the parameter: autopilot_params.NAME

@@ -11,15 +11,19 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from companion.maths.angles import wrap_pi
 from companion.types import FloatArray, RadarMeasurement, UAVState, Zone
 from companion.zones import danger_shape, nofly_shape, signed_distance
-from sim_autopilot.dynamics import VehicleDynamics
+from sim_autopilot.dynamics import ArduPlaneTuning, VehicleDynamics, response_tuning
+from sim_autopilot.jsbsim_dynamics import JSBSimDynamics
+from sim_autopilot.nav_error import NavigationError, navigation_rng
+from sim_autopilot.params import autopilot_params
 from sim_autopilot.scenario import Scenario
+from sim_autopilot.wind import WindField, wind_rng
 
 
 class TargetTruth:
@@ -84,7 +88,8 @@ class RunMetrics:
     """What a run is judged on (design section 8), collected as it flies."""
 
     danger_waypoints: int = 0
-    nofly_waypoints: int = 0
+    nofly_waypoints: int = 0  # inside a no-fly zone, or outside an inclusion fence
+    fence_waypoints: int = 0  # outside an inclusion fence (counted in nofly too)
     min_nofly_clearance: float = math.inf
     min_danger_clearance: float = math.inf
     distance_errors: list[float] = field(default_factory=list)
@@ -108,6 +113,7 @@ class RunMetrics:
             "mean_decision_time_s": self.mean_decision_time,
             "danger_waypoints": self.danger_waypoints,
             "nofly_waypoints": self.nofly_waypoints,
+            "fence_waypoints": self.fence_waypoints,
             "min_nofly_clearance_m": self.min_nofly_clearance,
             "min_danger_clearance_m": self.min_danger_clearance,
         }
@@ -163,7 +169,19 @@ class World:
         dn, de = init_rng.standard_normal(2) * rnd.uav_position_std_m
         start = UAVState(u.north + dn, u.east + de, u.speed, wrap_pi(math.radians(u.heading_deg)))
         self.limits = u.limits.to_limits()
-        self.vehicle = VehicleDynamics(start, self.limits, roll_time_constant)
+        self.wind = WindField(scenario.wind, wind_rng(seed), altitude_m=u.altitude_m,
+                              airspeed=u.speed)
+        self.vehicle: VehicleDynamics | JSBSimDynamics
+        if u.dynamics == "jsbsim":
+            self.vehicle = JSBSimDynamics(
+                start, self.limits, frame=scenario.origin.frame, altitude_m=u.altitude_m,
+                airframe=u.airframe, wind=self.wind.velocity,
+                tuning=ArduPlaneTuning.from_params(
+                    autopilot_params(scenario.autopilot_overrides()).value))
+        else:
+            self.vehicle = VehicleDynamics(start, self.limits, roll_time_constant,
+                                           response_tuning(scenario))
+        self.navigation = NavigationError(scenario.navigation, navigation_rng(seed))
         self.zones: list[Zone] = []
         for i, ob in enumerate(scenario.obstacles):
             on, oe = init_rng.standard_normal(2) * rnd.obstacle_position_std_m
@@ -181,11 +199,16 @@ class World:
     def uav(self) -> UAVState:
         return self.vehicle.state
 
+    @property
+    def reported_uav(self) -> UAVState:
+        """The UAV state as the autopilot reports it: the truth plus the scenario's
+        navigation error (:mod:`sim_autopilot.nav_error`)."""
+        return self.navigation.reported(self.vehicle.state)
+
     def zone_now(self, zone: Zone) -> Zone:
         """The zone with its centre moved to the current time."""
         c = zone.centre_at(self.time)
-        return Zone(zone.zone_id, float(c[0]), float(c[1]), zone.r_nofly, zone.r_danger,
-                    zone.vel_north, zone.vel_east, zone.minor_ratio, zone.orientation, self.time)
+        return replace(zone, north=float(c[0]), east=float(c[1]), time=self.time)
 
     @property
     def finished(self) -> bool:
@@ -197,8 +220,12 @@ class World:
         steps = max(1, round(duration / self.physics_dt))
         dt = duration / steps
         for _ in range(steps):
+            if self.wind.active:
+                self.vehicle.set_wind(*self.wind.velocity)
+                self.wind.step(dt)
             self.vehicle.step(dt)
             self.target.step(dt)
+            self.navigation.step(dt)
             self.time += dt
             self._sample_clearance()
         self.time = round(self.time, 9)
@@ -222,27 +249,40 @@ class World:
     def _update_detection(self) -> None:
         p = self.vehicle.state.position
         r_d = self.scenario.obstacle_detection_range_m
-        for z in self.zones:
-            if z.zone_id not in self._detected:
-                c = z.centre_at(self.time)
-                if math.hypot(c[0] - p[0], c[1] - p[1]) <= r_d:
-                    self._detected.add(z.zone_id)
+        for z, _, danger in self._shapes:
+            rel = p - z.centre_at(self.time)
+            if z.zone_id not in self._detected and danger.range_to(rel) <= r_d:
+                self._detected.add(z.zone_id)  # a fence's range is 0: known at once
 
     # -- sensors ----------------------------------------------------------------
     def radar_measurement(self) -> RadarMeasurement:
-        """A range/bearing measurement (4)-(6) of the target now (std 0 = 'use the model')."""
+        """A range/bearing measurement (4)-(6) of the target now from the true UAV
+        position (std 0 = 'use the model'). The range is horizontal (``planar``) or the
+        slant range from the UAV's altitude above the target's flat ground at the
+        origin's altitude (``slant``); the bearing is horizontal; both stds are
+        proportional to the range measured."""
         rel = self.target.position - self.vehicle.state.position
         r = float(math.hypot(rel[0], rel[1]))
         b = math.atan2(rel[1], rel[0])
-        w = self._radar_rng.standard_normal(2)
         rad = self.scenario.radar
+        slant = rad.geometry == "slant"
+        if slant:
+            r = math.hypot(r, self.scenario.uav.altitude_m)
+        w = self._radar_rng.standard_normal(2)
         r_meas = abs(r + w[0] * rad.sigma_r * r)
         b_meas = wrap_pi(b + w[1] * rad.sigma_phi * r)
-        return RadarMeasurement(self.time, r_meas, b_meas)
+        return RadarMeasurement(self.time, r_meas, b_meas, slant=slant)
 
     def reported_zones(self) -> list[Zone]:
-        """Zones the obstacle sensor reports: once within range, tracked from then on."""
-        return [self.zone_now(z) for z in self.zones if z.zone_id in self._detected]
+        """Zones the obstacle sensor reports: once within range, tracked from then on.
+        Polygons are fence knowledge, not sensor reports (:meth:`fence_polygons`)."""
+        return [self.zone_now(z) for z in self.zones
+                if z.zone_id in self._detected and z.vertices is None]
+
+    def fence_polygons(self) -> list[Zone]:
+        """The polygon zones (exclusion polygons and inclusion fences): static, known
+        from the start as a loaded fence is."""
+        return [z for z in self.zones if z.vertices is not None]
 
     # -- metrics ----------------------------------------------------------------
     def record_waypoint(self) -> None:
@@ -252,14 +292,16 @@ class World:
         m.waypoints.append((self.time, float(p[0]), float(p[1])))
         tp = self.target.position
         m.targets.append((self.time, float(tp[0]), float(tp[1])))
-        in_danger = in_nofly = False
+        in_danger = in_nofly = outside_fence = False
         for z in self.zones:
             if signed_distance(z, z.r_danger, p, self.time) <= 0.0:
                 in_danger = True
             if signed_distance(z, z.r_nofly, p, self.time) <= 0.0:
                 in_nofly = True
+                outside_fence = outside_fence or z.inclusion
         m.danger_waypoints += int(in_danger)
         m.nofly_waypoints += int(in_nofly)
+        m.fence_waypoints += int(outside_fence)
 
     def record_estimate(self, t: float, north: float, east: float) -> None:
         """Distance error of an estimate at time ``t`` (must be the current time)."""

@@ -21,6 +21,8 @@ from companion.estimation import RadarModel, RadarTargetTracker, TrackerConfig
 from companion.guidance.policies import POLICIES, Policy
 from companion.guidance.problem import build_avoidance, build_problem
 from companion.guidance.settings import GuidanceFields, Objective, guidance_section
+from companion.guidance.solvers import SolverName
+from companion.maths.trajectory import Model
 from companion.types import (
     Control,
     Decision,
@@ -75,6 +77,8 @@ class GuidanceConfig:
     max_iter: int = _G.max_iter
     margin: float = _G.margin_m
     objective: Objective = _G.objective
+    model: Model = _G.model
+    solver: SolverName = _G.solver
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
@@ -88,7 +92,7 @@ class GuidanceConfig:
             GuidanceFields(policy=self.policy, decision_period_s=self.decision_period,
                            horizon=self.horizon, sensor_range_m=self.sensor_range,
                            starts=self.starts, max_iter=self.max_iter, margin_m=self.margin,
-                           objective=self.objective)
+                           objective=self.objective, model=self.model, solver=self.solver)
         except ValidationError as exc:
             err = exc.errors()[0]
             key = str(err["loc"][0]) if err["loc"] else "(top)"
@@ -114,6 +118,8 @@ class GuidanceConfig:
             max_iter=guidance.max_iter,
             margin=guidance.margin_m,
             objective=guidance.objective,
+            model=guidance.model,
+            solver=guidance.solver,
         )
 
     def with_params(self, params: Any) -> GuidanceConfig:
@@ -127,7 +133,7 @@ class GuidanceConfig:
 def make_policy(config: GuidanceConfig) -> Policy:
     """Instantiate the configured policy with its parameters."""
     return POLICIES[config.policy](config.params.get(config.policy), starts=config.starts,
-                                   max_iter=config.max_iter)
+                                   max_iter=config.max_iter, solver=config.solver)
 
 
 class GuidanceCore:
@@ -138,6 +144,9 @@ class GuidanceCore:
         self.tracker = RadarTargetTracker(config.tracker, config.radar)
         self.policy = make_policy(config)
         self._plan: FloatArray | None = None
+        self._slant = False  # the last fused radar range was slant (plan in 3-D geometry)
+        self._altitude = 0.0  # m above the origin (the target's ground)
+        self._wind: tuple[float, float] = (0.0, 0.0)
 
     @property
     def policy_name(self) -> str:
@@ -145,7 +154,22 @@ class GuidanceCore:
 
     def on_radar(self, measurement: RadarMeasurement, uav: UAVState) -> bool:
         """Fuse a measurement taken from the UAV state ``uav`` (at the measurement time)."""
-        return self.tracker.update(measurement, uav.position)
+        fused = self.tracker.update(measurement, uav.position)
+        if fused:
+            self._slant = measurement.slant
+        return fused
+
+    def on_position(self, t: float, position: FloatArray, cov: FloatArray) -> bool:
+        """Fuse a direct fix of the target's position (a GPS beacon) into the same belief."""
+        return self.tracker.update_position(t, position, cov)
+
+    def on_vehicle(self, altitude: float, wind: tuple[float, float]) -> None:
+        """The UAV's altitude above the origin (the target's ground) and the wind estimate
+        (n/e m/s, the velocity it blows towards) for the next decisions: the planner
+        drifts with the wind, and plans the slant geometry from this height while the
+        radar reports slant ranges."""
+        self._altitude = altitude
+        self._wind = wind
 
     def estimate(self, t: float) -> TargetEstimate | None:
         return self.tracker.estimate(t) if self.tracker.initialised else None
@@ -161,7 +185,7 @@ class GuidanceCore:
         cfg = self.config
         problem = build_avoidance(t, uav, zones, dt=cfg.decision_period, horizon=cfg.horizon,
                                   limits=cfg.limits, sensor_range=cfg.sensor_range,
-                                  margin=cfg.margin)
+                                  margin=cfg.margin, model=cfg.model, wind=self._wind)
         threats = problem.threats()
         if not threats:
             return None
@@ -171,7 +195,8 @@ class GuidanceCore:
                         np.vstack([z[:h], z[h:]]), tuple(zt.zone.zone_id for _, zt in threats))
 
     def decide(self, t: float, uav: UAVState, zones: Sequence[Zone]) -> Decision:
-        """Choose ``u = (a, phi)`` at autopilot time ``t``.
+        """Choose ``u = (a, phi)`` at autopilot time ``t`` (in the wind and at the altitude
+        of :meth:`on_vehicle`).
 
         Without a track there is nothing to optimise: fly level at constant speed
         (COAST). A stale track still steers on its prediction (mode COAST); what to
@@ -188,7 +213,8 @@ class GuidanceCore:
             t, uav, estimate, zones,
             dt=cfg.decision_period, horizon=cfg.horizon, limits=cfg.limits,
             radar=cfg.radar, sensor_range=cfg.sensor_range, margin=cfg.margin,
-            objective=cfg.objective,
+            objective=cfg.objective, model=cfg.model, wind=self._wind,
+            height=self._altitude if self._slant else 0.0,
         )
         warm = None
         if self._plan is not None:

@@ -13,12 +13,13 @@ rounding. A new transport (MAVSDK, say) is one new implementation of this class.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 
 from companion.types import TargetEstimate, Zone
+from companion.vehicle.beacon import Fix
 from companion.vehicle.history import StateSample
-from companion.vehicle.radar import RadarFix
 
 __all__ = ["Authority", "Severity", "Snapshot", "VehiclePort"]
 
@@ -83,8 +84,9 @@ class VehiclePort(ABC):
         """The port's view at ``sample``'s time."""
 
     @abstractmethod
-    def take_radar(self, t_us: int) -> list[RadarFix]:
-        """Remove and return the measurements stamped up to ``t_us``, oldest first."""
+    def take_radar(self, t_us: int) -> Sequence[Fix]:
+        """Remove and return the measurements (radar, and beacon fixes) stamped up to
+        ``t_us``, oldest first."""
 
     async def await_radar(self, t_ms: int, period_ms: int) -> None:  # noqa: B027 - optional
         """Wait briefly for a measurement due at ``t_ms`` that has not arrived yet."""

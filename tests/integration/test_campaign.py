@@ -196,13 +196,15 @@ TOP = {"scenario": str, "runs": _is_int, "seed": _is_int, "horizon": _is_int,
 POLICY_KEYS = {"mean_distance_error_m": _is_float, "mean_decision_time_s": _is_float,
                "p99_decision_time_s": _is_float, "danger_waypoints_total": _is_int,
                "danger_waypoints_mean": _is_float, "nofly_waypoints_total": _is_int,
-               "runs_with_nofly": _is_int, "min_nofly_clearance_m": _is_float,
+               "runs_with_nofly": _is_int, "fence_waypoints_total": _is_int,
+               "min_nofly_clearance_m": _is_float,
                "min_danger_clearance_m": _is_float, "mode_switches_mean": _is_float,
                "bank_reversals_mean": _is_float, "position_nees_mean": _is_float,
                "per_run": list}
 PER_RUN = {"run": _is_int, "seed": _is_int, "mean_distance_error_m": _is_float,
            "mean_decision_time_s": _is_float, "danger_waypoints": _is_int,
-           "nofly_waypoints": _is_int, "min_nofly_clearance_m": _is_float,
+           "nofly_waypoints": _is_int, "fence_waypoints": _is_int,
+           "min_nofly_clearance_m": _is_float,
            "min_danger_clearance_m": _is_float, "mode_switches": _is_int,
            "bank_reversals": _is_int, "position_nees_mean": _is_float}
 COMPARISON = {"a": str, "b": str, "metric": str, "n": _is_int, "mean_diff": _is_float,
@@ -262,6 +264,7 @@ def test_summary_aggregates_agree_with_the_per_run_entries(
         assert pol["danger_waypoints_total"] == sum(p["danger_waypoints"] for p in per)
         assert pol["danger_waypoints_mean"] == pytest.approx(pol["danger_waypoints_total"] / RUNS)
         assert pol["nofly_waypoints_total"] == sum(p["nofly_waypoints"] for p in per)
+        assert pol["fence_waypoints_total"] == sum(p["fence_waypoints"] for p in per)
         assert pol["runs_with_nofly"] == sum(p["nofly_waypoints"] > 0 for p in per)
         assert pol["min_nofly_clearance_m"] == min(p["min_nofly_clearance_m"] for p in per)
         assert pol["min_danger_clearance_m"] == min(p["min_danger_clearance_m"] for p in per)
@@ -384,8 +387,9 @@ def _result(policy: str, run: int, err: float, danger: int, nofly: int, clear: f
             nees: float = 2.0) -> RunResult:
     return RunResult(run, 100 + run, policy, {
         "mean_distance_error_m": err, "mean_decision_time_s": float(np.mean(times)),
-        "danger_waypoints": danger, "nofly_waypoints": nofly, "min_nofly_clearance_m": clear,
-        "min_danger_clearance_m": clear - 10.0, "mode_switches": switches,
+        "danger_waypoints": danger, "nofly_waypoints": nofly, "fence_waypoints": nofly // 2,
+        "min_nofly_clearance_m": clear, "min_danger_clearance_m": clear - 10.0,
+        "mode_switches": switches,
         "bank_reversals": reversals, "position_nees_mean": nees,
     }, decision_times=times)
 
