@@ -1,13 +1,18 @@
 """Decision-time benchmark: our solvers against the paper's way, on the same problems.
 
 Records the decision problems (and warm starts) met along a reference-scenario run,
-then solves each again with every policy's own solver, and with the baseline the
-paper used — SLSQP with finite-difference gradients over a plain implementation of
-the objective (like MATLAB's fmincon), from the same start — and prints median and
-p99 decision time, the speed ratio, and both achieved objective values (evaluated
-by the same function).
+then solves each again with every policy's own solver under ``--solver`` (default
+``box-sqp``), with the previous implementation (the same policy on SLSQP,
+``guidance.solver: slsqp``), and with the baseline the paper used — SLSQP with
+finite-difference gradients over a plain implementation of the objective (like
+MATLAB's fmincon), from the same start — and prints median and p99 decision time and
+the achieved objective values (evaluated by the same function) of all three.
 
-    python benchmarks/decision_time.py [--scenario reference] [--horizons 5,10] [--seed 0]
+Times are the process's CPU time (``time.process_time``), so other load on the
+machine inflates them less than wall time would; BLAS is capped at one thread.
+
+    python benchmarks/decision_time.py [--scenario reference] [--horizons 5,10,20]
+                                       [--solver box-sqp] [--seed 0]
 """
 
 from __future__ import annotations
@@ -139,34 +144,44 @@ def objective_of(policy: Policy, problem: DecisionProblem, z: FloatArray) -> flo
     return problem.tracking_value(z)
 
 
-def bench(scenario: str, policy_name: str, horizon: int, seed: int) -> dict[str, float]:
+def bench(scenario: str, policy_name: str, horizon: int, seed: int, solver: str,
+          baseline: bool = True) -> dict[str, float]:
     problems = record(scenario, policy_name, seed, horizon)
     sc = load_scenario(scenario)
     cfg = replace(guidance_config_for(sc, policy_name), horizon=horizon)
-    policy = make_policy(cfg)
-    ours_t, base_t, ours_v, base_v = [], [], [], []
+    policy = make_policy(replace(cfg, solver=solver))  # type: ignore[arg-type]
+    previous = make_policy(replace(cfg, solver="slsqp"))
+    ours_t, prev_t, base_t, ours_v, prev_v, base_v = [], [], [], [], [], []
     base_infeasible = 0
+    clock = time.process_time
     for problem, warm in problems:
-        t0 = time.perf_counter()
+        t0 = clock()
         d = policy.decide(problem, warm)
-        ours_t.append(time.perf_counter() - t0)
+        ours_t.append(clock() - t0)
+        t0 = clock()
+        d_prev = previous.decide(problem, warm)
+        prev_t.append(clock() - t0)
         z_ours = np.concatenate([d.plan[0], d.plan[1]])
+        z_prev = np.concatenate([d_prev.plan[0], d_prev.plan[1]])
         z0 = warm if warm is not None else np.zeros(2 * horizon)
-        t0 = time.perf_counter()
-        z_base, _ = baseline_solve(problem, z0, policy)
-        base_t.append(time.perf_counter() - t0)
+        t0 = clock()
+        z_base = baseline_solve(problem, z0, policy)[0] if baseline else z_prev
+        base_t.append(clock() - t0 if baseline else math.nan)
         if isinstance(policy, ConstrainedPolicy) and not feasible(policy, problem, z_base):
             base_infeasible += 1  # no objective to compare: it broke a constraint
         elif d.mode != "AVOID" or isinstance(policy, PenaltyPolicy | ConstrainedPolicy):
             ours_v.append(objective_of(policy, problem, z_ours))
+            prev_v.append(objective_of(policy, problem, z_prev))
             base_v.append(objective_of(policy, problem, z_base))
     q = lambda xs, p: float(np.percentile(xs, p))  # noqa: E731
     return {
         "n": len(problems),
         "ours_median_ms": q(ours_t, 50) * 1e3, "ours_p99_ms": q(ours_t, 99) * 1e3,
+        "prev_median_ms": q(prev_t, 50) * 1e3, "prev_p99_ms": q(prev_t, 99) * 1e3,
         "base_median_ms": q(base_t, 50) * 1e3, "base_p99_ms": q(base_t, 99) * 1e3,
         "ratio_median": q(base_t, 50) / q(ours_t, 50),
         "ours_objective": statistics.fmean(ours_v) if ours_v else math.nan,
+        "prev_objective": statistics.fmean(prev_v) if prev_v else math.nan,
         "base_objective": statistics.fmean(base_v) if base_v else math.nan,
         # "not worse": within 1e-4 of the baseline's log objective (0.01 % of f).
         "ours_not_worse": float(np.mean(np.asarray(ours_v) >= np.asarray(base_v) - 1e-4))
@@ -178,25 +193,33 @@ def bench(scenario: str, policy_name: str, horizon: int, seed: int) -> dict[str,
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="reference")
-    ap.add_argument("--horizons", default="5,10")
+    ap.add_argument("--horizons", default="5,10,20")
+    ap.add_argument("--solver", default="box-sqp", help="guidance.solver of 'ours'")
+    ap.add_argument("--no-baseline", action="store_true",
+                    help="skip the finite-difference baseline (slow at H = 20): its columns "
+                    "are then NaN times and the previous implementation's objective")
     ap.add_argument("--policies", default="none,penalty,hierarchical,constrained")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     limit_blas_threads()  # numpy was imported before the package could cap BLAS threads
-    print(f"scenario {args.scenario}, seed {args.seed}; baseline = SLSQP + finite differences "
-          "over the plain objective, same start;\n"
+    print(f"scenario {args.scenario}, seed {args.seed}; ours = guidance.solver {args.solver}; "
+          "prev = the same policy on SLSQP (guidance.solver slsqp);\n"
+          "base = SLSQP + finite differences over the plain objective, same start; "
+          "times = process CPU ms;\n"
           "objective = mean log f (f_H for penalty) over the decisions compared;\n"
           "hierarchical's avoid cycles are (19) over u_0, solved the same way, not compared;\n"
           "ours>=base: share of decisions where ours is within 1e-4 of the baseline or better")
-    print(f"{'policy':<13}{'H':>3}{'n':>5}{'ours med':>10}{'ours p99':>10}{'base med':>10}"
-          f"{'base p99':>10}{'ratio':>8}{'obj ours':>10}{'obj base':>10}{'ours>=base':>11}"
-          f"{'base infeasible':>16}")
+    print(f"{'policy':<13}{'H':>3}{'n':>5}{'ours med':>10}{'ours p99':>10}{'prev med':>10}"
+          f"{'prev p99':>10}{'base med':>10}{'base p99':>10}{'obj ours':>10}{'obj prev':>10}"
+          f"{'obj base':>10}{'ours>=base':>11}{'base infeasible':>16}")
     for h in (int(x) for x in args.horizons.split(",")):
         for p in args.policies.split(","):
-            r = bench(args.scenario, p, h, args.seed)
+            r = bench(args.scenario, p, h, args.seed, args.solver, not args.no_baseline)
             print(f"{p:<13}{h:>3}{r['n']:>5}{r['ours_median_ms']:>9.2f}m{r['ours_p99_ms']:>9.2f}m"
-                  f"{r['base_median_ms']:>9.2f}m{r['base_p99_ms']:>9.2f}m{r['ratio_median']:>7.1f}x"
-                  f"{r['ours_objective']:>10.3f}{r['base_objective']:>10.3f}"
+                  f"{r['prev_median_ms']:>9.2f}m{r['prev_p99_ms']:>9.2f}m"
+                  f"{r['base_median_ms']:>9.2f}m{r['base_p99_ms']:>9.2f}m"
+                  f"{r['ours_objective']:>10.4f}{r['prev_objective']:>10.4f}"
+                  f"{r['base_objective']:>10.4f}"
                   f"{r['ours_not_worse']:>10.0%}{r['base_infeasible']:>16d}")
             sys.stdout.flush()
     return 0

@@ -34,6 +34,9 @@ radar:                       # radar model (eq. 6): std proportional to range
   sigma_r: 0.01              # range std per metre of range
   sigma_phi: 0.0001          # bearing std (rad) per metre of range
   r_floor: 5.0               # m, range floor of the Fisher information (UAV above the target)
+  uav_position_std_m: 0.2    # m, GNSS noise of our own position between radar fixes (in R)
+  uav_position_bias_std_m: 0.0  # m, GNSS bias (in every estimate); 0: navigation frame
+  uav_height_std_m: 1.0      # m, height above the target's ground (slant ranges)
 
 guidance:
   policy: hierarchical       # none | penalty | hierarchical | constrained
@@ -46,6 +49,9 @@ guidance:
                              # (penalty, hierarchical, constrained); 0 = the paper's
   objective: d-optimal       # d-optimal (12) | a-optimal (-log sum tr G^-1) | belief
                              # ((12) from G_0 = P^-1, the belief's position information)
+  model: exact               # exact (bank and acceleration held over each step) | paper
+                             # (model (1) as printed: a bank acts one step late)
+  solver: slsqp              # slsqp (scipy) | box-sqp (SLSQP's method for bounds only)
   penalty:                   # penalty policy (15)-(16)
     alpha: 16.0              # weight of the obstacle penalty against log f_tracking
     c1: 1.0                  # penalty while the velocity is in the collision cone near a zone
@@ -73,8 +79,12 @@ obstacles:
   adsb_protection_radius_m: 150.0  # no-fly radius around ADS-B traffic
   adsb_danger_radius_m: 300.0      # danger radius around ADS-B traffic
   use_adsb: true             # treat ADSB_VEHICLE reports as moving zones
-  use_fence: true            # download fence exclusion circles as static no-fly zones
-  fence_danger_buffer_m: 70.0  # danger radius of a fence circle = its radius + this
+  use_fence: true            # download the fence: exclusion circles and polygons become
+                             # static no-fly zones, inclusion polygons/circles a boundary
+  fence_danger_buffer_m: 70.0  # m, danger band of a fence zone (exclusions grown by it,
+                             # an inclusion fence's band this far inside its edge)
+  adsb_vertical_band_m: null # m: ignore ADS-B traffic further above/below us (null: all)
+  adsb_receiver_sysids: []   # system ids of ADS-B receivers taken besides the vehicle's
   zone_timeout_s: 5.0        # a reported zone (NO_FLY_ZONE, ADS-B) not refreshed this long
                              # is forgotten (autopilot clock)
 
@@ -100,3 +110,13 @@ logging:
   tlog: true                 # write the MAVLink traffic as <run>/mavlink.tlog
   decisions: true            # write <run>/decisions.jsonl, one line per decision
   status_interval_s: 5.0     # without a terminal, log the status line this often
+
+target:
+  source: radar              # radar | beacon: also fuse the target's own GPS position,
+                             # GLOBAL_POSITION_INT or FOLLOW_TARGET from beacon_system_id
+                             # (as ArduPilot's Follow mode takes it; radar still fused)
+  beacon_system_id: null     # the beacon's MAVLink system id (FOLL_SYSID); needed with
+                             # source: beacon, never the vehicle's own
+  beacon_component: null     # the beacon's component id; null = any
+  beacon_std_m: 5.0          # m, std of its position per axis (the messages carry none)
+  beacon_declared_cov: false # take FOLLOW_TARGET position_cov[0:2] as north/east variances

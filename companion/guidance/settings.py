@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import Field, field_validator
 
+from companion.guidance.solvers import SolverName
+from companion.maths.trajectory import Model
 from companion.types import section
 
 if TYPE_CHECKING:
@@ -28,7 +30,8 @@ Objective = Literal["d-optimal", "a-optimal", "belief"]
 @section
 class GuidanceFields:
     """The decision problem: policy, period T, horizon H, obstacle sensor range r^D, the
-    safety margin every avoidance policy keeps and the tracking objective."""
+    safety margin every avoidance policy keeps, the tracking objective and the planner's
+    kinematic model."""
 
     policy: str = Field(default="hierarchical", description="The avoidance policy.")
     decision_period_s: float = Field(default=1.0, ge=0.05, le=60, description="T, on the "
@@ -46,6 +49,16 @@ class GuidanceFields:
                                  "`d-optimal` (12), log sum_i det(G_i) with G_0 = 0; "
                                  "`a-optimal`, -log sum_i tr(G_i^-1); `belief`, (12) from "
                                  "G_0 = P^-1, the current position covariance's inverse.")
+    model: Model = Field(default="exact", description="Planner kinematics: `exact`, "
+                                "bank and acceleration held over each step (closed-form "
+                                "arcs, the control acts at once); `paper`, model (1) as "
+                                "printed, where a bank acts one step late (for reproducing "
+                                "the paper).")
+    solver: SolverName = Field(default="slsqp", description="Local optimiser of the "
+                               "box-bounded decisions (tracking, penalty): `slsqp` (scipy) or "
+                               "`box-sqp` (SLSQP's method for bounds only, "
+                               "companion/guidance/solvers.py); `constrained` keeps SLSQP for "
+                               "its zone constraints.")
 
     @field_validator("decision_period_s")
     @classmethod

@@ -184,5 +184,7 @@ def test_decision_time_benchmark_smoke(tmp_path: Path) -> None:
     assert len(rows) == 1, proc.stdout
     row = rows[0]
     assert row[1] == "5" and row[2] == "6"  # horizon, decisions recorded
-    assert row[3].endswith("m") and float(row[3][:-1]) > 0  # our median decision time (ms)
-    assert row[7].endswith("x")
+    # ours, the previous (SLSQP) path and the paper-style baseline: median and p99 (ms)
+    assert all(c.endswith("m") and float(c[:-1]) > 0 for c in row[3:9]), row
+    assert float(row[9]) == pytest.approx(float(row[10]), abs=0.05)  # equal objectives
+    assert row[12].endswith("%")  # share of decisions at least as good as the baseline

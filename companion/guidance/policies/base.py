@@ -12,11 +12,11 @@ from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.optimize import minimize
 
 from companion.guidance.policies.escape import ESCAPES
 from companion.guidance.problem import AvoidanceProblem, DecisionProblem, ZoneTrack
 from companion.guidance.settings import GuidanceFields
+from companion.guidance.solvers import BOX_SOLVERS, SolverName
 from companion.types import Control, Decision, FloatArray, Mode
 
 _DEFAULTS = GuidanceFields()
@@ -30,7 +30,8 @@ class Policy(ABC):
     declares them as a :func:`~companion.types.section` class ``Params``: that class
     is the field config's ``guidance.<name>`` section and what ``__init__`` receives.
     ``escape_name`` is the escape (:data:`~companion.guidance.policies.escape.ESCAPES`)
-    it and the lost-target avoidance use.
+    it and the lost-target avoidance use. ``solver`` is the box-bounded local optimiser
+    (:data:`~companion.guidance.solvers.BOX_SOLVERS`, ``guidance.solver``).
     """
 
     name: ClassVar[str] = ""
@@ -43,10 +44,13 @@ class Policy(ABC):
 
     def __init__(
         self, params: Any = None, *, starts: int = _DEFAULTS.starts,
-        max_iter: int = _DEFAULTS.max_iter,
+        max_iter: int = _DEFAULTS.max_iter, solver: SolverName = _DEFAULTS.solver,
     ) -> None:
+        if solver not in BOX_SOLVERS:
+            raise ValueError(f"unknown solver {solver!r} (one of {', '.join(BOX_SOLVERS)})")
         self.starts = starts
         self.max_iter = max_iter
+        self.solver: SolverName = solver
         self.escape_name = "two-step"
 
     def reset(self) -> None:  # noqa: B027 - most policies keep no state
@@ -73,35 +77,32 @@ class Policy(ABC):
         fun_and_grad: Callable[[FloatArray], tuple[float, FloatArray]],
         value: Callable[[FloatArray], float],
     ) -> tuple[FloatArray, float]:
-        """Bounded SLSQP with the analytic gradient from the best few starts.
+        """The box-bounded solver (``self.solver``) with the analytic gradient from the
+        best few starts.
 
-        SLSQP's dense BFGS model converges in far fewer iterations than L-BFGS-B on
-        these 2H-variable problems (measured: to within 1e-4 of the baseline's
-        objective 83 % of the time vs 23 % at the same cost, benchmarks/decision_time.py).
-        The search runs on controls scaled to [-1, 1] by their limits: acceleration
-        (m/s^2) and bank (rad) differ in scale and sensitivity by an order of magnitude.
-        Returns (z, value).
+        A dense BFGS model (SLSQP's, or box-sqp's) converges in far fewer
+        iterations than L-BFGS-B on these 2H-variable problems (measured: to within
+        1e-4 of the baseline's objective 83 % of the time vs 23 % at the same cost,
+        benchmarks/decision_time.py). The search runs on controls scaled to [-1, 1] by
+        their limits: acceleration (m/s^2) and bank (rad) differ in scale and
+        sensitivity by an order of magnitude. Returns (z, value).
         """
-        scored = pick_starts(problem, warm, value, self.starts)
-        best_z, best_v = scored[0], value(scored[0])
+        scored = scored_starts(problem, warm, value, self.starts)
+        best_z, best_v = scored[0]
         scale = bounds_arrays(problem)[1]
+        ones = np.ones_like(scale)
+        solve = BOX_SOLVERS[self.solver]
 
         def scaled(u: FloatArray) -> tuple[float, FloatArray]:
             v, g = fun_and_grad(u * scale)
             return -v, -g * scale
 
-        for k, z0 in enumerate(scored):
-            if k > 0 and value(z0) < best_v - self.skip_margin:
+        for k, (z0, v0) in enumerate(scored):
+            if k > 0 and v0 < best_v - self.skip_margin:
                 continue  # a start this far below the refined optimum rarely overtakes it
-            res = minimize(
-                scaled,
-                z0 / scale,
-                jac=True,
-                method="SLSQP",
-                bounds=[(-1.0, 1.0)] * len(scale),
-                options={"maxiter": self.iterations(problem), "ftol": 1e-9},
-            )
-            v = -float(res.fun)
+            res = solve(scaled, z0 / scale, -ones, ones, max_iter=self.iterations(problem),
+                        ftol=1e-9)
+            v = -res.fun
             if np.all(np.isfinite(res.x)) and v > best_v:
                 best_z, best_v = res.x * scale, v
         return np.asarray(best_z, dtype=float), best_v
@@ -159,10 +160,21 @@ def pick_starts(
 ) -> list[FloatArray]:
     """The starts to refine: the warm start (the receding-horizon plan) always, then
     the best-scoring primitives, ``count`` in all, best first."""
+    return [z for z, _ in scored_starts(problem, warm, value, count)]
+
+
+def scored_starts(
+    problem: DecisionProblem,
+    warm: FloatArray | None,
+    value: Callable[[FloatArray], float],
+    count: int,
+) -> list[tuple[FloatArray, float]]:
+    """:func:`pick_starts` with each start's value, every candidate evaluated once."""
     starts = candidate_starts(problem, warm)
-    ranked = sorted(starts[1:] if warm is not None else starts, key=lambda z: -value(z))
-    picked = ([starts[0]] if warm is not None else []) + ranked
-    return sorted(picked[: max(1, count)], key=lambda z: -value(z))
+    scored = [(z, value(z)) for z in starts]
+    ranked = sorted(scored[1:] if warm is not None else scored, key=lambda zv: -zv[1])
+    picked = ([scored[0]] if warm is not None else []) + ranked
+    return sorted(picked[: max(1, count)], key=lambda zv: -zv[1])
 
 
 def bounds_arrays(problem: AvoidanceProblem) -> tuple[FloatArray, FloatArray]:

@@ -39,13 +39,14 @@ def escape_control(
     near the zone). Returns the packed plan (u_0 then level flight) and the achieved
     separation.
     """
-    s = problem.uav
+    s = problem.air  # the planner's model and wind (air-relative speed and course)
     lim = problem.limits
     dt = problem.dt
     a = np.linspace(-lim.accel_max, lim.accel_max, n_accel)[:, None]
     phi = np.linspace(-lim.bank_max, lim.bank_max, n_bank)[None, :]
-    x1, y1, v1, th1 = kinematics(s.north, s.east, s.speed, s.course, a, phi, dt, lim)
-    x2, y2, _, _ = kinematics(x1, y1, v1, th1, 0.0, 0.0, dt, lim)
+    x1, y1, v1, th1 = kinematics(s.north, s.east, s.speed, s.course, a, phi, dt, lim,
+                                 problem.model, problem.wind)
+    x2, y2, _, _ = kinematics(x1, y1, v1, th1, 0.0, 0.0, dt, lim, problem.model, problem.wind)
     rel = np.stack([x2 - threat.centres[2][0], y2 - threat.centres[2][1]], axis=-1)
     dist = threat.shape.separation(rel)
     k = int(np.argmax(dist))
@@ -102,11 +103,13 @@ def clearances(problem: AvoidanceProblem, plans: FloatArray, per_step: int = 4,
     shape's first-order one, ``(level - 1) / |grad level|`` (exact for a circle)."""
     h = problem.horizon
     dt = problem.dt
-    pos, v, th = rollout_batch(problem.uav, plans[:, :h], plans[:, h:], dt, problem.limits)
+    pos, v, th = rollout_batch(problem.uav, plans[:, :h], plans[:, h:], dt, problem.limits,
+                               problem.model, problem.wind)
     pts: FloatArray = pos[:, 2:]
     times: FloatArray = np.arange(2.0, h + 2.0) * dt
     if per_step > 0:
-        arcs, arc_t = arc_batch(pos, v, th, plans[:, h:], dt, per_step)
+        arcs, arc_t = arc_batch(pos, v, th, plans[:, h:], dt, per_step, accel=plans[:, :h],
+                                limits=problem.limits, model=problem.model, wind=problem.wind)
         arcs = arcs.reshape(len(plans), -1, 2)
         pts = np.concatenate([pts, arcs], axis=1) if waypoints else arcs
         times = np.concatenate([times, arc_t.ravel()]) if waypoints else arc_t.ravel()

@@ -96,10 +96,10 @@ class HierarchicalPolicy(Policy):
 def _clear_after(problem: DecisionProblem, accel: float, bank: float) -> bool:
     """No zone's cone holds the velocity reached by (1) one step after ``(accel, bank)``,
     seen from ``p_1`` against the zones predicted at ``t + T``."""
-    s = problem.uav
+    s = problem.air  # the planner's model and wind (air-relative speed and course)
     x1, y1, v1, th1 = kinematics(s.north, s.east, s.speed, s.course, accel, bank, problem.dt,
-                                 problem.limits)
-    vel = float(v1) * np.array([np.cos(th1), np.sin(th1)])
+                                 problem.limits, problem.model, problem.wind)
+    vel = float(v1) * np.array([np.cos(th1), np.sin(th1)]) + np.asarray(problem.wind)
     pos = np.array([float(x1), float(y1)])
     return all(zt.shape.time_to_collision(pos - zt.centres[1], vel - zt.zone.velocity) is None
                for zt in problem.zones)

@@ -56,7 +56,7 @@ class PenaltyPolicy(Policy):
         """
         prm = self.params
         h = problem.horizon
-        px, py, v, cs, sn = path.px, path.py, path.v, path.cos, path.sin
+        px, py = path.px, path.py
         pxb = [0.0] * (h + 2)
         pyb = [0.0] * (h + 2)
         total = 0.0
@@ -73,7 +73,8 @@ class PenaltyPolicy(Policy):
                     coef = -1.0 / prm.scale
                 elif d < prm.scale:
                     j = min(i, h)
-                    if not shape.closing_in_cone(rx, ry, v[j] * cs[j] - vzn, v[j] * sn[j] - vze):
+                    vn, ve = path.velocity(j)  # ground velocity (with the wind's drift)
+                    if not shape.closing_in_cone(rx, ry, vn - vzn, ve - vze):
                         continue
                     x = d / prm.scale
                     total += prm.c1 * (1.0 - x**6)
@@ -94,12 +95,18 @@ class PenaltyPolicy(Policy):
         yb = [t - alpha * p for t, p in zip(tyb, pyb, strict=True)]
         return f - alpha * pen, np.asarray(backward(path, xb, yb))
 
+    def value(self, problem: DecisionProblem, z: FloatArray) -> float:
+        """f_H of (15) alone (the starts' scores): no reverse pass."""
+        path = problem.path(z)
+        f = problem.information(path, want_grad=False)[0]
+        return f - self.params.alpha * self.penalty(problem, path)[0]
+
     def decide(self, problem: DecisionProblem, warm: FloatArray | None = None) -> Decision:
         z, v = self._maximise(
             problem,
             warm,
             lambda z: self.objective(problem, z),
-            lambda z: self.objective(problem, z)[0],
+            lambda z: self.value(problem, z),
         )
         threats = threat_ids(problem)
         return as_decision(z, problem, Mode.AVOID if threats else Mode.TRACK, v, threats)
