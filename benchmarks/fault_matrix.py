@@ -7,7 +7,8 @@ Runs the sim autopilot and the companion as processes on 127.0.0.1 with the UDP 
 proxy of ``companion/testing/faultproxy.py`` between them, once per fault, and prints
 
     fault x outcome: completed, no-fly waypoints, mean distance error and its ratio
-    to the clean run on the same clock, decisions missed, commands rejected
+    to the clean run on the same clock, decisions missed, commands rejected, commands
+    beyond the autopilot's limits
 
 Rows on the real-time clock run at ``--speedup`` (default 5) with every wall-clock
 time of the network and the companion divided by it, so they are 1x flights played
@@ -17,7 +18,14 @@ without the proxy, the companion on ``udpin``: companion/testing/stranger.py)
 compare with the clean lockstep run. "decisions missed" is the sim's count in
 lockstep and, in real time, the decision instants without a fresh setpoint applied.
 "commands rejected" is the sum of the sim's ``commands_rejected`` (mostly
-``attitude_stale``: re-sends overtaken on the link).
+``attitude_stale``: re-sends overtaken on the link). "beyond limits" judges the wire:
+every SET_ATTITUDE_TARGET and GUIDED_CHANGE_SPEED the companion sent (delivered or
+not), decoded from the proxy's capture (the quaternion's roll, the airspeed), against
+the sim autopilot's parameters (ROLL_LIMIT_DEG, AIRSPEED_MIN/MAX, STALL_PREVENTION's
+bank cap: companion/testing/wire_limits.py); any is a failure of the row.
+``--network-seeds N`` adds the network acceptance over N seeded fault runs: the median
+ratio of their distance error to the clean run's, against the 2x target
+(tests/system/test_faults.py runs a smaller median).
 What each fault does is described in docs/reliability.md. Takes about 5 minutes for the
 whole matrix on two cores.
 """
@@ -36,8 +44,12 @@ from pathlib import Path
 
 from companion.mavlink import constants as mc
 from companion.testing import rig
-from companion.testing.faultproxy import TO_CLIENT, Faults
+from companion.testing.faultproxy import TO_SERVER, Faults
+from companion.testing.kill_point import await_kill_point
+from companion.testing.network_median import NETWORK_TARGET, error_ratios, median_ratio
 from companion.testing.stranger import run_stranger
+from companion.testing.wire_limits import PARAMS, AutopilotReport, judge_commands
+from sim_autopilot.params import autopilot_params
 
 
 @dataclass(frozen=True)
@@ -97,19 +109,17 @@ async def _stranger(d: Path, a: argparse.Namespace) -> rig.Outcome:
 
 
 async def _kill_over_zone(d: Path, a: argparse.Namespace) -> rig.Outcome:
-    """SIGKILL at 116 s of a 260 s run, when the way back to the GUIDED entry point
-    crosses the no-fly zone; never restarted: the autopilot loiters on the companion's
-    last fallback point (lockstep with a short timeout: the dead time passes quickly)."""
+    """SIGKILL of a 260 s run once the UAV has passed the zone and the way back to the
+    GUIDED entry point crosses the no-fly zone (the rule of tests/system/test_fallback.py,
+    companion/testing/kill_point.py); never restarted: the autopilot loiters on the
+    companion's last fallback point (lockstep with a short timeout: the dead time passes
+    quickly)."""
     clock = rig.Clock(lockstep=True, decision_timeout_s=0.25)
     t0 = time.monotonic()
     async with rig.Rig(d, scenario=a.scenario, duration_s=260.0, seed=a.seed,
                        clock=clock) as r:
         await r.start()
-        while True:
-            pos = r.messages(TO_CLIENT, mc.MSG_ID_GLOBAL_POSITION_INT, delivered=None)
-            if pos and int(pos[-1][1]["time_boot_ms"]) >= 116_000:
-                break
-            await asyncio.sleep(0.01)
+        await await_kill_point(r, latest_s=200.0)
         r.kill_companion()
         await r.companions[0].wait()
         summary = await r.wait_sim(timeout=260.0)
@@ -131,14 +141,29 @@ ROWS = [
     Row("jitter", "0-200 ms jitter", "clean", _network(Faults(jitter_s=0.2))),
     Row("link-lost", "autopilot link lost 8 s (both ways)", "clean", _link),
     Row("sigkill", "companion SIGKILL at 15 s, restarted 6 s later", "clean", _kill),
-    Row("sigkill-fallback", "companion SIGKILL at 116 s of 260, not restarted", "clean-lockstep",
-        _kill_over_zone),
+    Row("sigkill-fallback", "companion SIGKILL when the way back crosses the zone, not "
+        "restarted", "clean-lockstep", _kill_over_zone),
     Row("radar-silent", "radar silent 15-35 s", "clean-lockstep", _radar),
     Row("clock-restart", "autopilot clock restarts near 0 at 20 s", "clean-lockstep",
         _clock),
     Row("stranger", "a stranger floods the companion's udpin port first (12 s)",
         "clean-lockstep", _stranger),
 ]
+
+
+def wire_violations(out: rig.Outcome) -> list[str] | None:
+    """The companion's commands on the wire beyond the sim autopilot's limits (None
+    without a capture)."""
+    r = out.rig
+    if r is None:
+        return None
+    table = autopilot_params(r.scenario.autopilot_overrides())
+    report = AutopilotReport.of({name: table.value(name) for name in PARAMS})
+    assert report is not None
+    sent = sorted([*r.messages(TO_SERVER, mc.MSG_ID_SET_ATTITUDE_TARGET, delivered=None),
+                   *r.messages(TO_SERVER, mc.MSG_ID_COMMAND_INT, delivered=None)],
+                  key=lambda tm: tm[0])
+    return judge_commands(sent, report, r.scenario.uav.limits.speed_min)
 
 
 def _fmt(v: float | int | None, spec: str) -> str:
@@ -159,6 +184,8 @@ async def main(argv: list[str] | None = None) -> int:
                         help="shorten the scenario to S simulated seconds")
     parser.add_argument("--only", default="", help="comma-separated row names ("
                         + ", ".join(r.name for r in ROWS) + "); their references run too")
+    parser.add_argument("--network-seeds", type=int, default=0, metavar="N",
+                        help="also the network acceptance: median over N seeded runs")
     parser.add_argument("--keep", metavar="DIR",
                         help="keep the runs' files (logs, summaries) in DIR")
     args = parser.parse_args(argv)
@@ -191,14 +218,21 @@ async def _matrix(args: argparse.Namespace, rows: list[Row], root: Path) -> int:
     print(f"\nScenario {args.scenario}, seed {args.seed}, fault seed {args.proxy_seed}; "
           f"real time x{args.speedup:g}, lockstep timeout 2 s\n")
     head = ("| fault | clock | completed | no-fly waypoints | error (m) | error ratio to clean "
-            "| decisions missed | commands rejected |")
+            "| decisions missed | commands rejected | beyond limits |")
     print(head)
-    print("|" + "---|" * 8)
+    print("|" + "---|" * 9)
+    failed = [n for n, o in results.items() if o is None]
     for row in rows:
         out = results.get(row.name)
         if out is None:
-            print(f"| {row.what} | - | no ({errors.get(row.name, '?')}) | - | - | - | - | - |")
+            print(f"| {row.what} | - | no ({errors.get(row.name, '?')}) | - | - | - | - | - "
+                  "| - |")
             continue
+        beyond = wire_violations(out)
+        if beyond:
+            failed.append(row.name)
+            for v in beyond[:5]:
+                print(f"{row.name}: {v}", file=sys.stderr)
         ref = results.get(row.reference)
         ratio = (out.error_m / ref.error_m if ref is not None and ref.error_m and
                  out.error_m is not None else None)
@@ -206,11 +240,27 @@ async def _matrix(args: argparse.Namespace, rows: list[Row], root: Path) -> int:
         clock = "lockstep" if out.clock.lockstep else f"real time x{out.clock.speedup:g}"
         print(f"| {row.what} | {clock} | {'yes' if out.completed else 'no'} "
               f"| {_fmt(out.nofly, 'd')} | {_fmt(out.error_m, '.3f')} | {_fmt(ratio, '.2f')} "
-              f"| {_fmt(out.decisions_missed(steps), 'd')} | {_fmt(out.rejected, 'd')} |")
+              f"| {_fmt(out.decisions_missed(steps), 'd')} | {_fmt(out.rejected, 'd')} "
+              f"| {_fmt(None if beyond is None else len(beyond), 'd')} |")
+    if args.network_seeds:
+        failed += await _network_median(args, root)
     kept = f"; files in {root}" if args.keep else ""
     print(f"\n{len(rows)} runs in {time.monotonic() - t0:.0f} s{kept}")
-    return 0 if all(results.values()) else 1
+    return 1 if failed else 0
 
+
+async def _network_median(args: argparse.Namespace, root: Path) -> list[str]:
+    """The network acceptance in full: a clean run and ``--network-seeds`` fault runs
+    (proxy seeds 1..N); their median error ratio against the 2x target."""
+    run = {"duration_s": args.duration, "seed": args.seed, "scenario": args.scenario,
+           "clock": _rt(args)}
+    clean = await rig.run_network(root / "median-clean", None, **run)
+    runs = await error_ratios(root / "median", clean, range(1, args.network_seeds + 1), **run)
+    median = median_ratio(runs)
+    print(f"\nnetwork faults over {len(runs)} seeds: error ratio to clean "
+          f"{', '.join(f'{r:.2f}' for _, r in runs)}; median {median:.2f} "
+          f"(target {NETWORK_TARGET:g}x)")
+    return ["network-median"] if median > NETWORK_TARGET else []
 
 if __name__ == "__main__":
     sys.exit(asyncio.run(main()))

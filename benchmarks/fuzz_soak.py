@@ -6,14 +6,18 @@ every field, foreign and own identities) and floods, and feeds them, interleaved
 with a valid vehicle (heartbeat, radar, position once per decision instant), into a
 :class:`~companion.service.CompanionService` over an in-process link whose wire side
 is the real :class:`~companion.mavlink.codec.Codec`. Every frame the companion sends
-is decoded again and checked: bank within ``vehicle.bank_max_deg``, speed command
-(airspeed type, finite, ramp within ``accel_max``, ground-speed target within
-``speed_min..speed_max``), commands only while the vehicle's own autopilot says
-armed + GUIDED. At the end it prints the counts per reject reason (link and
-service), the decisions made and commanded, and the largest |bank| commanded, and
-exits non-zero on a crash or on any command outside the limits.
+is decoded again and judged on the wire, not on the (already clamped) decision record:
+the roll of the SET_ATTITUDE_TARGET quaternion and the airspeed of the COMMAND_INT
+GUIDED_CHANGE_SPEED against the limits the vehicle reported by PARAM_VALUE
+(ROLL_LIMIT_DEG, AIRSPEED_MIN/MAX, and with ``--stall-prevention`` the load-factor bank
+cap: companion/testing/wire_limits.py; the vehicle reports tighter limits than the
+companion's field config, so a companion ignoring them fails), the ramp within
+``accel_max``, commands only while the vehicle's own autopilot says armed + GUIDED.
+At the end it prints the counts per reject reason (link and service), the decisions
+made and commanded, and the largest |bank| commanded, and exits non-zero on a crash or
+on any command outside the limits.
 
-    python benchmarks/fuzz_soak.py --seconds 30 [--seed S] [--signing]
+    python benchmarks/fuzz_soak.py --seconds 30 [--seed S] [--signing] [--stall-prevention]
 
 The generators, the harness and the soak are in :mod:`companion.testing`; the bounded
 hypothesis tests in ``tests/integration/test_fuzz.py`` use the same ones.
@@ -31,12 +35,16 @@ from collections.abc import Sequence
 from typing import Any
 
 from companion.testing.harness import SoakResult, soak
+from companion.testing.wire_limits import SOAK_PARAMS
 
 
-def report(result: SoakResult, seed: int, out: Any = sys.stdout) -> None:
+def report(result: SoakResult, seed: int, params: dict[str, float] | None = None,
+           out: Any = sys.stdout) -> None:
     w = out.write
     w(f"fuzz soak: seed {seed}, {result.wall_s:.1f} s, {result.datagrams} datagrams, "
       f"{result.frames} frames accepted by the codec\n")
+    if params:
+        w("autopilot reports " + ", ".join(f"{k}={v:g}" for k, v in params.items()) + "\n")
     w(f"decisions {result.decisions} ({result.skipped} instants skipped, {result.faults} "
       f"policy faults), commanded {result.commands}; max |bank| commanded "
       f"{result.max_abs_bank_deg:.3f} deg; airspeed commanded "
@@ -61,14 +69,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=None, help="default: from the clock")
     p.add_argument("--signing", action="store_true", help="the companion requires signing")
     p.add_argument("--flood-max", type=int, default=2000, help="largest flood, in frames")
+    p.add_argument("--stall-prevention", action="store_true",
+                   help="the vehicle reports STALL_PREVENTION=1 (bank capped by load factor)")
     args = p.parse_args(argv)
     if not (args.seconds > 0 and math.isfinite(args.seconds)):
         p.error("--seconds must be a positive number")
     seed = args.seed if args.seed is not None else int(time.time()) % 1_000_000
     logging.basicConfig(level=logging.ERROR)
+    params = {**SOAK_PARAMS, "STALL_PREVENTION": float(args.stall_prevention)}
     result = asyncio.run(soak(args.seconds, seed, signing=args.signing,
-                              flood_max=args.flood_max))
-    report(result, seed)
+                              flood_max=args.flood_max, params=params))
+    report(result, seed, params)
     return 0 if result.crashed is None and not result.violations else 1
 
 

@@ -16,4 +16,9 @@ imports this package.
 * :mod:`~companion.testing.processes`: the sim and the companion as processes
 * :mod:`~companion.testing.stranger`: a stranger flooding the companion's ``udpin``
   port before the autopilot speaks (the threat-model case)
+* :mod:`~companion.testing.ports`: a vehicle port recording every command and report
+* :mod:`~companion.testing.wire_limits`: sent commands judged against the limits the
+  autopilot reported (the wire oracle)
+* :mod:`~companion.testing.kill_point`: when to kill the companion for the fallback test
+* :mod:`~companion.testing.network_median`: the network-fault acceptance as a median
 """

@@ -3,11 +3,12 @@
 :class:`Harness` runs a :class:`~companion.service.CompanionService` over a
 :class:`CaptureLink`, whose wire side is the real codec: datagrams go in through
 :meth:`CaptureLink.feed` as a UDP link takes them, and every frame the companion sends
-is decoded again by :class:`CommandChecker` at the instant it is sent: bank within
-``vehicle.bank_max_deg``, speed command (airspeed type, finite, ramp within
-``accel_max``, target within ``speed_min..speed_max``), commands only while the
-vehicle's own autopilot says armed + GUIDED. :func:`soak` feeds it fuzz events
-interleaved with a valid vehicle for a while.
+is decoded again by :class:`CommandChecker` at the instant it is sent: the bank of the
+quaternion and the airspeed of the speed command within the limits the autopilot
+reported (:mod:`~companion.testing.wire_limits`; the field config's until it has),
+ramp within ``accel_max``, commands only while the vehicle's own autopilot says
+armed + GUIDED. :func:`soak` feeds it fuzz events interleaved with a valid vehicle,
+which reports its limits, for a while.
 """
 
 from __future__ import annotations
@@ -27,12 +28,20 @@ from companion.config import FieldConfig
 from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
 from companion.mavlink.messages import quaternion_bank
+from companion.mavlink.params import param_id
 from companion.mavlink.signing import SigningConfig
 from companion.mavlink.transports import MavlinkLink, Message, VirtualBus
 from companion.service import CompanionService
 from companion.testing.fake_autopilot import WAIT, FakeAutopilot, FrameLink
 from companion.testing.frames import corpus, random_frames
 from companion.testing.site import COMPANION_COMP, SYS, field_config
+from companion.testing.wire_limits import (
+    PARAMS,
+    SOAK_PARAMS,
+    AutopilotReport,
+    judge_attitude,
+    judge_speed,
+)
 from companion.types import UAVState, Zone
 
 __all__ = ["CaptureLink", "CommandChecker", "Harness", "SoakResult", "check_record",
@@ -98,7 +107,8 @@ class CommandChecker:
 
     The oracle for "may command" is independent of the service: the last HEARTBEAT the
     service accepted from the vehicle's autopilot component (``observe``) must say
-    armed and GUIDED.
+    armed and GUIDED. The limits are the autopilot's once the service has taken all of
+    its PARAM_VALUEs (``report``), the field config's before.
     """
 
     config: FieldConfig
@@ -110,6 +120,8 @@ class CommandChecker:
     speed_range: tuple[float, float] = (math.inf, -math.inf)
     autopilot_guided: bool = False
     max_wind: float = 0.0  # the strongest valid WIND the vehicle reported
+    params: dict[str, float] = field(default_factory=dict)  # the autopilot's, as taken
+    requested: list[str] = field(default_factory=list)  # PARAM_REQUEST_READ names sent
 
     def __post_init__(self) -> None:
         self._decoder = Codec(SYS, 1, None if self.signing is None
@@ -124,6 +136,11 @@ class CommandChecker:
                 and int(msg["type"]) not in (mc.MAV_TYPE_GCS, mc.MAV_TYPE_ONBOARD_CONTROLLER)):
             self.autopilot_guided = bool(int(msg["base_mode"]) & mc.MAV_MODE_FLAG_SAFETY_ARMED
                                          and int(msg["custom_mode"]) == mc.PLANE_MODE_GUIDED)
+        elif (msg.name == "PARAM_VALUE" and msg.src_system == SYS
+              and msg.src_component == mav.autopilot_component):
+            name = param_id(msg.fields)
+            if name in PARAMS and math.isfinite(float(msg["param_value"])):
+                self.params[name] = float(msg["param_value"])
         elif msg.name == "WIND" and msg.src_system == SYS:
             speed = float(msg["speed"])
             if math.isfinite(speed) and math.isfinite(float(msg["direction"])):
@@ -142,6 +159,13 @@ class CommandChecker:
                 self._check_attitude(msg)
             elif msg.name == "COMMAND_INT" and msg["command"] == mc.MAV_CMD_GUIDED_CHANGE_SPEED:
                 self._check_speed(msg)
+            elif msg.name == "PARAM_REQUEST_READ":
+                self.requested.append(param_id(msg.fields))
+
+    @property
+    def report(self) -> AutopilotReport | None:
+        """The autopilot's limits, once all were taken (None before)."""
+        return AutopilotReport.of(self.params)
 
     def _check_attitude(self, msg: Message) -> None:
         self.attitudes += 1
@@ -154,6 +178,11 @@ class CommandChecker:
         self.max_abs_bank_deg = max(self.max_abs_bank_deg, abs(math.degrees(bank)))
         if abs(bank) > math.radians(self.config.vehicle.bank_max_deg) + 1e-6:
             self.violations.append(f"bank {math.degrees(bank):.3f} deg")
+        report = self.report
+        if report is not None:
+            why = judge_attitude(msg.fields, report, self.config.vehicle.speed_min)
+            if why:
+                self.violations.append(why)
         if msg["type_mask"] != 0xC6:
             self.violations.append(f"type_mask {msg['type_mask']:#x}")
         if (msg["target_system"], msg["target_component"]) != (
@@ -173,6 +202,11 @@ class CommandChecker:
         if p1 != mc.SPEED_TYPE_AIRSPEED or not math.isfinite(p2) or not (
                 max(0.0, lim.speed_min - slack) <= p2 <= lim.speed_max + slack):
             self.violations.append(f"speed command {p1} {p2} (wind {self.max_wind})")
+        report = self.report
+        if report is not None:  # ArduPlane refuses anything outside its own range
+            why = judge_speed(msg.fields, report)
+            if why:
+                self.violations.append(why)
         if not (0.0 <= p3 <= lim.accel_max + 1e-5):
             self.violations.append(f"ramp {p3}")
 
@@ -299,10 +333,28 @@ class SoakResult:
     wall_s: float = 0.0
 
 
+def answer_params(vehicle: FakeAutopilot, checker: CommandChecker,
+                  params: dict[str, float]) -> None:
+    """The vehicle answers the PARAM_REQUEST_READs the companion sent (as ArduPilot does;
+    an unknown name gets no answer)."""
+    names, checker.requested = checker.requested, []
+    for name in dict.fromkeys(names):
+        if name in params:
+            vehicle.send("PARAM_VALUE", {"param_id": name, "param_value": params[name],
+                                         "param_type": mc.MAV_PARAM_TYPE_REAL32,
+                                         "param_count": len(params),
+                                         "param_index": list(params).index(name)})
+
+
 async def soak(seconds: float, seed: int, *, signing: bool = False,
-               flood_max: int = 2000) -> SoakResult:
+               flood_max: int = 2000, params: dict[str, float] | None = None) -> SoakResult:
     """Fuzz events for ``seconds`` with the real vehicle once per decision instant, then
-    whether the vehicle is obeyed again at once (``live``)."""
+    whether the vehicle is obeyed again at once (``live``).
+
+    The vehicle reports ``params`` (default :data:`SOAK_PARAMS`) before its first
+    position and answers every request for them; commands are judged against them.
+    """
+    params = dict(SOAK_PARAMS if params is None else params)
     rng = random.Random(seed)
     key = SigningConfig(bytes(range(32)), require=True) if signing else None
     h = Harness(signing=key)
@@ -319,11 +371,15 @@ async def soak(seconds: float, seed: int, *, signing: bool = False,
     t_ms = 0
     loop = asyncio.get_running_loop()
     next_step = loop.time()
+    vehicle.heartbeat()
+    checker.requested = list(params)  # reported at once, before the first position
+    answer_params(vehicle, checker, params)
     try:
         while time.monotonic() < t_end and not task.done():
             if loop.time() >= next_step:  # the real vehicle, once per decision instant
                 next_step = loop.time() + 0.05
                 vehicle.heartbeat()
+                answer_params(vehicle, checker, params)
                 vehicle.step(t_ms)
                 t_ms += 1000
                 base = corpus(codec, t_ms)
@@ -349,6 +405,8 @@ async def soak(seconds: float, seed: int, *, signing: bool = False,
             t_ms += 1000
         if not result.live:
             checker.violations.append("the service stopped deciding after the fuzz")
+        if checker.report is None:
+            checker.violations.append(f"the autopilot's limits never taken: {checker.params}")
     finally:
         service.stop()
         try:

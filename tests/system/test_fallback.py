@@ -11,21 +11,18 @@ straight through the zone.
 
 from __future__ import annotations
 
-import asyncio
-import math
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from companion.mavlink import constants as mc
-from companion.testing.faultproxy import TO_CLIENT, TO_SERVER
+from companion.testing.faultproxy import TO_SERVER
+from companion.testing.kill_point import await_kill_point
 from companion.testing.rig import Clock, Rig
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(240)]
 
-EARLIEST_KILL_S = 100.0
 DURATION_S = 260.0
 #: Lockstep, so the kill lands on the same decision every time; a short decision
 #: timeout, so the 144 s without a companion pass quickly.
@@ -37,41 +34,11 @@ async def run_kill(workdir: Path, *, reposition: bool) -> tuple[Rig, dict[str, A
     async with Rig(workdir, duration_s=DURATION_S, clock=CLOCK,
                    companion={"fallback.reposition": reposition}) as rig:
         await rig.start()
-        deadline = time.monotonic() + 120.0
-        while not (sim_time(rig) >= EARLIEST_KILL_S and line_back_crosses_nofly(rig)):
-            assert time.monotonic() < deadline, rig.log_tail("sim.log")
-            assert rig.sim is not None and rig.sim.returncode is None, rig.log_tail("sim.log")
-            assert sim_time(rig) < DURATION_S - 60.0, "the line back never crossed the zone"
-            await asyncio.sleep(0.05)
+        await await_kill_point(rig, latest_s=DURATION_S - 60.0)
         rig.kill_companion()
         await rig.companions[0].wait()
         summary = await rig.wait_sim(timeout=60 + DURATION_S * (CLOCK.decision_timeout_s + 0.5))
         return rig, summary
-
-
-def sim_time(rig: Rig) -> float:
-    msgs = rig.messages(TO_CLIENT, mc.MSG_ID_GLOBAL_POSITION_INT, delivered=None)
-    return int(msgs[-1][1]["time_boot_ms"]) * 1e-3 if msgs else 0.0
-
-
-def line_back_crosses_nofly(rig: Rig) -> bool:
-    """Whether the segment from the UAV now to its first position (the GUIDED entry point)
-    passes within half the no-fly radius of the zone's centre."""
-    frame = rig.scenario.origin.frame
-    pos = rig.messages(TO_CLIENT, mc.MSG_ID_GLOBAL_POSITION_INT, delivered=None)
-    zones = rig.messages(TO_CLIENT, mc.MSG_ID_NO_FLY_ZONE, delivered=None)
-    if not pos or not zones:
-        return False
-
-    def ned(m: Any) -> tuple[float, float]:
-        n, e, _ = frame.to_ned(m["lat"] * 1e-7, m["lon"] * 1e-7)
-        return n, e
-
-    (an, ae), (bn, be), (cn, ce) = ned(pos[-1][1]), ned(pos[0][1]), ned(zones[-1][1])
-    dn, de = bn - an, be - ae
-    u = max(0.0, min(1.0, ((cn - an) * dn + (ce - ae) * de) / max(dn * dn + de * de, 1e-9)))
-    gap = math.hypot(an + u * dn - cn, ae + u * de - ce)
-    return gap < 0.5 * float(zones[-1][1]["radius_nofly"])
 
 
 def repositions(rig: Rig) -> list[Any]:

@@ -21,8 +21,8 @@ import pytest
 
 from companion.mavlink import constants as mc
 from companion.testing.faultproxy import TO_CLIENT, TO_SERVER
+from companion.testing.network_median import NETWORK_TARGET, error_ratios, median_ratio
 from companion.testing.rig import (
-    NETWORK,
     first,
     run_clock_restart,
     run_companion_kill,
@@ -189,36 +189,32 @@ async def test_autopilot_clock_restart_resets_the_track_and_flies_on(tmp_path: P
     assert new["target"] is not None and new["mode"] in ("TRACK", "AVOID")
 
 
-#: The issue's target for the network faults is an error no more than twice the clean
-#: run's. It is not met reliably (docs/reliability.md: 0.9-3.5x over 9 runs, median
-#: 1.8x; most of the excess is information the link lost: a lost radar report is a 1 s
-#: prediction, and during acquisition at 250 m each costs metres). The test bounds it
-#: at 5x, a guard against gross failures (duplicated radar fused twice, radar dropped
-#: for want of a state: 4.6-12.6x in the first, lockstep, runs of these faults), and
-#: warns above 2x.
-NETWORK_ERROR_TARGET = 2.0
-NETWORK_ERROR_BOUND = 5.0
+#: The network faults' acceptance is a statistic (companion/testing/network_median.py):
+#: one run ranges 0.9-3.5x the clean run's error (docs/reliability.md; most of the
+#: excess is information the link lost: a lost radar report is a 1 s prediction, and
+#: during acquisition at 250 m each costs metres), so the median over seeded fault runs
+#: is held to the issue's 2x. CI runs three seeds;
+#: ``python benchmarks/fault_matrix.py --only clean --network-seeds 9`` the full median.
+NETWORK_SEEDS = (1, 2, 3)
 
 
-@pytest.mark.timeout(200)
-async def test_network_faults_no_nofly_and_bounded_error(tmp_path: Path) -> None:
+@pytest.mark.timeout(420)
+async def test_network_faults_no_nofly_and_median_error_at_most_twice_clean(
+        tmp_path: Path) -> None:
     clean = await run_network(tmp_path / "clean", None)
-    faulty = await run_network(tmp_path / "faulty", NETWORK, proxy_seed=1)
-    c, f = clean.summary, faulty.summary
-    assert c is not None and f is not None
-    instants = math.floor(faulty.rig.scenario.duration_s / T)  # type: ignore[union-attr]
-    assert c["nofly_waypoints"] == 0 and f["nofly_waypoints"] == 0
-    assert c["sim_time_s"] == pytest.approx(f["sim_time_s"])
-    assert f["decisions_applied"] >= 0.9 * instants
-    lost = faulty.proxy[TO_CLIENT]["lost"] / faulty.proxy[TO_CLIENT]["received"]
-    assert 0.25 < lost < 0.35  # the faults did happen
-    assert faulty.proxy[TO_SERVER]["duplicated"] > 0
-    assert faulty.proxy[TO_SERVER]["reordered"] > 0
-    ratio = f["mean_distance_error_m"] / c["mean_distance_error_m"]
-    assert ratio <= NETWORK_ERROR_BOUND, (ratio, c["mean_distance_error_m"],
-                                          f["mean_distance_error_m"])
-    if ratio > NETWORK_ERROR_TARGET:
-        import warnings
-
-        warnings.warn(f"network faults: distance error {ratio:.2f}x the clean run's "
-                      f"(target {NETWORK_ERROR_TARGET:g}x)", stacklevel=1)
+    c = clean.summary
+    assert c is not None and c["nofly_waypoints"] == 0
+    runs = await error_ratios(tmp_path, clean, NETWORK_SEEDS)
+    for faulty, _ in runs:
+        f = faulty.summary
+        assert f is not None and f["nofly_waypoints"] == 0
+        instants = math.floor(faulty.rig.scenario.duration_s / T)  # type: ignore[union-attr]
+        assert c["sim_time_s"] == pytest.approx(f["sim_time_s"])
+        assert f["decisions_applied"] >= 0.9 * instants
+        lost = faulty.proxy[TO_CLIENT]["lost"] / faulty.proxy[TO_CLIENT]["received"]
+        assert 0.25 < lost < 0.35  # the faults did happen
+        assert faulty.proxy[TO_SERVER]["duplicated"] > 0
+        assert faulty.proxy[TO_SERVER]["reordered"] > 0
+    ratios = [r for _, r in runs]
+    print("network faults: error ratios to clean", [f"{r:.2f}" for r in ratios])
+    assert median_ratio(runs) <= NETWORK_TARGET, (ratios, c["mean_distance_error_m"])

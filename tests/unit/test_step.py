@@ -15,77 +15,20 @@ from companion.guidance.fallback import FallbackSettings
 from companion.loop import DecisionLoop
 from companion.maths.airspeed import airspeed_setpoint
 from companion.step import DecisionStep
+from companion.testing.ports import RecordingPort, radar_fix
 from companion.testing.site import PAPER_LIMITS
 from companion.types import (
     Control,
     Decision,
     Mode,
-    RadarMeasurement,
-    TargetEstimate,
     UAVState,
     Zone,
 )
-from companion.vehicle import Authority, RadarFix, Snapshot, StateSample, VehiclePort
-from companion.vehicle.port import Severity
+from companion.vehicle import Authority, Snapshot, StateSample
 
 LIMITS = PAPER_LIMITS
 UAV = UAVState(0.0, 0.0, 20.0, math.pi / 2)  # flying east at 20 m/s
 GRANTED = Authority(True)
-
-
-class RecordingPort(VehiclePort):
-    """A port that records every command and report, in order."""
-
-    def __init__(self, authority: Authority = GRANTED) -> None:
-        self.calls: list[tuple[str, Any]] = []
-        self._authority = authority
-        self.zones: tuple[Zone, ...] = ()
-        self.fixes: list[RadarFix] = []
-
-    async def next_decision_state(self) -> StateSample:  # pragma: no cover - unused
-        raise NotImplementedError
-
-    @property
-    def epoch(self) -> int:
-        return 0
-
-    def authority(self) -> Authority:
-        return self._authority
-
-    def snapshot(self, sample: StateSample) -> Snapshot:
-        return Snapshot(sample, self.zones, (0.0, 0.0), self._authority)
-
-    def take_radar(self, t_us: int) -> list[RadarFix]:
-        due, self.fixes = [f for f in self.fixes if f.t_us <= t_us], [
-            f for f in self.fixes if f.t_us > t_us]
-        return due
-
-    def set_airspeed(self, airspeed: float, ramp: float) -> None:
-        self.calls.append(("airspeed", (airspeed, ramp)))
-
-    def set_bank(self, bank: float, stamp_ms: int) -> None:
-        self.calls.append(("bank", (bank, stamp_ms)))
-
-    def release(self) -> None:
-        self.calls.append(("release", None))
-
-    def report_estimate(self, estimate: TargetEstimate, stamp_ms: int) -> None:
-        self.calls.append(("estimate", stamp_ms))
-
-    def report_decision(self, decision_time_s: float, info_gain: float, stamp_ms: int) -> None:
-        self.calls.append(("decision", stamp_ms))
-
-    def report_status(self, text: str, severity: Severity = Severity.INFO) -> None:
-        self.calls.append(("status", text))
-
-    def report_policy(self, name: str) -> None:
-        self.calls.append(("policy", name))
-
-    def names(self) -> list[str]:
-        return [c[0] for c in self.calls]
-
-    def statuses(self) -> list[str]:
-        return [c[1] for c in self.calls if c[0] == "status"]
 
 
 def make_step(policy: str = "hierarchical", lost_after_s: float = 15.0) -> DecisionStep:
@@ -96,12 +39,6 @@ def make_step(policy: str = "hierarchical", lost_after_s: float = 15.0) -> Decis
 
 def sample(t_ms: int, uav: UAVState = UAV) -> StateSample:
     return StateSample(t_ms, uav, 120.0)
-
-
-def radar_fix(t_ms: int, uav: UAVState, target: tuple[float, float]) -> RadarFix:
-    dn, de = target[0] - uav.north, target[1] - uav.east
-    meas = RadarMeasurement(t_ms * 1e-3, math.hypot(dn, de), math.atan2(de, dn))
-    return RadarFix(t_ms * 1000, meas, uav)
 
 
 def track(step: DecisionStep, port: RecordingPort, loop: DecisionLoop,
@@ -146,8 +83,7 @@ def test_commands_go_out_airspeed_before_bank_with_the_decisions_stamp() -> None
     track(step, port, loop, 3000)
     names = port.names()
     assert names.index("airspeed") < names.index("bank")
-    last_bank = [c for c in port.calls if c[0] == "bank"][-1]
-    assert last_bank[1][1] == 3000
+    assert port.of("bank")[-1][1] == 3000
     assert step.stats.commands == 4 and step.stats.radar_fused == 4
 
 
@@ -184,8 +120,8 @@ def test_controls_are_clamped_before_they_are_sent(control: Control) -> None:
     step = FixedDecisionStep(decision)
     port = RecordingPort()
     DecisionLoop(step, port).cycle(sample(0))
-    (bank, _), = [c[1] for c in port.calls if c[0] == "bank"]
-    (airspeed, ramp), = [c[1] for c in port.calls if c[0] == "airspeed"]
+    (bank, _), = port.of("bank")
+    (airspeed, ramp), = port.of("airspeed")
     assert abs(bank) <= LIMITS.bank_max
     assert LIMITS.speed_min <= airspeed <= LIMITS.speed_max
     assert 0.0 <= ramp <= LIMITS.accel_max
@@ -199,7 +135,7 @@ def test_a_solver_failure_flies_level_and_reports_one_fault() -> None:
     loop = DecisionLoop(step, port)
     for t_ms in (0, 1000, 2000):
         rec = loop.cycle(sample(t_ms))
-    banks = [c[1][0] for c in port.calls if c[0] == "bank"]
+    banks = port.banks()
     assert banks == [0.0, 0.0, 0.0]
     assert rec.mode == Mode.IDLE and rec.notes == ("fault: wings level",)
     assert port.statuses().count("FAULT decision failed: RuntimeError") == 1
@@ -226,7 +162,7 @@ def test_lost_target_escapes_a_zone_ahead() -> None:
     port.zones = (Zone(7, 0.0, 150.0, 30.0, 60.0),)  # 150 m east, on the UAV's course
     rec = loop.cycle(sample(6000))
     assert rec.mode == Mode.AVOID and rec.notes == ("target lost: avoiding",)
-    bank = [c[1][0] for c in port.calls if c[0] == "bank"][-1]
+    bank = port.banks()[-1]
     assert abs(bank) > math.radians(10.0)
     assert port.statuses()[-1] == "AVOID: target lost"
 
@@ -236,7 +172,7 @@ def test_lost_target_without_a_zone_flies_wings_level() -> None:
     loop.step.fallback.settings = FallbackSettings(reposition=False)  # the old fallback
     rec = loop.cycle(sample(6000))
     assert rec.mode == Mode.IDLE and rec.notes == ("target lost: wings level",)
-    assert [c[1][0] for c in port.calls if c[0] == "bank"][-1] == 0.0
+    assert port.banks()[-1] == 0.0
     assert port.statuses()[-1] == "IDLE: target lost, wings level"
 
 

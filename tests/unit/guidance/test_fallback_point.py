@@ -4,7 +4,6 @@ use of it (kept on the safe point while commanding; on target lost, released the
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import pytest
 
@@ -13,10 +12,10 @@ from companion.guidance import GuidanceConfig
 from companion.guidance.fallback import MOVE_M, FallbackPoint, FallbackSettings, safe_point
 from companion.loop import DecisionLoop
 from companion.step import DecisionStep
+from companion.testing.ports import RecordingPort, radar_fix
 from companion.testing.site import PAPER_LIMITS
-from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
-from companion.vehicle import Authority, RadarFix, Snapshot, StateSample, VehiclePort
-from companion.vehicle.port import Severity
+from companion.types import UAVState, Zone
+from companion.vehicle import Authority, RadarFix, StateSample
 from companion.zones import danger_shape
 
 UAV = UAVState(0.0, 0.0, 20.0, math.pi / 2)
@@ -64,68 +63,14 @@ def test_sent_again_only_when_moved_materially() -> None:
     assert off.update((0.0, 0.0), [], 0.0, 15.0) is None
 
 
-class Port(VehiclePort):
-    def __init__(self) -> None:
-        self.calls: list[tuple[str, Any]] = []
-        self.zones: tuple[Zone, ...] = ()
-        self.fixes: list[RadarFix] = []
-        self.auth = Authority(True)
-
-    async def next_decision_state(self) -> StateSample:  # pragma: no cover - unused
-        raise NotImplementedError
-
-    @property
-    def epoch(self) -> int:
-        return 0
-
-    def authority(self) -> Authority:
-        return self.auth
-
-    def snapshot(self, sample: StateSample) -> Snapshot:
-        return Snapshot(sample, self.zones, (0.0, 0.0), self.auth)
-
-    def take_radar(self, t_us: int) -> list[RadarFix]:
-        due, self.fixes = self.fixes, []
-        return due
-
-    def set_airspeed(self, airspeed: float, ramp: float) -> None:
-        self.calls.append(("airspeed", airspeed))
-
-    def set_bank(self, bank: float, stamp_ms: int) -> None:
-        self.calls.append(("bank", bank))
-
-    def release(self) -> None:
-        self.calls.append(("release", None))
-
-    def reposition(self, north: float, east: float, altitude_m: float) -> None:
-        self.calls.append(("reposition", (north, east, altitude_m)))
-
-    def report_estimate(self, estimate: TargetEstimate, stamp_ms: int) -> None:
-        pass
-
-    def report_decision(self, decision_time_s: float, info_gain: float, stamp_ms: int) -> None:
-        pass
-
-    def report_status(self, text: str, severity: Severity = Severity.INFO) -> None:
-        self.calls.append(("status", text))
-
-    def report_policy(self, name: str) -> None:
-        pass
-
-    def of(self, name: str) -> list[Any]:
-        return [c[1] for c in self.calls if c[0] == name]
-
-
 def fix(t_ms: int, target: tuple[float, float]) -> RadarFix:
-    dn, de = target[0] - UAV.north, target[1] - UAV.east
-    return RadarFix(t_ms * 1000, RadarMeasurement(t_ms * 1e-3, math.hypot(dn, de),
-                                                  math.atan2(de, dn)), UAV)
+    return radar_fix(t_ms, UAV, target)
 
 
-def loop_for(settings: FallbackSettings | None = None) -> tuple[Port, DecisionLoop]:
+def loop_for(settings: FallbackSettings | None = None) -> tuple[RecordingPort, DecisionLoop]:
     cfg = GuidanceConfig(limits=PAPER_LIMITS, policy="hierarchical",
                          tracker=TrackerConfig(stale_after_s=1.0, lost_after_s=3.0))
-    port = Port()
+    port = RecordingPort()
     return port, DecisionLoop(DecisionStep(cfg, fallback=settings), port)
 
 
@@ -175,5 +120,5 @@ def test_lost_target_without_the_fallback_flies_wings_level() -> None:
         port.fixes.append(fix(t_ms, (0.0, 100.0)))
         loop.cycle(StateSample(t_ms, UAV, 120.0))
     rec = loop.cycle(StateSample(6000, UAV, 120.0))
-    assert rec.commanded and abs(port.of("bank")[-1]) < 1e-9
+    assert rec.commanded and abs(port.banks()[-1]) < 1e-9
     assert not port.of("reposition")

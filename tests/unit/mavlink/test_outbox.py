@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import pytest
 
-from companion.errors import LinkError
 from companion.mavlink import constants as mc
 from companion.mavlink.outbox import (
     SPEED_RETRIES,
@@ -16,27 +14,11 @@ from companion.mavlink.outbox import (
     BankHold,
     Outbox,
 )
-from companion.mavlink.transports.base import Link, Message
+from companion.testing.ports import RecordingLink
 
 
-class ListLink(Link):
-    """Records every message sent; ``fail`` makes every send raise a LinkError."""
-
-    def __init__(self, fail: bool = False) -> None:
-        self.sent: list[tuple[str, dict[str, Any]]] = []
-        self.fail = fail
-
-    async def recv(self) -> Message:  # pragma: no cover - unused
-        raise NotImplementedError
-
-    def send(self, name: str, /, **fields: Any) -> None:
-        if self.fail:
-            raise LinkError("down")
-        self.sent.append((name, fields))
-
-
-def outbox(fail: bool = False) -> tuple[Outbox, ListLink]:
-    link = ListLink(fail)
+def outbox(fail: bool = False) -> tuple[Outbox, RecordingLink]:
+    link = RecordingLink(fail)
     return Outbox(link, lambda: (1, 1)), link
 
 
@@ -106,7 +88,7 @@ def test_a_send_failure_is_counted_never_raised() -> None:
 
 
 def test_commands_are_addressed_to_the_autopilot() -> None:
-    link = ListLink()
+    link = RecordingLink()
     box = Outbox(link, lambda: (7, 9))
     box.attitude({"type_mask": 0xC6})
     assert link.sent == [("SET_ATTITUDE_TARGET",
@@ -162,3 +144,12 @@ def test_a_non_finite_named_value_goes_as_zero() -> None:
     box.named_float("dt", 0.25, 6)
     assert link.sent == [("NAMED_VALUE_FLOAT", {"time_boot_ms": 5, "name": "gain", "value": 0.0}),
                          ("NAMED_VALUE_FLOAT", {"time_boot_ms": 6, "name": "dt", "value": 0.25})]
+
+
+def test_where_guided_change_speed_is_unsupported_speeds_go_as_do_change_speed() -> None:
+    box, link = outbox()
+    box.speed_by_do_change = True
+    box.change_speed(23.5, 1.0)
+    ((name, f),) = link.sent
+    assert name == "COMMAND_LONG" and f["command"] == mc.MAV_CMD_DO_CHANGE_SPEED
+    assert (f["param1"], f["param2"], f["param3"]) == (0.0, 23.5, -1.0)  # airspeed, throttle kept
