@@ -60,14 +60,14 @@ def guidance_config_for(
     scenario: Scenario, policy: str, base: GuidanceConfig | None = None
 ) -> GuidanceConfig:
     """The guidance config a campaign run uses: ``base`` (a field config's, or the
-    defaults) with the scenario's vehicle limits, the given policy, and — when no
-    base is given — the scenario's radar model and obstacle sensor range."""
+    defaults) with the scenario's vehicle limits and radar model (the sensor the sim
+    plays, its navigation error included: as the MAVLink runs' scenario overrides
+    give it), the given policy, and — when no base is given — the scenario's obstacle
+    sensor range."""
     if base is None:
-        base = GuidanceConfig(
-            radar=radar_model_for(scenario),
-            sensor_range=scenario.obstacle_detection_range_m,
-        )
-    return replace(base, policy=policy, limits=scenario.uav.limits.to_limits())
+        base = GuidanceConfig(sensor_range=scenario.obstacle_detection_range_m)
+    return replace(base, policy=policy, limits=scenario.uav.limits.to_limits(),
+                   radar=radar_model_for(scenario))
 
 
 class SimVehicle(VehiclePort):

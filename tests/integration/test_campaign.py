@@ -24,6 +24,7 @@ from sim_autopilot.campaign import (
     tasks_for,
 )
 from sim_autopilot.inprocess import RunResult, guidance_config_for, metrics_close, run_one
+from sim_autopilot.nav_error import radar_model_for
 from sim_autopilot.scenario import Scenario, load_scenario, parse_scenario
 from sim_autopilot.world import bank_reversals
 
@@ -137,7 +138,10 @@ def test_guidance_config_for_takes_scenario_limits_radar_and_policy() -> None:
     base = GuidanceConfig(radar=RadarModel(0.05, 0.001), sensor_range=300.0, horizon=3)
     cfg2 = guidance_config_for(sc, "constrained", base)
     assert cfg2.policy == "constrained" and cfg2.horizon == 3
-    assert (cfg2.radar.sigma_r, cfg2.sensor_range) == (0.05, 300.0)
+    # The radar is the sensor the sim plays (as a MAVLink run's scenario overrides):
+    # a field config's radar section does not replace it; its guidance settings stay.
+    assert cfg2.radar == radar_model_for(sc)
+    assert cfg2.sensor_range == 300.0
     assert cfg2.limits == sc.uav.limits.to_limits()
 
 
