@@ -23,7 +23,7 @@ import signal
 import socket
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -85,32 +85,31 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
 
 
 def scenario_overrides(scenario: Any) -> dict[str, Any]:
-    """Field-config overrides that describe the scenario's airframe, radar, target
-    beacon (as :func:`sim_autopilot.beacon.target_settings`) and site.
+    """Field-config overrides that describe the scenario's airframe, radar (as
+    :func:`sim_autopilot.nav_error.radar_model_for`), target beacon (as
+    :func:`sim_autopilot.beacon.target_settings`) and site.
 
     The fence is not used: the sim serves its static zones as fence circles at their
     true positions, which would tell the companion about obstacles its sensor has
     not yet detected (and break the agreement with the in-process campaign).
     """
+    from sim_autopilot.beacon import target_settings
+    from sim_autopilot.nav_error import radar_model_for
+
     lim = scenario.uav.limits
     o = scenario.origin
-    nav = scenario.navigation
     beacon = scenario.target.beacon  # a GPS beacon on the target: target.source beacon
-    target = {} if beacon is None else {"target.source": "beacon", "target.beacon_std_m":
-                                        beacon.std_m, "target.beacon_system_id": beacon.sysid}
+    target = {} if beacon is None else {
+        f"target.{k}": v for k, v in asdict(target_settings(beacon)).items()}
+    # The radar the sim plays, with its navigation error: the in-process campaign's too.
+    radar = {f"radar.{k}": v for k, v in asdict(radar_model_for(scenario)).items()}
     return {
         **target,
+        **radar,
         "vehicle.speed_min": lim.speed_min,
         "vehicle.speed_max": lim.speed_max,
         "vehicle.accel_max": lim.accel_max,
         "vehicle.bank_max_deg": lim.bank_max_deg,
-        "radar.sigma_r": scenario.radar.sigma_r,
-        "radar.sigma_phi": scenario.radar.sigma_phi,
-        # The navigation error the sim flies with, as sim_autopilot.nav_error.radar_model_for
-        # gives it to the in-process campaign (a test holds the two equal).
-        "radar.uav_position_std_m": 0.0 if nav is None else nav.white_std_m,
-        "radar.uav_position_bias_std_m": 0.0 if nav is None else nav.bias_std_m,
-        "radar.uav_height_std_m": 0.0,
         "guidance.sensor_range_m": scenario.obstacle_detection_range_m,
         "origin": {"lat_deg": o.lat_deg, "lon_deg": o.lon_deg, "alt_m": o.alt_m},
         "obstacles.use_fence": False,

@@ -64,12 +64,16 @@ class ArduPlaneTuning:
                    climb_max=value("TECS_CLMB_MAX"), sink_min=value("TECS_SINK_MIN"))
 
 
-def response_tuning(scenario: Scenario) -> ArduPlaneTuning | None:
-    """The airframe response of ``scenario``: None for ``uav.response: ideal``, else the
-    tuning from ArduPlane's defaults under the scenario's ``autopilot_params``."""
-    if scenario.uav.response != "arduplane":
-        return None
+def arduplane_tuning(scenario: Scenario) -> ArduPlaneTuning:
+    """The roll and TECS tuning from ArduPlane's defaults under the scenario's
+    ``autopilot_params``."""
     return ArduPlaneTuning.from_params(autopilot_params(scenario.autopilot_overrides()).value)
+
+
+def response_tuning(scenario: Scenario) -> ArduPlaneTuning | None:
+    """The airframe response of ``scenario``: None for ``uav.response: ideal``, else
+    :func:`arduplane_tuning`."""
+    return arduplane_tuning(scenario) if scenario.uav.response == "arduplane" else None
 
 
 class VehicleDynamics:

@@ -174,11 +174,6 @@ class JSBSimDynamics:
         return self.wind == (0.0, 0.0)
 
     @property
-    def ground_velocity(self) -> tuple[float, float]:
-        """(north, east) m/s over the ground."""
-        return self.velocity
-
-    @property
     def state(self) -> UAVState:
         return UAVState(self.north, self.east, self.speed, self.course)
 
@@ -279,6 +274,6 @@ class JSBSimDynamics:
             wrap_pi(float(fdm["attitude/psi-rad"]))
         self.bank = float(fdm["attitude/phi-rad"])
         self.heading = wrap_pi(float(fdm["attitude/psi-rad"]))
-        self.velocity = (vn, ve)
+        self.ground_velocity = (vn, ve)
         self.airspeed = float(fdm["velocities/vt-fps"]) * _FT
         self.altitude = self._height()

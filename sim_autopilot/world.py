@@ -18,10 +18,9 @@ import numpy as np
 from companion.maths.angles import wrap_pi
 from companion.types import FloatArray, RadarMeasurement, UAVState, Zone
 from companion.zones import danger_shape, nofly_shape, signed_distance
-from sim_autopilot.dynamics import ArduPlaneTuning, VehicleDynamics, response_tuning
+from sim_autopilot.dynamics import VehicleDynamics, arduplane_tuning, response_tuning
 from sim_autopilot.jsbsim_dynamics import JSBSimDynamics
 from sim_autopilot.nav_error import NavigationError, navigation_rng
-from sim_autopilot.params import autopilot_params
 from sim_autopilot.scenario import Scenario
 from sim_autopilot.wind import WindField, wind_rng
 
@@ -175,9 +174,7 @@ class World:
         if u.dynamics == "jsbsim":
             self.vehicle = JSBSimDynamics(
                 start, self.limits, frame=scenario.origin.frame, altitude_m=u.altitude_m,
-                airframe=u.airframe, wind=self.wind.velocity,
-                tuning=ArduPlaneTuning.from_params(
-                    autopilot_params(scenario.autopilot_overrides()).value))
+                airframe=u.airframe, wind=self.wind.velocity, tuning=arduplane_tuning(scenario))
         else:
             self.vehicle = VehicleDynamics(start, self.limits, roll_time_constant,
                                            response_tuning(scenario))

@@ -81,7 +81,7 @@ def test_the_wind_carries_the_aircraft() -> None:
     fly(windy, 20.0)
     assert calm.speed == pytest.approx(calm.airspeed, abs=0.3)
     # Ground velocity = air velocity (the airspeed along the heading, no sideslip) + wind.
-    air_n, air_e = windy.velocity[0] - wind[0], windy.velocity[1] - wind[1]
+    air_n, air_e = windy.ground_velocity[0] - wind[0], windy.ground_velocity[1] - wind[1]
     assert math.hypot(air_n, air_e) == pytest.approx(windy.airspeed, abs=0.5)
     assert math.remainder(math.atan2(air_e, air_n) - windy.heading, 2 * math.pi) == \
         pytest.approx(0.0, abs=math.radians(2.0))
