@@ -2,8 +2,8 @@
 
 Records the decision problems (and warm starts) met along a reference-scenario run,
 then solves each again with every policy's own solver under ``--solver`` (default
-``box-sqp``), with the previous implementation (the same policy on SLSQP,
-``guidance.solver: slsqp``), and with the baseline the paper used — SLSQP with
+``compiled``), with the previous implementation (the same policy on SLSQP over the
+Python objective, ``guidance.solver: slsqp``), and with the baseline the paper used — SLSQP with
 finite-difference gradients over a plain implementation of the objective (like
 MATLAB's fmincon), from the same start — and prints median and p99 decision time and
 the achieved objective values (evaluated by the same function) of all three.
@@ -12,7 +12,7 @@ Times are the process's CPU time (``time.process_time``), so other load on the
 machine inflates them less than wall time would; BLAS is capped at one thread.
 
     python benchmarks/decision_time.py [--scenario reference] [--horizons 5,10,20]
-                                       [--solver box-sqp] [--seed 0]
+                                       [--solver compiled] [--seed 0]
 """
 
 from __future__ import annotations
@@ -158,14 +158,15 @@ def bench(scenario: str, policy_name: str, horizon: int, seed: int, solver: str,
         t0 = clock()
         d = policy.decide(problem, warm)
         ours_t.append(clock() - t0)
+        plain = replace(problem, compiled=False)  # today's objective, in Python
         t0 = clock()
-        d_prev = previous.decide(problem, warm)
+        d_prev = previous.decide(plain, warm)
         prev_t.append(clock() - t0)
         z_ours = np.concatenate([d.plan[0], d.plan[1]])
         z_prev = np.concatenate([d_prev.plan[0], d_prev.plan[1]])
         z0 = warm if warm is not None else np.zeros(2 * horizon)
         t0 = clock()
-        z_base = baseline_solve(problem, z0, policy)[0] if baseline else z_prev
+        z_base = baseline_solve(plain, z0, policy)[0] if baseline else z_prev
         base_t.append(clock() - t0 if baseline else math.nan)
         if isinstance(policy, ConstrainedPolicy) and not feasible(policy, problem, z_base):
             base_infeasible += 1  # no objective to compare: it broke a constraint
@@ -194,7 +195,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="reference")
     ap.add_argument("--horizons", default="5,10,20")
-    ap.add_argument("--solver", default="box-sqp", help="guidance.solver of 'ours'")
+    ap.add_argument("--solver", default="compiled", help="guidance.solver of 'ours'")
     ap.add_argument("--no-baseline", action="store_true",
                     help="skip the finite-difference baseline (slow at H = 20): its columns "
                     "are then NaN times and the previous implementation's objective")

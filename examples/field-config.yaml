@@ -51,7 +51,7 @@ guidance:
                              # ((12) from G_0 = P^-1, the belief's position information)
   model: exact               # exact (bank and acceleration held over each step) | paper
                              # (model (1) as printed: a bank acts one step late)
-  solver: slsqp              # slsqp (scipy) | box-sqp (SLSQP's method for bounds only)
+  solver: compiled           # compiled (numba; slsqp without it) | slsqp (scipy) | box-sqp
   penalty:                   # penalty policy (15)-(16)
     alpha: 16.0              # weight of the obstacle penalty against log f_tracking
     c1: 1.0                  # penalty while the velocity is in the collision cone near a zone

@@ -215,6 +215,7 @@ class GuidanceCore:
             radar=cfg.radar, sensor_range=cfg.sensor_range, margin=cfg.margin,
             objective=cfg.objective, model=cfg.model, wind=self._wind,
             height=self._altitude if self._slant else 0.0,
+            compiled=cfg.solver == "compiled",
         )
         warm = None
         if self._plan is not None:

@@ -29,11 +29,17 @@ import numpy as np
 from companion.errors import ConfigError
 from companion.estimation import RadarModel
 from companion.guidance.settings import Objective
+from companion.maths import kernels
 from companion.maths.adjoint import Path, backward, forward, information
 from companion.maths.models import air_relative
 from companion.maths.trajectory import NO_WIND, Model, Rollout, Wind, rollout
 from companion.types import FloatArray, TargetEstimate, UAVState, VehicleLimits, Zone
 from companion.zones import ZoneShape, danger_shape
+from companion.zones.ellipse import Ellipse
+
+_NO_ZONES = (np.zeros((0, 1, 2)), np.zeros((0, 6)))  # the kernels' "no zone"
+_NO_GRAD = np.zeros(0)
+_NO_PENALTY = (0.0, 0.0, 0.0, 1.0)  # alpha, c1, c2, scale
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,10 +117,37 @@ class DecisionProblem(AvoidanceProblem):
     objective: Objective = "d-optimal"
     prior: tuple[float, float, float] = (0.0, 0.0, 0.0)
     height: float = field(default=0.0, kw_only=True)
+    #: Evaluate the objective by the compiled kernels (:mod:`companion.maths.kernels`)
+    #: rather than the Python passes (the same numbers, to rounding).
+    compiled: bool = field(default=False, kw_only=True)
     _targets: list[list[float]] = field(init=False, repr=False, compare=False)
+    _state: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_targets", self.target_positions.tolist())
+        object.__setattr__(self, "_state", self._kernel_state(_NO_PENALTY))
+
+    def kernel_state(self, penalty: tuple[float, float, float, float] | None = None
+                     ) -> FloatArray:
+        """The problem as the kernels' ``state`` vector (:mod:`companion.maths.kernels`),
+        with the penalty's ``(alpha, c1, c2, scale)`` (default none; do not modify)."""
+        return self._state if penalty is None else self._kernel_state(penalty)
+
+    def _kernel_state(self, penalty: tuple[float, float, float, float]) -> FloatArray:
+        air, r = self.air, self.radar
+        st = np.zeros(kernels.STATE_SIZE)
+        st[[kernels.N0, kernels.E0, kernels.V0, kernels.TH0]] = (air.north, air.east,
+                                                                 air.speed, air.course)
+        st[[kernels.DT, kernels.LO, kernels.HI]] = (self.dt, self.limits.speed_min,
+                                                    self.limits.speed_max)
+        st[[kernels.WN, kernels.WE]] = self.wind
+        st[[kernels.SR, kernels.SP, kernels.RF]] = (r.sigma_r, r.sigma_phi, r.r_floor)
+        st[[kernels.G11, kernels.G12, kernels.G22]] = self.prior
+        st[kernels.HEIGHT] = self.height
+        st[[kernels.ALPHA, kernels.C1, kernels.C2, kernels.SCALE]] = penalty
+        st[kernels.EXACT] = 1.0 if self.model == "exact" else 0.0
+        st[kernels.AOPT] = 1.0 if self.objective == "a-optimal" else 0.0
+        return st
 
     def path(self, z: FloatArray) -> Path:
         """Scalar rollout of the planner's model under controls ``z`` (for the adjoint
@@ -134,12 +167,33 @@ class DecisionProblem(AvoidanceProblem):
 
     def tracking(self, z: FloatArray) -> tuple[float, FloatArray]:
         """The tracking objective at controls ``z`` and its gradient wrt ``z`` (adjoint)."""
+        if self.compiled:
+            grad = np.empty(z.shape[0])
+            val = kernels.objective(np.asarray(z, dtype=float), self._state,
+                                    self.target_positions, *_NO_ZONES, grad, True)
+            return val, grad
         path = self.path(z)
         val, pxb, pyb = self.information(path)
         return val, np.asarray(backward(path, pxb, pyb))
 
     def tracking_value(self, z: FloatArray) -> float:
+        if self.compiled:
+            return float(kernels.objective(np.asarray(z, dtype=float), self._state,
+                                           self.target_positions, *_NO_ZONES, _NO_GRAD,
+                                           False))
         return self.information(self.path(z), want_grad=False)[0]
+
+
+def ellipse_maps(zones: Sequence[ZoneTrack]) -> FloatArray | None:
+    """The zones as the compiled kernels take them (:mod:`companion.maths.kernels`): per
+    zone its grown boundary's map to the unit circle ``a00, a01, a10, a11`` and its
+    velocity, shape (K, 6); None if a zone is not a circle or an ellipse (a polygon)."""
+    rows: list[list[float]] = []
+    for zt in zones:
+        if not isinstance(zt.shape, Ellipse):
+            return None
+        rows.append([*zt.shape.unit_map.ravel().tolist(), *zt.zone.velocity.tolist()])
+    return np.array(rows, dtype=np.float64).reshape(len(rows), 6)
 
 
 def build_avoidance(
@@ -202,10 +256,12 @@ def build_problem(
     model: Model = "paper",
     wind: Wind = NO_WIND,
     height: float = 0.0,
+    compiled: bool = False,
 ) -> DecisionProblem:
     """:func:`build_avoidance` plus the target mean predicted over the horizon and the
     tracking objective (for ``belief``, ``G_0`` from the target's covariance; slant
-    geometry from a radar ``height`` m above the target's ground)."""
+    geometry from a radar ``height`` m above the target's ground; ``compiled``: evaluate
+    by the compiled kernels, where numba is installed)."""
     if objective not in get_args(Objective):
         raise ConfigError(f"unknown objective {objective!r}", key="objective")
     if model not in get_args(Model):
@@ -217,4 +273,5 @@ def build_problem(
     tgt = target.mean[:2] + np.outer(steps + (time - target.time), target.mean[2:])
     prior = belief_information(target) if objective == "belief" else (0.0, 0.0, 0.0)
     return DecisionProblem(time, uav, base.zones, dt, horizon, limits, margin, tgt, radar,
-                           objective, prior, model=model, wind=base.wind, height=height)
+                           objective, prior, model=model, wind=base.wind, height=height,
+                           compiled=compiled and kernels.AVAILABLE)

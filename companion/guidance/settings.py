@@ -54,11 +54,13 @@ class GuidanceFields:
                                 "arcs, the control acts at once); `paper`, model (1) as "
                                 "printed, where a bank acts one step late (for reproducing "
                                 "the paper).")
-    solver: SolverName = Field(default="slsqp", description="Local optimiser of the "
-                               "box-bounded decisions (tracking, penalty): `slsqp` (scipy) or "
-                               "`box-sqp` (SLSQP's method for bounds only, "
-                               "companion/guidance/solvers.py); `constrained` keeps SLSQP for "
-                               "its zone constraints.")
+    solver: SolverName = Field(default="compiled", description="Local optimiser of the "
+                               "box-bounded decisions (tracking, penalty): `compiled` (box-SQP "
+                               "and the objective compiled by numba, "
+                               "companion/maths/kernels.py; `slsqp` where numba is missing or a "
+                               "zone is a polygon), `slsqp` (scipy, the Python objective) or "
+                               "`box-sqp` (SLSQP's method for bounds only, in numpy); "
+                               "`constrained` keeps SLSQP for its zone constraints.")
 
     @field_validator("decision_period_s")
     @classmethod

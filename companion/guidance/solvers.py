@@ -1,11 +1,16 @@
 """The local optimisers behind the policies, selected by ``guidance.solver``.
 
+- ``compiled`` (the default): the box-bounded decisions (tracking, penalty with
+  circle and ellipse zones) run start scoring, box-SQP and the objective in one
+  compiled call (:mod:`companion.maths.kernels`, numba), and every other objective
+  evaluation (the constrained policy's, the hierarchical hold's) by the compiled
+  kernels too. Where numba is missing, or a zone is a polygon, it is ``slsqp``.
 - ``slsqp``: scipy's SLSQP (dense BFGS model, any constraints), the general path.
 - ``box-sqp``: SLSQP's method specialised to box bounds (the 2H controls between
   their limits), in numpy. On the reference scenario's decisions it reaches SLSQP's
   mean objective (to 1e-3) but costs 10-15 % more CPU: numpy's per-call overhead on
   10-40-element arrays outweighs scipy's compiled loop (benchmarks/decision_time.py),
-  so ``slsqp`` stays the default.
+  so it stays an alternative.
 
 Every solver here minimises: callers negate a maximisation. Constrained problems
 (the ``constrained`` policy's danger-zone constraints) stay with SLSQP either way.
@@ -25,7 +30,7 @@ from scipy.optimize import minimize
 from companion.types import FloatArray
 
 #: The solvers ``guidance.solver`` may name.
-SolverName = Literal["slsqp", "box-sqp"]
+SolverName = Literal["compiled", "slsqp", "box-sqp"]
 
 FunAndGrad = Callable[[FloatArray], tuple[float, FloatArray]]
 
@@ -168,6 +173,7 @@ def box_sqp(fun_and_grad: FunAndGrad, x0: FloatArray, lower: FloatArray,
 
 #: The box-bounded solvers by ``guidance.solver`` name.
 BOX_SOLVERS: dict[str, Callable[..., Solution]] = {
+    "compiled": slsqp_box,  # where the compiled search cannot serve
     "slsqp": slsqp_box,
     "box-sqp": box_sqp,
 }

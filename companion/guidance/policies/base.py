@@ -17,7 +17,12 @@ from companion.guidance.policies.escape import ESCAPES
 from companion.guidance.problem import AvoidanceProblem, DecisionProblem, ZoneTrack
 from companion.guidance.settings import GuidanceFields
 from companion.guidance.solvers import BOX_SOLVERS, SolverName
+from companion.maths import kernels
 from companion.types import Control, Decision, FloatArray, Mode
+
+#: A problem's objective as the compiled kernels take it: ``state``, zone ``centres``
+#: and ``maps`` (:mod:`companion.maths.kernels`).
+KernelArrays = tuple[FloatArray, FloatArray, FloatArray]
 
 _DEFAULTS = GuidanceFields()
 
@@ -41,6 +46,8 @@ class Policy(ABC):
     #: Further starts are refined only if they begin within this much of the first
     #: start's refined log objective (a factor e^2 of information).
     skip_margin: ClassVar[float] = 2.0
+    #: The same for the compiled search, where a refinement costs a tenth as much.
+    compiled_skip_margin: ClassVar[float] = 2.0
 
     def __init__(
         self, params: Any = None, *, starts: int = _DEFAULTS.starts,
@@ -51,6 +58,8 @@ class Policy(ABC):
         self.starts = starts
         self.max_iter = max_iter
         self.solver: SolverName = solver
+        #: Search by the compiled kernels (``solver`` ``compiled`` and numba installed).
+        self.compiled = solver == "compiled" and kernels.AVAILABLE
         self.escape_name = "two-step"
 
     def reset(self) -> None:  # noqa: B027 - most policies keep no state
@@ -76,6 +85,7 @@ class Policy(ABC):
         warm: FloatArray | None,
         fun_and_grad: Callable[[FloatArray], tuple[float, FloatArray]],
         value: Callable[[FloatArray], float],
+        kernel: KernelArrays | None = None,
     ) -> tuple[FloatArray, float]:
         """The box-bounded solver (``self.solver``) with the analytic gradient from the
         best few starts.
@@ -86,7 +96,22 @@ class Policy(ABC):
         benchmarks/decision_time.py). The search runs on controls scaled to [-1, 1] by
         their limits: acceleration (m/s^2) and bank (rad) differ in scale and
         sensitivity by an order of magnitude. Returns (z, value).
+
+        With ``kernel`` (the objective as the kernels' ``state``, zone ``centres`` and
+        ``maps``, from a ``compiled`` policy), the whole search runs in one compiled call
+        (:func:`companion.maths.kernels.maximise`: the same starts, box-SQP), with twice
+        the iterations, which cost a tenth as much there (at H = 5 the cap of 30 stops
+        it short of SLSQP's objective; 60 passes it on every tracking decision of the
+        reference run, benchmarks/decision_time.py).
         """
+        if kernel is not None:
+            starts = candidate_starts(problem, warm)
+            scale = bounds_arrays(problem)[1]
+            z, v = kernels.maximise(np.array(starts), warm is not None, self.starts,
+                                    self.compiled_skip_margin, scale, kernel[0],
+                                    problem.target_positions, kernel[1], kernel[2],
+                                    2 * self.iterations(problem), 1e-9)
+            return np.asarray(z, dtype=float), float(v)
         scored = scored_starts(problem, warm, value, self.starts)
         best_z, best_v = scored[0]
         scale = bounds_arrays(problem)[1]

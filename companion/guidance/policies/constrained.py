@@ -19,7 +19,8 @@ from companion.guidance.policies.base import (
 )
 from companion.guidance.policies.escape import EscapeName, clearances, nearest_zone
 from companion.guidance.policies.tracking import TrackingPolicy
-from companion.guidance.problem import DecisionProblem, ZoneTrack
+from companion.guidance.problem import DecisionProblem, ZoneTrack, ellipse_maps
+from companion.maths import kernels
 from companion.maths.trajectory import arc_points
 from companion.types import Decision, FloatArray, Mode, section
 
@@ -57,6 +58,7 @@ class ConstrainedPolicy(Policy):
         self.escape_name = self.params.escape
         self._tracker = TrackingPolicy(**kw)
         self._memo: tuple[bytes, FloatArray, FloatArray] | None = None
+        self._packed: tuple[tuple[int, int], tuple[FloatArray, FloatArray]] | None = None
 
     def _relevant(self, problem: DecisionProblem) -> list[ZoneTrack]:
         """Zones a plan could reach within the horizon (others cannot bind).
@@ -80,6 +82,16 @@ class ConstrainedPolicy(Policy):
         key = z.tobytes()
         if self._memo is not None and self._memo[0] == key:
             return self._memo[1], self._memo[2]
+        packed = self._kernel_zones(problem, zones)
+        if packed is not None:
+            c0, maps = packed
+            npts = problem.horizon + (problem.horizon + 1) * self.params.subpoints
+            vals_out = np.empty(len(zones) * npts)
+            jac_out = np.empty((len(zones) * npts, z.size))
+            kernels.exact_constraints(np.asarray(z, dtype=float), problem.kernel_state(), c0,
+                                      maps, self.params.subpoints, vals_out, jac_out)
+            self._memo = (key, vals_out, jac_out)
+            return vals_out, jac_out
         ro = problem.rollout(z)
         assert ro.d_positions is not None
         pts, dpts = ro.positions[2:], ro.d_positions[2:]
@@ -101,11 +113,27 @@ class ConstrainedPolicy(Policy):
         self._memo = (key, *out)
         return out
 
+    def _kernel_zones(self, problem: DecisionProblem, zones: list[ZoneTrack]
+                      ) -> tuple[FloatArray, FloatArray] | None:
+        """The zones' centres now and maps for the compiled constraints, or None where
+        they cannot serve (not compiled, the paper's model, a zone not an ellipse)."""
+        if not (self.compiled and problem.model == "exact"):
+            return None
+        key = (id(problem), len(zones))
+        if self._packed is not None and self._packed[0] == key:
+            return self._packed[1]
+        maps = ellipse_maps(zones)
+        if maps is None:
+            return None
+        c0 = np.array([zt.centres[0] for zt in zones], dtype=np.float64).reshape(-1, 2)
+        self._packed = (key, (c0, maps))
+        return c0, maps
+
     def decide(self, problem: DecisionProblem, warm: FloatArray | None = None) -> Decision:
         zones = self._relevant(problem)
         if not zones:
             return self._tracker.decide(problem, warm)
-        self._memo = None
+        self._memo = self._packed = None
         threats_now = problem.threats()
         ids = tuple(zt.zone.zone_id for _, zt in threats_now)
         pos = problem.uav.position[None, :]

@@ -3,14 +3,16 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 from pydantic import Field
 
-from companion.guidance.policies.base import Policy, as_decision, threat_ids
-from companion.guidance.problem import DecisionProblem
+from companion.guidance.policies.base import KernelArrays, Policy, as_decision, threat_ids
+from companion.guidance.problem import DecisionProblem, ellipse_maps
 from companion.maths.adjoint import Path, backward
+from companion.maths.kernels import empty_zones
 from companion.types import Decision, FloatArray, Mode, section
 
 
@@ -40,6 +42,10 @@ class PenaltyPolicy(Policy):
     name = "penalty"
     summary = "penalty function (15)-(16)"
     Params = PenaltyParams
+    #: The compiled search refines every start: the cone gate makes f_H piecewise, and a
+    #: start far below the best can overtake it (reference run: mean f_H +0.03 over
+    #: SLSQP's with every start refined, -0.0003 with the skip).
+    compiled_skip_margin = math.inf
 
     def __init__(self, params: PenaltyParams | None = None, **kw: Any) -> None:
         super().__init__(**kw)
@@ -101,12 +107,29 @@ class PenaltyPolicy(Policy):
         f = problem.information(path, want_grad=False)[0]
         return f - self.params.alpha * self.penalty(problem, path)[0]
 
+    def kernel(self, problem: DecisionProblem) -> KernelArrays | None:
+        """The penalised objective as the compiled kernels take it, or None when a zone
+        is not an ellipse or a circle (a polygon: the Python path)."""
+        if not self.compiled:
+            return None
+        maps = ellipse_maps(problem.zones)
+        if maps is None:
+            return None
+        prm = self.params
+        state = problem.kernel_state((prm.alpha, prm.c1, prm.c2, prm.scale))
+        if not problem.zones:
+            return (state, *empty_zones(problem.horizon))
+        centres = np.ascontiguousarray(np.stack([zt.centres for zt in problem.zones]),
+                                       dtype=np.float64)
+        return state, centres, maps
+
     def decide(self, problem: DecisionProblem, warm: FloatArray | None = None) -> Decision:
         z, v = self._maximise(
             problem,
             warm,
             lambda z: self.objective(problem, z),
             lambda z: self.value(problem, z),
+            self.kernel(problem),
         )
         threats = threat_ids(problem)
         return as_decision(z, problem, Mode.AVOID if threats else Mode.TRACK, v, threats)

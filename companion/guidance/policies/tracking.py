@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from companion.guidance.policies.base import Policy, as_decision, threat_ids
 from companion.guidance.problem import DecisionProblem
+from companion.maths.kernels import empty_zones
 from companion.types import Decision, FloatArray, Mode
 
 
@@ -14,5 +15,7 @@ class TrackingPolicy(Policy):
     summary = "tracking only, obstacle-blind"
 
     def decide(self, problem: DecisionProblem, warm: FloatArray | None = None) -> Decision:
-        z, v = self._maximise(problem, warm, problem.tracking, problem.tracking_value)
+        kernel = ((problem.kernel_state(), *empty_zones(problem.horizon)) if self.compiled
+                  else None)
+        z, v = self._maximise(problem, warm, problem.tracking, problem.tracking_value, kernel)
         return as_decision(z, problem, Mode.TRACK, v, threat_ids(problem))

@@ -124,7 +124,10 @@ def test_setting_switches_the_solver(monkeypatch: pytest.MonkeyPatch) -> None:
         assert isinstance(policy, TrackingPolicy) and policy.solver == name
         used.clear()
         policy.decide(problem)
-        assert used and set(used) == {name}
+        if name == "compiled" and policy.compiled:
+            assert used == []  # the whole search ran in the compiled kernel
+        else:
+            assert used and set(used) == {name}
 
 
 def test_unknown_solver_is_refused() -> None:

@@ -1,0 +1,699 @@
+"""Compiled kernels of the decision: one fused pass for the tracking objective (12),
+the penalty (15)-(16) and their gradient, and the box-bounded SQP that maximises it.
+
+The same arithmetic as :mod:`companion.maths.adjoint` (the scalar passes: rollout of
+the planner's model, log f_tracking from (9)-(11), the reverse pass),
+:mod:`companion.maths.arcs` (the exact model's steps) and
+:meth:`companion.guidance.policies.penalty.PenaltyPolicy.penalty`, written once more
+in a form numba compiles (``cache=True``: compiled once per machine, loaded at each
+start). Tests hold every kernel to its Python original to rounding.
+
+A problem reaches the kernels as arrays (:func:`problem_arrays` in
+:mod:`companion.guidance.compiled`):
+
+- ``state`` (20,): the UAV's air-relative ``n, e, v, theta``, ``dt``, speed limits,
+  wind, radar ``sigma_r, sigma_phi, r_floor``, ``G_0`` (11, 12, 22), the radar's
+  height, the penalty's ``alpha, c1, c2, scale``, the model (1 exact, 0 as printed),
+  the criterion (1 A-optimal, 0 D-optimal);
+- ``targets`` (H+2, 2): the predicted target positions;
+- ``centres`` (K, H+2, 2) and ``maps`` (K, 6): each zone's predicted centres and its
+  grown danger ellipse's map to the unit circle ``a00, a01, a10, a11`` with the zone's
+  velocity; K = 0 for tracking alone.
+
+Without numba (:data:`AVAILABLE` False) the decorators leave plain Python, which
+computes the same numbers far more slowly: the policies then take the scipy path.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numpy as np
+
+from companion.maths.models import G
+from companion.types import FloatArray
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+_njit: Any = None
+try:  # the compiled path is optional: the scipy path needs no compiler
+    if os.environ.get("FISHER_GUIDANCE_NO_JIT"):
+        raise ImportError("FISHER_GUIDANCE_NO_JIT is set")
+    import numba
+
+    _njit = numba.njit
+except ImportError:  # pragma: no cover - exercised by tests in a subprocess
+    pass
+#: The compiled kernels serve (numba imports and FISHER_GUIDANCE_NO_JIT is unset).
+AVAILABLE = _njit is not None
+
+
+def jit(fn: F) -> F:
+    """numba's ``njit`` (cached; IEEE division, as numpy) when numba is there, else ``fn``."""
+    if _njit is None:
+        return fn
+    return cast(F, _njit(cache=True, nogil=True, error_model="numpy")(fn))
+
+
+# Indices into ``state``.
+N0, E0, V0, TH0, DT, LO, HI, WN, WE, SR, SP, RF, G11, G12, G22, HEIGHT, ALPHA, C1, C2, \
+    SCALE, EXACT, AOPT = range(22)
+STATE_SIZE = 22
+
+PHI_SERIES = 1e-2  # |w| below which phi1 (arcs) and its derivative are series
+LOG_SERIES = 1e-3  # |x| below which ln(1 + x) / x and its derivative are series
+
+
+@jit
+def _phi1(w: complex) -> tuple[complex, complex]:
+    if abs(w) < PHI_SERIES:
+        f = 1.0 + w * (1 / 2 + w * (1 / 6 + w * (1 / 24 + w * (1 / 120 + w / 720))))
+        return f, 0.5 + w * (1 / 3 + w * (1 / 8 + w * (1 / 30 + w * (1 / 144 + w / 840))))
+    x, y = w.real, w.imag
+    em1 = complex(math.expm1(x) * math.cos(y) - 2.0 * math.sin(0.5 * y) ** 2,
+                  math.exp(x) * math.sin(y))
+    f = em1 / w
+    return f, (em1 + 1.0 - f) / w
+
+
+@jit
+def _log_ratio(x: float) -> tuple[float, float]:
+    if abs(x) < LOG_SERIES:
+        return 1.0 - x * (1 / 2 - x * (1 / 3 - x / 4)), -0.5 + x * (2 / 3 - x * (3 / 4 - 4 * x / 5))
+    lp = math.log1p(x)
+    return lp / x, (x / (1.0 + x) - lp) / (x * x)
+
+
+@jit
+def exact_step(v0: float, a: float, b: float, tau: float, lo: float, hi: float,
+               out_c: Any, out_r: Any, j: int) -> None:
+    """:func:`companion.maths.arcs.exact_step` into row ``j`` of ``out_c`` (K, 4) complex:
+    move, d move / d (v0, a, b), and ``out_r`` (K, 7): turn, end speed, d turn and
+    d speed / d (v0, a)."""
+    held = (a > 0.0 and v0 >= hi) or (a < 0.0 and v0 <= lo)
+    ae = 0.0 if held else a
+    m = 0.0 if held else 1.0
+    tr, dtr_v, dtr_a, v1 = tau, 0.0, 0.0, v0 + ae * tau
+    clamped = False
+    if not held and abs(ae) > 1e-12:
+        lim = hi if ae > 0.0 else lo
+        hit = (lim - v0) / ae
+        if hit < tau:
+            clamped = True
+            tr, dtr_v, dtr_a, v1 = hit, -1.0 / ae, -hit / ae, lim
+    xr, dxr = _log_ratio(ae * tr / v0)
+    big_l = tr / v0 * xr
+    w = complex(2.0 * ae, b) * big_l
+    f, df = _phi1(w)
+    move_r = v0 * v0 * big_l * f
+    turn_r = b * big_l
+    l_t = 1.0 / v1
+    l_v = -tr / (v0 * v1) + l_t * dtr_v
+    l_a = m * (tr / v0) ** 2 * dxr + l_t * dtr_a
+    j_l = v0 * v0 * (f * w + 1.0)
+    j_c = v0 * v0 * big_l * big_l * df
+    dm0 = 2.0 * v0 * big_l * f + j_l * l_v
+    dm1 = j_l * l_a + 2.0 * m * j_c
+    dm2 = 1j * j_c
+    dt0, dt1, dt2 = b * l_v, b * l_a, big_l
+    if not clamped:
+        out_c[j, 0], out_c[j, 1], out_c[j, 2], out_c[j, 3] = move_r, dm0, dm1, dm2
+        out_r[j, 0], out_r[j, 1] = turn_r, v1
+        out_r[j, 2], out_r[j, 3], out_r[j, 4] = dt0, dt1, dt2
+        out_r[j, 5], out_r[j, 6] = 1.0, m * tr
+        return
+    lc = (tau - tr) / v1
+    wc = 1j * b * lc
+    fc, dfc = _phi1(wc)
+    move_c = v1 * v1 * lc * fc
+    rot = complex(math.cos(turn_r), math.sin(turn_r))
+    jc_l = v1 * v1 * (fc * wc + 1.0)
+    lc_v, lc_a = -dtr_v / v1, -dtr_a / v1
+    out_c[j, 0] = move_r + rot * move_c
+    out_c[j, 1] = dm0 + rot * (1j * move_c * dt0 + jc_l * lc_v)
+    out_c[j, 2] = dm1 + rot * (1j * move_c * dt1 + jc_l * lc_a)
+    out_c[j, 3] = dm2 + rot * (1j * move_c * dt2 + 1j * v1 * v1 * lc * lc * dfc)
+    out_r[j, 0], out_r[j, 1] = turn_r + b * lc, v1
+    out_r[j, 2], out_r[j, 3], out_r[j, 4] = dt0 + b * lc_v, dt1 + b * lc_a, dt2 + lc
+    out_r[j, 5], out_r[j, 6] = 0.0, 0.0
+
+
+@jit
+def _forward(z: Any, st: Any, px: Any, py: Any, v: Any, cs: Any, sn: Any, tb: Any,
+             free: Any, sc: Any, sr: Any) -> None:
+    """The planner's rollout (:func:`companion.maths.adjoint.forward`) into the work
+    arrays: positions p_0..p_{H+1} (ground, with the wind's drift), air speeds, the
+    course's cos/sin per step, tan(bank), the free-speed flags and, for the exact
+    model, the steps' partials (``sc``, ``sr``)."""
+    h = z.shape[0] // 2
+    dt, lo, hi = st[DT], st[LO], st[HI]
+    v[0] = st[V0] if st[V0] > 1e-3 else 1e-3
+    th = st[TH0]
+    px[0], py[0] = st[N0], st[E0]
+    exact = st[EXACT] != 0.0
+    for j in range(h):
+        tb[j] = math.tan(z[h + j])
+    for j in range(h + 1):
+        c, s = math.cos(th), math.sin(th)
+        cs[j], sn[j] = c, s
+        if exact:
+            a, b = (z[j], G * tb[j]) if j < h else (0.0, 0.0)
+            exact_step(v[j], a, b, dt, lo, hi, sc, sr, j)
+            mv = sc[j, 0]
+            px[j + 1] = px[j] + c * mv.real - s * mv.imag
+            py[j + 1] = py[j] + s * mv.real + c * mv.imag
+            if j < h:
+                th += sr[j, 0]
+                v[j + 1] = sr[j, 1]
+                free[j] = sr[j, 1] != v[j]
+        else:
+            px[j + 1] = px[j] + v[j] * dt * c
+            py[j + 1] = py[j] + v[j] * dt * s
+            if j < h:
+                th += G * dt * tb[j] / v[j]
+                vn = v[j] + z[j] * dt
+                if lo < vn < hi:
+                    v[j + 1] = vn
+                    free[j] = True
+                else:
+                    v[j + 1] = lo if vn <= lo else hi
+                    free[j] = False
+    wn, we = st[WN], st[WE]
+    if wn != 0.0 or we != 0.0:
+        for i in range(1, h + 2):
+            px[i] += wn * dt * i
+            py[i] += we * dt * i
+
+
+@jit
+def _information(st: Any, targets: Any, px: Any, py: Any, pxb: Any, pyb: Any,
+                 want_grad: bool) -> float:
+    """:func:`companion.maths.adjoint.information`: log f_tracking (12) (or the A-optimal
+    criterion) and, with ``want_grad``, its position adjoints into ``pxb``, ``pyb``."""
+    h = px.shape[0] - 2
+    kr = 4.0 + 1.0 / (st[SR] * st[SR])
+    kp = 1.0 / (st[SP] * st[SP])
+    eps2 = st[RF] * st[RF]
+    h2 = st[HEIGHT] * st[HEIGHT]
+    a_opt = st[AOPT] != 0.0
+    g11, g12, g22 = st[G11], st[G12], st[G22]
+    total = 0.0
+    wts = np.empty((h, 3))
+    parts = np.empty((h, 6))
+    for k in range(h):
+        i = k + 2
+        x = targets[i, 0] - px[i]
+        y = targets[i, 1] - py[i]
+        inv = 1.0 / (x * x + y * y + eps2)
+        invq = inv if h2 == 0.0 else 1.0 / (x * x + y * y + eps2 + h2)
+        a2 = kr * invq * invq
+        a3 = kp * invq * inv * inv
+        g11 += a2 * x * x + a3 * y * y
+        g12 += (a2 - a3) * x * y
+        g22 += a2 * y * y + a3 * x * x
+        det = g11 * g22 - g12 * g12
+        if a_opt:
+            det = det if det > 1e-300 else 1e-300
+            tr = (g11 + g22) / det
+            total += tr
+            wts[k, 0] = (1.0 - tr * g22) / det
+            wts[k, 1] = 2.0 * tr * g12 / det
+            wts[k, 2] = (1.0 - tr * g11) / det
+        else:
+            total += det
+            wts[k, 0], wts[k, 1], wts[k, 2] = g22, -2.0 * g12, g11
+        parts[k, 0], parts[k, 1], parts[k, 2] = x, y, inv
+        parts[k, 3], parts[k, 4], parts[k, 5] = invq, a2, a3
+    if total < 1e-300:
+        total = 1e-300
+    value = -math.log(total) if a_opt else math.log(total)
+    if not want_grad:
+        return value
+    b11 = b12 = b22 = 0.0
+    scale = (-1.0 if a_opt else 1.0) / total
+    for k in range(h - 1, -1, -1):
+        b11 += wts[k, 0]
+        b12 += wts[k, 1]
+        b22 += wts[k, 2]
+        x, y, inv = parts[k, 0], parts[k, 1], parts[k, 2]
+        invq, a2, a3 = parts[k, 3], parts[k, 4], parts[k, 5]
+        b2 = 4.0 * a2 * invq
+        b3 = 6.0 * a3 * inv if h2 == 0.0 else 2.0 * a3 * (invq + 2.0 * inv)
+        xx, yy = x * x, y * y
+        d11x = 2.0 * a2 * x - b2 * xx * x - b3 * x * yy
+        d11y = -b2 * xx * y + 2.0 * a3 * y - b3 * yy * y
+        d12x = (a2 - a3) * y - (b2 - b3) * xx * y
+        d12y = (a2 - a3) * x - (b2 - b3) * x * yy
+        d22x = -b2 * x * yy + 2.0 * a3 * x - b3 * xx * x
+        d22y = 2.0 * a2 * y - b2 * yy * y - b3 * xx * y
+        pxb[k + 2] = -(b11 * d11x + b12 * d12x + b22 * d22x) * scale
+        pyb[k + 2] = -(b11 * d11y + b12 * d12y + b22 * d22y) * scale
+    return value
+
+
+@jit
+def _cone_holds(closing: float, speed: float, d: float) -> bool:
+    """:func:`companion.maths.geometry.cone_holds`."""
+    if not (speed > 1e-12 and closing > 0.0):
+        return False
+    cos_angle = min(1.0, closing / (d * speed))
+    return cos_angle > math.sqrt(1.0 - 1.0 / (d * d))
+
+
+@jit
+def _penalty(st: Any, centres: Any, maps: Any, px: Any, py: Any, v: Any, cs: Any,
+             sn: Any, pxb: Any, pyb: Any, want_grad: bool) -> float:
+    """:meth:`~companion.guidance.policies.penalty.PenaltyPolicy.penalty` for ellipse
+    zones: sum of f_obstacle (16) over waypoints 2..H+1 and zones, its adjoints (times
+    ``-alpha``) added into ``pxb``, ``pyb``."""
+    h = px.shape[0] - 2
+    c1, c2, scale, alpha = st[C1], st[C2], st[SCALE], st[ALPHA]
+    total = 0.0
+    for k in range(maps.shape[0]):
+        a00, a01, a10, a11 = maps[k, 0], maps[k, 1], maps[k, 2], maps[k, 3]
+        vzn, vze = maps[k, 4], maps[k, 5]
+        for i in range(2, h + 2):
+            rx = px[i] - centres[k, i, 0]
+            ry = py[i] - centres[k, i, 1]
+            qx = a00 * rx + a01 * ry
+            qy = a10 * rx + a11 * ry
+            rho = max(math.hypot(qx, qy), 1e-9)
+            gx = (a00 * qx + a10 * qy) / rho
+            gy = (a01 * qx + a11 * qy) / rho
+            gn = max(math.hypot(gx, gy), 1e-12)
+            d = (rho - 1.0) / gn
+            if d <= 0.0:
+                total += c2 - d / scale
+                coef = -1.0 / scale
+            elif d < scale:
+                j = min(i, h)
+                vx = v[j] * cs[j] + st[WN] - vzn
+                vy = v[j] * sn[j] + st[WE] - vze
+                wx = a00 * vx + a01 * vy
+                wy = a10 * vx + a11 * vy
+                if not _cone_holds(-(qx * wx + qy * wy), math.hypot(wx, wy), rho):
+                    continue
+                x = d / scale
+                total += c1 * (1.0 - x**6)
+                coef = -6.0 * c1 * x**5 / scale
+            else:
+                continue
+            if want_grad:
+                pxb[i] -= alpha * coef * gx / gn
+                pyb[i] -= alpha * coef * gy / gn
+    return total
+
+
+@jit
+def _backward(z: Any, st: Any, v: Any, cs: Any, sn: Any, tb: Any, free: Any, sc: Any,
+              sr: Any, pxb: Any, pyb: Any, grad: Any) -> None:
+    """:func:`companion.maths.adjoint.backward` (both models): the gradient wrt ``z``
+    into ``grad``; consumes ``pxb``, ``pyb``."""
+    h = z.shape[0] // 2
+    dt = st[DT]
+    if st[EXACT] != 0.0:
+        q = 0j
+        th_next = 0.0
+        vbar = 0.0
+        for j in range(h, -1, -1):
+            q += complex(pxb[j + 1], pyb[j + 1])
+            g = q.conjugate() * complex(cs[j], sn[j])
+            move = sc[j, 0]
+            th_dir = (g * 1j * move).real
+            var_v = (g * sc[j, 1]).real + th_next * sr[j, 2]
+            if j < h:
+                grad[j] = (g * sc[j, 2]).real + th_next * sr[j, 3] + vbar * sr[j, 6]
+                grad[h + j] = ((g * sc[j, 3]).real + th_next * sr[j, 4]) * G * (
+                    1.0 + tb[j] * tb[j])
+                vbar = var_v + vbar * sr[j, 5]
+            else:
+                vbar = var_v
+            th_next += th_dir
+        return
+    gdt = G * dt
+    vb = np.zeros(h + 1)
+    thb = np.zeros(h + 1)
+    for j in range(h, -1, -1):
+        bx, by = pxb[j + 1], pyb[j + 1]
+        pxb[j] += bx
+        pyb[j] += by
+        vb[j] += dt * (bx * cs[j] + by * sn[j])
+        thb[j] += v[j] * dt * (by * cs[j] - bx * sn[j])
+        if j < h:
+            tbar = thb[j + 1]
+            thb[j] += tbar
+            grad[h + j] = tbar * gdt * (1.0 + tb[j] * tb[j]) / v[j]
+            vb[j] += -tbar * gdt * tb[j] / (v[j] * v[j])
+            if free[j]:
+                vb[j] += vb[j + 1]
+                grad[j] = vb[j + 1] * dt
+            else:
+                grad[j] = 0.0
+
+
+@jit
+def objective(z: Any, st: Any, targets: Any, centres: Any, maps: Any, grad: Any,
+              want_grad: bool) -> float:
+    """The decision's objective at controls ``z``: log f_tracking (12) (or its variant)
+    less ``alpha`` times the penalty (15)-(16) of the zones (none: tracking alone);
+    its gradient wrt ``z`` into ``grad`` when ``want_grad``."""
+    h = z.shape[0] // 2
+    px = np.empty(h + 2)
+    py = np.empty(h + 2)
+    v = np.empty(h + 1)
+    cs = np.empty(h + 1)
+    sn = np.empty(h + 1)
+    tb = np.zeros(h + 1)
+    free = np.zeros(h, dtype=np.bool_)
+    sc = np.empty((h + 1, 4), dtype=np.complex128)
+    sr = np.empty((h + 1, 7))
+    _forward(z, st, px, py, v, cs, sn, tb, free, sc, sr)
+    pxb = np.zeros(h + 2)
+    pyb = np.zeros(h + 2)
+    val = _information(st, targets, px, py, pxb, pyb, want_grad)
+    if maps.shape[0] > 0:
+        val -= st[ALPHA] * _penalty(st, centres, maps, px, py, v, cs, sn, pxb, pyb,
+                                    want_grad)
+    if want_grad:
+        _backward(z, st, v, cs, sn, tb, free, sc, sr, pxb, pyb, grad)
+    return val
+
+
+@jit
+def _scaled(u: Any, scale: Any, st: Any, targets: Any, centres: Any, maps: Any,
+            grad: Any) -> float:
+    """The minimised form: ``-objective(u * scale)`` and its gradient wrt ``u``."""
+    z = u * scale
+    f = -objective(z, st, targets, centres, maps, grad, True)
+    for i in range(u.shape[0]):
+        grad[i] = -grad[i] * scale[i]
+    return f
+
+
+@jit
+def _cholesky_solve(a: Any, b: Any, free: Any) -> tuple[Any, bool]:
+    """``a[F, F]^-1 b[F]`` for the free index set ``F`` (a positive definite); zeros
+    elsewhere. A pivot <= 0 (rounding in a BFGS update) is retried with a small diagonal
+    shift; False if that fails too (the caller resets its Hessian model)."""
+    n = b.shape[0]
+    idx = np.empty(n, dtype=np.int64)
+    m = 0
+    for i in range(n):
+        if free[i]:
+            idx[m] = i
+            m += 1
+    out = np.zeros(n)
+    if m == 0:
+        return out, True
+    low = np.zeros((m, m))
+    shift = 0.0
+    for _attempt in range(3):
+        ok = True
+        for i in range(m):
+            for j in range(i + 1):
+                s = a[idx[i], idx[j]] + (shift if i == j else 0.0)
+                for k in range(j):
+                    s -= low[i, k] * low[j, k]
+                if i == j:
+                    if s <= 0.0:
+                        ok = False
+                        break
+                    low[i, i] = math.sqrt(s)
+                else:
+                    low[i, j] = s / low[j, j]
+            if not ok:
+                break
+        if ok:
+            break
+        shift = 1e-10 * (1.0 + np.abs(a).max()) if shift == 0.0 else shift * 1e3
+    if not ok:
+        return out, False
+    y = np.empty(m)
+    for i in range(m):
+        s = b[idx[i]]
+        for k in range(i):
+            s -= low[i, k] * y[k]
+        y[i] = s / low[i, i]
+    for i in range(m - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, m):
+            s -= low[k, i] * out[idx[k]]
+        out[idx[i]] = s / low[i, i]
+    return out, True
+
+
+@jit
+def box_qp(hess: Any, g: Any, lower: Any, upper: Any) -> tuple[Any, bool]:
+    """:func:`companion.guidance.solvers.box_qp`: the minimiser of ``g.d + d.B.d / 2``
+    over ``lower <= d <= upper`` by the primal active-set method from ``d = 0``; False
+    with it when ``B`` was found not positive definite."""
+    n = g.shape[0]
+    d = np.zeros(n)
+    side = np.zeros(n, dtype=np.int64)  # -1 held at lower, +1 at upper, 0 free
+    for i in range(n):
+        if lower[i] >= 0.0:
+            side[i] = -1
+        elif upper[i] <= 0.0:
+            side[i] = 1
+    tol = 1e-12 * (1.0 + np.abs(g).max())
+    free = np.empty(n, dtype=np.bool_)
+    for _ in range(4 * n + 10):
+        nfree = 0
+        for i in range(n):
+            free[i] = side[i] == 0
+            if free[i]:
+                nfree += 1
+        rhs = -(hess @ d + g)
+        step, ok = _cholesky_solve(hess, rhs, free)
+        if not ok:
+            return d, False
+        if np.abs(step).max() > 1e-15:
+            k = -1
+            best = 1.0
+            for i in range(n):
+                if step[i] < 0.0:
+                    r = (lower[i] - d[i]) / step[i]
+                elif step[i] > 0.0:
+                    r = (upper[i] - d[i]) / step[i]
+                else:
+                    continue
+                if r < best:
+                    best, k = r, i
+            if k >= 0:  # a bound blocks: go to it and hold it
+                d += max(best, 0.0) * step
+                side[k] = -1 if step[k] < 0.0 else 1
+                d[k] = lower[k] if side[k] < 0 else upper[k]
+                continue
+            d += step
+        if nfree == n:
+            return d, True
+        lam = -(hess @ d + g)
+        k = -1
+        worst = tol
+        for i in range(n):
+            wrong = lam[i] if side[i] < 0 else (-lam[i] if side[i] > 0 else 0.0)
+            if wrong > worst:
+                worst, k = wrong, i
+        if k < 0:
+            return d, True
+        side[k] = 0
+    return d, True
+
+
+@jit
+def box_sqp(x0: Any, scale: Any, st: Any, targets: Any, centres: Any, maps: Any,
+            max_iter: int, ftol: float) -> tuple[Any, float, int]:
+    """:func:`companion.guidance.solvers.box_sqp` on the scaled objective over
+    ``[-1, 1]^n``: SQP with Powell-damped BFGS, box-QP steps and an Armijo search.
+    Returns (u, minimised value, iterations)."""
+    n = x0.shape[0]
+    lower = -np.ones(n)
+    upper = np.ones(n)
+    x = np.minimum(np.maximum(x0, lower), upper)
+    g = np.empty(n)
+    f = _scaled(x, scale, st, targets, centres, maps, g)
+    if not math.isfinite(f):
+        return x, f, 0
+    hess = np.eye(n)
+    gn = np.empty(n)
+    for it in range(1, max_iter + 1):
+        d, ok = box_qp(hess, g, lower - x, upper - x)
+        if not ok:  # rounding broke the model: start it again from the identity
+            hess = np.eye(n)
+            d, ok = box_qp(hess, g, lower - x, upper - x)
+        slope = g @ d
+        if slope >= 0.0 or np.abs(d).max() <= 1e-12:
+            return x, f, it - 1
+        step = 1.0
+        while True:
+            xn = np.minimum(np.maximum(x + step * d, lower), upper)
+            fn = _scaled(xn, scale, st, targets, centres, maps, gn)
+            if math.isfinite(fn) and fn <= f + 1e-4 * step * slope:
+                break
+            if step < 1e-6:
+                return x, f, it
+            curv = (fn - f - step * slope) if math.isfinite(fn) else math.inf
+            trial = -slope * step * step / (2.0 * curv) if curv > 0.0 else 0.1 * step
+            step = min(max(trial, 0.1 * step), 0.5 * step)
+        s = xn - x
+        y = gn - g
+        bs = hess @ s
+        sbs = s @ bs
+        sy = s @ y
+        if sbs > 1e-14 * (s @ s) and np.abs(s).max() > 1e-12:
+            if sy < 0.2 * sbs:
+                theta = 0.8 * sbs / (sbs - sy)
+                y = theta * y + (1.0 - theta) * bs
+                sy = s @ y
+            hess += np.outer(y / sy, y) - np.outer(bs / sbs, bs)
+        done = abs(f - fn) < ftol
+        x = xn
+        f = fn
+        g[:] = gn
+        if done:
+            return x, f, it
+    return x, f, max_iter
+
+
+@jit
+def maximise(starts: Any, warm: bool, count: int, skip_margin: float, scale: Any,
+             st: Any, targets: Any, centres: Any, maps: Any, max_iter: int,
+             ftol: float) -> tuple[Any, float]:
+    """:meth:`companion.guidance.policies.base.Policy._maximise` in one call: score every
+    start (row 0 the warm start when ``warm``), keep the warm start and the best
+    others, ``count`` in all, refine each that begins within ``skip_margin`` of the best
+    refined value by :func:`box_sqp`, and return the best plan and its objective."""
+    ns, n = starts.shape
+    grad = np.empty(n)
+    vals = np.empty(ns)
+    for k in range(ns):
+        vals[k] = objective(starts[k], st, targets, centres, maps, grad, False)
+    first = 1 if warm else 0
+    order = np.argsort(-vals[first:], kind="mergesort") + first
+    keep = max(1, count)
+    picked = np.empty(min(keep, ns), dtype=np.int64)
+    m = 0
+    if warm:
+        picked[0] = 0
+        m = 1
+    for k in order:
+        if m >= picked.shape[0]:
+            break
+        picked[m] = k
+        m += 1
+    sel = picked[np.argsort(-vals[picked], kind="mergesort")]
+    best_z = starts[sel[0]].copy()
+    best_v = vals[sel[0]]
+    for r in range(sel.shape[0]):
+        k = sel[r]
+        if r > 0 and vals[k] < best_v - skip_margin:
+            continue
+        u, fmin, _ = box_sqp(starts[k] / scale, scale, st, targets, centres, maps,
+                             max_iter, ftol)
+        v = -fmin
+        finite = True
+        for i in range(n):
+            if not math.isfinite(u[i]):
+                finite = False
+        if finite and v > best_v:
+            best_z = u * scale
+            best_v = v
+    return best_z, best_v
+
+
+def empty_zones(horizon: int) -> tuple[FloatArray, FloatArray]:
+    """``centres`` and ``maps`` for no zone (tracking alone)."""
+    return np.zeros((0, horizon + 2, 2)), np.zeros((0, 6))
+
+
+@jit
+def exact_constraints(z: Any, st: Any, c0: Any, maps: Any, per_step: int, out: Any,
+                      jac: Any) -> None:
+    """The constrained policy's constraints in the exact model
+    (:meth:`~companion.guidance.policies.constrained.ConstrainedPolicy.constraints`):
+    ``|A_k (q - c_k(t_q))| - 1`` for every zone k (centre ``c0[k]`` at the decision
+    time, map and velocity ``maps[k]``) and every point q, the waypoints p_2..p_{H+1}
+    then ``per_step`` points on the arc of each step j = 0..H, into ``out`` and their
+    Jacobian wrt ``z`` into ``jac`` (rows zone by zone). Forward mode through the
+    rollout, as :func:`companion.maths.arcs.exact_rollout` and
+    :func:`~companion.maths.arcs.exact_arcs`."""
+    h = z.shape[0] // 2
+    n = 2 * h
+    dt, lo, hi = st[DT], st[LO], st[HI]
+    wn, we = st[WN], st[WE]
+    npts = h + (h + 1) * per_step
+    q = np.empty(npts, dtype=np.complex128)
+    dq = np.zeros((npts, n), dtype=np.complex128)
+    tq = np.empty(npts)
+    sc = np.empty((1, 4), dtype=np.complex128)
+    sr = np.empty((1, 7))
+    dv = np.zeros(n)
+    dth = np.zeros(n)
+    dpos = np.zeros(n, dtype=np.complex128)
+    dmove = np.empty(n, dtype=np.complex128)
+    v = st[V0] if st[V0] > 1e-3 else 1e-3
+    th = st[TH0]
+    pos = complex(st[N0], st[E0])
+    for j in range(h + 1):
+        a = z[j] if j < h else 0.0
+        tb = math.tan(z[h + j]) if j < h else 0.0
+        b = G * tb
+        dbank = G * (1.0 + tb * tb)
+        rot = complex(math.cos(th), math.sin(th))
+        for k in range(per_step):  # points inside step j, cut short at s = T (k+1)/M
+            s = dt * (k + 1) / per_step
+            exact_step(v, a, b, s, lo, hi, sc, sr, 0)
+            r = h + j * per_step + k
+            q[r] = pos + rot * sc[0, 0]
+            tq[r] = j * dt + s
+            for c in range(n):
+                dmove[c] = 1j * sc[0, 0] * dth[c] + sc[0, 1] * dv[c]
+            if j < h:
+                dmove[j] += sc[0, 2]
+                dmove[h + j] += sc[0, 3] * dbank
+            for c in range(n):
+                dq[r, c] = dpos[c] + rot * dmove[c]
+        exact_step(v, a, b, dt, lo, hi, sc, sr, 0)
+        for c in range(n):
+            dmove[c] = 1j * sc[0, 0] * dth[c] + sc[0, 1] * dv[c]
+        if j < h:
+            dmove[j] += sc[0, 2]
+            dmove[h + j] += sc[0, 3] * dbank
+        pos = pos + rot * sc[0, 0]
+        for c in range(n):
+            dpos[c] += rot * dmove[c]
+        if j < h:
+            for c in range(n):
+                dth[c] += sr[0, 2] * dv[c]
+                dv[c] = sr[0, 5] * dv[c]
+            dth[j] += sr[0, 3]
+            dth[h + j] += sr[0, 4] * dbank
+            dv[j] += sr[0, 6]
+            th += sr[0, 0]
+            v = sr[0, 1]
+        if j >= 1:  # p_{j+1}, a waypoint from p_2 on
+            r = j - 1
+            q[r] = pos
+            tq[r] = (j + 1) * dt
+            for c in range(n):
+                dq[r, c] = dpos[c]
+    for r in range(npts):  # the wind's drift: the points move with the air
+        q[r] += complex(wn * tq[r], we * tq[r])
+    for k in range(maps.shape[0]):
+        a00, a01, a10, a11 = maps[k, 0], maps[k, 1], maps[k, 2], maps[k, 3]
+        for r in range(npts):
+            rx = q[r].real - (c0[k, 0] + maps[k, 4] * tq[r])
+            ry = q[r].imag - (c0[k, 1] + maps[k, 5] * tq[r])
+            px = a00 * rx + a01 * ry
+            py = a10 * rx + a11 * ry
+            rho = math.hypot(px, py)
+            inv = 1.0 / max(rho, 1e-9)
+            gx = (px * a00 + py * a10) * inv
+            gy = (px * a01 + py * a11) * inv
+            row = k * npts + r
+            out[row] = rho - 1.0
+            for c in range(n):
+                jac[row, c] = gx * dq[r, c].real + gy * dq[r, c].imag
