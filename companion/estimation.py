@@ -172,6 +172,27 @@ def polar_to_position(r: float, b: float, r_cov: FloatArray) -> tuple[FloatArray
     return rr * np.array([c, s]), jac @ r_cov @ jac.T
 
 
+#: Model matrices by time step: the filter predicts over the radar period and its
+#: estimates over the few offsets of the decision instants from it, again and again.
+_MODEL_CACHE_SIZE = 64
+_model_cache: dict[tuple[float, float], tuple[FloatArray, FloatArray]] = {}
+
+
+def _cv_model(dt: float, q: float) -> tuple[FloatArray, FloatArray]:
+    """(A, Q) of the constant-velocity model over ``dt`` (:func:`cv_transition`,
+    :func:`cv_process_noise`), memoised; read-only arrays, shared between callers."""
+    key = (dt, q)
+    model = _model_cache.get(key)
+    if model is None:
+        a, qm = cv_transition(dt), cv_process_noise(dt, q)
+        a.flags.writeable = False
+        qm.flags.writeable = False
+        if len(_model_cache) >= _MODEL_CACHE_SIZE:
+            _model_cache.clear()
+        model = _model_cache[key] = (a, qm)
+    return model
+
+
 def _residual(z: FloatArray, hx: FloatArray) -> FloatArray:
     y = z - hx
     y[1, 0] = wrap_pi(float(y[1, 0]))
@@ -334,8 +355,7 @@ class RadarTargetTracker:
         dt = t - self._time
         if dt > 0.0:
             kf = self._kf
-            kf.F = cv_transition(dt)
-            kf.Q = cv_process_noise(dt, self.config.accel_noise)
+            kf.F, kf.Q = _cv_model(dt, self.config.accel_noise)
             kf.predict()
             kf.P = 0.5 * (kf.P + kf.P.T)
             self._time = t
@@ -347,9 +367,9 @@ class RadarTargetTracker:
         if self._kf is None:
             raise EstimationError("no radar measurement yet")
         dt = max(0.0, t - self._time)
-        a = cv_transition(dt)
+        a, q = _cv_model(dt, self.config.accel_noise)
         x = a @ self._kf.x[:, 0]
-        p = a @ self._kf.P @ a.T + cv_process_noise(dt, self.config.accel_noise)
+        p = a @ self._kf.P @ a.T + q
         p[:2, :2] += np.eye(2) * self.radar.uav_position_bias_std_m**2
         p = 0.5 * (p + p.T)
         stale = (t - self._last_measurement_time) > self.config.stale_after_s

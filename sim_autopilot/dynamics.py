@@ -88,10 +88,11 @@ class VehicleDynamics:
         self.limits = limits
         self.roll_time_constant = roll_time_constant
         self.tuning = tuning
-        self.north = state.north
-        self.east = state.east
-        self.airspeed = clamp(state.speed, limits.speed_min, limits.speed_max)
-        self.heading = state.course
+        # Python floats (not numpy scalars): the physics step is scalar arithmetic.
+        self.north = float(state.north)
+        self.east = float(state.east)
+        self.airspeed = float(clamp(state.speed, limits.speed_min, limits.speed_max))
+        self.heading = float(state.course)
         self.bank = 0.0
         self.bank_command = 0.0
         self.speed_target = self.airspeed
@@ -151,24 +152,29 @@ class VehicleDynamics:
             abs(rate), self.limits.accel_max)
 
     def step(self, dt: float) -> None:
-        """Advance by ``dt`` seconds."""
-        if self.tuning is not None:
-            self._roll_arduplane(dt, self.tuning)
-            new_speed = self._speed_arduplane(dt, self.tuning)
+        """Advance by ``dt`` seconds (the physics rate's inner loop: locals, no properties)."""
+        tuning = self.tuning
+        airspeed = self.airspeed
+        if tuning is not None:
+            self._roll_arduplane(dt, tuning)
+            new_speed = self._speed_arduplane(dt, tuning)
         else:
             self._roll_ideal(dt)
-            dv = self.speed_target - self.airspeed
+            dv = self.speed_target - airspeed
             max_dv = self.speed_rate * dt
-            new_speed = self.airspeed + clamp(dv, -max_dv, max_dv)
-        v_mid = 0.5 * (self.airspeed + new_speed)
+            new_speed = airspeed + clamp(dv, -max_dv, max_dv)
+        v_mid = 0.5 * (airspeed + new_speed)
         rate = G * math.tan(self.bank) / max(v_mid, 1e-3)
-        th_mid = self.heading + 0.5 * rate * dt
-        self.north += v_mid * dt * math.cos(th_mid)
-        self.east += v_mid * dt * math.sin(th_mid)
-        if not self.calm:
-            self.north += self.wind[0] * dt
-            self.east += self.wind[1] * dt
-        self.heading = wrap_pi(self.heading + rate * dt)
+        heading = self.heading
+        th_mid = heading + 0.5 * rate * dt
+        north = self.north + v_mid * dt * math.cos(th_mid)
+        east = self.east + v_mid * dt * math.sin(th_mid)
+        wind = self.wind
+        if wind != (0.0, 0.0):  # not calm
+            north += wind[0] * dt
+            east += wind[1] * dt
+        self.north, self.east = north, east
+        self.heading = wrap_pi(heading + rate * dt)
         self.airspeed = new_speed
 
     def _roll_ideal(self, dt: float) -> None:

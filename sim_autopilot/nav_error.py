@@ -36,16 +36,29 @@ def navigation_rng(seed: int) -> np.random.Generator:
 
 
 class NavigationError:
-    """Gauss-Markov bias plus white noise on the reported north/east position."""
+    """Gauss-Markov bias plus white noise on the reported north/east position.
+
+    Python floats, with the draws taken from the stream :data:`NOISE_BLOCK` steps at a
+    time (a Generator's normals come in the same sequence however they are grouped):
+    the physics loop steps it at every physics step.
+    """
+
+    #: Physics steps of noise drawn at a time.
+    NOISE_BLOCK = 64
 
     def __init__(self, spec: Navigation | None, rng: np.random.Generator) -> None:
         self._spec = spec
         self._rng = rng
-        self._bias = np.zeros(2)
-        self._white = np.zeros(2)
+        self._bias = (0.0, 0.0)
+        self._white = (0.0, 0.0)
+        self._noise: list[float] = []
+        self._k = 0  # next unused draw in _noise
+        self._decay: tuple[float, float, float] | None = None  # (dt, a, sqrt(1 - a^2) std)
         if spec is not None:
-            self._bias = rng.standard_normal(2) * spec.bias_std_m
-            self._white = rng.standard_normal(2) * spec.white_std_m
+            b = rng.standard_normal(2) * spec.bias_std_m
+            w = rng.standard_normal(2) * spec.white_std_m
+            self._bias = (float(b[0]), float(b[1]))
+            self._white = (float(w[0]), float(w[1]))
 
     @property
     def active(self) -> bool:
@@ -54,25 +67,36 @@ class NavigationError:
     @property
     def offset(self) -> FloatArray:
         """The current error (m, north and east): reported minus true position."""
-        return self._bias + self._white
+        return np.array([self._bias[0] + self._white[0], self._bias[1] + self._white[1]])
 
     def step(self, dt: float) -> None:
         """Advance the bias by ``dt`` and draw the white noise of the new step."""
         spec = self._spec
         if spec is None:
             return
-        a = math.exp(-dt / spec.bias_tau_s)
-        w = self._rng.standard_normal(4)
-        self._bias = a * self._bias + math.sqrt(1.0 - a * a) * spec.bias_std_m * w[:2]
-        self._white = spec.white_std_m * w[2:]
+        decay = self._decay
+        if decay is None or decay[0] != dt:
+            a = math.exp(-dt / spec.bias_tau_s)
+            decay = self._decay = (dt, a, math.sqrt(1.0 - a * a) * spec.bias_std_m)
+        _, a, gain = decay
+        k = self._k
+        if k + 4 > len(self._noise):
+            self._noise = self._rng.standard_normal(4 * self.NOISE_BLOCK).tolist()
+            k = 0
+        self._k = k + 4
+        w = self._noise
+        b0, b1 = self._bias
+        self._bias = (a * b0 + gain * w[k], a * b1 + gain * w[k + 1])
+        std = spec.white_std_m
+        self._white = (std * w[k + 2], std * w[k + 3])
 
     def reported(self, state: UAVState) -> UAVState:
         """``state`` as the navigation solution reports it (the velocity is exact)."""
         if self._spec is None:
             return state
-        dn, de = self.offset
-        return UAVState(state.north + float(dn), state.east + float(de), state.speed,
-                        state.course)
+        dn = self._bias[0] + self._white[0]
+        de = self._bias[1] + self._white[1]
+        return UAVState(state.north + dn, state.east + de, state.speed, state.course)
 
 
 def radar_model_for(scenario: Scenario) -> RadarModel:

@@ -17,7 +17,7 @@ import numpy as np
 
 from companion.maths.angles import wrap_pi
 from companion.types import FloatArray, RadarMeasurement, UAVState, Zone
-from companion.zones import danger_shape, nofly_shape, signed_distance
+from companion.zones import Circle, Ellipse, Polygon, ZoneShape, danger_shape, nofly_shape
 from sim_autopilot.dynamics import VehicleDynamics, arduplane_tuning, response_tuning
 from sim_autopilot.jsbsim_dynamics import JSBSimDynamics
 from sim_autopilot.nav_error import NavigationError, navigation_rng
@@ -26,24 +26,51 @@ from sim_autopilot.wind import WindField, wind_rng
 
 
 class TargetTruth:
-    """The ground target: constant velocity + white acceleration (2)-(3), or a road path."""
+    """The ground target: constant velocity + white acceleration (2)-(3), or a road path.
+
+    The state is kept in python floats, and :meth:`advance` integrates many physics steps
+    at once (nothing reads the target between them): the noise comes from the target's
+    stream in blocks, which a Generator draws in the same sequence however they are
+    grouped, and the steps' sums are taken in the same order (``np.add.accumulate``), so
+    the result is the step-by-step one to the last bit.
+    """
+
+    #: Physics steps of target noise drawn at a time.
+    NOISE_BLOCK = 512
+    #: From this many steps on :meth:`advance` works on arrays, below it in a loop.
+    VECTOR_STEPS = 8
 
     def __init__(self, scenario: Scenario, rng: np.random.Generator) -> None:
         t = scenario.target
         self._rng = rng
+        self._noise: FloatArray = np.empty(0)
+        self._k = 0  # next unused draw in _noise
+        self._chol: tuple[float, float, float, float] | None = None  # (dt, l11, l21, l22)
         self._path: FloatArray | None = None
         if t.path is not None:
             self._path = np.asarray(t.path, dtype=float)
             seg = np.diff(self._path, axis=0)
             self._cum = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
             self._speed = float(t.speed or 0.0)
-            self.state = np.array([*self._path[0], 0.0, 0.0])
+            self._set(self._path[0, 0], self._path[0, 1], 0.0, 0.0)
             self._s = 0.0
             self._update_path_state()
         else:
             assert t.north is not None and t.east is not None
-            self.state = np.array([t.north, t.east, t.vel_north, t.vel_east], dtype=float)
-            self._q = t.accel_noise_std
+            self._set(t.north, t.east, t.vel_north, t.vel_east)
+            self._q = float(t.accel_noise_std)
+
+    def _set(self, n: float, e: float, vn: float, ve: float) -> None:
+        self._n, self._e, self._vn, self._ve = float(n), float(e), float(vn), float(ve)
+
+    @property
+    def state(self) -> FloatArray:
+        """(north, east, vel_north, vel_east), a copy."""
+        return np.array([self._n, self._e, self._vn, self._ve])
+
+    @property
+    def position(self) -> FloatArray:
+        return np.array([self._n, self._e])
 
     def _update_path_state(self) -> None:
         assert self._path is not None
@@ -54,32 +81,65 @@ class TargetTruth:
         length = float(np.hypot(*seg))
         u = seg / length if length > 0 else np.zeros(2)
         pos = self._path[k] + u * (s - self._cum[k])
-        moving = self._s < self._cum[-1]
-        self.state = np.array([*pos, *(u * self._speed if moving else (0.0, 0.0))])
+        vel = u * self._speed if self._s < self._cum[-1] else (0.0, 0.0)  # moving, or stopped
+        self._set(pos[0], pos[1], vel[0], vel[1])
 
-    def step(self, dt: float) -> None:
-        if self._path is not None:
-            self._s += self._speed * dt
-            self._update_path_state()
-            return
-        # Exact discretisation of white acceleration noise over dt, per axis.
-        q = self._q
-        w = self._rng.standard_normal(4)
-        if q > 0.0:
+    def _draws(self, n: int) -> FloatArray:
+        """The next ``n`` standard normals of the target's stream."""
+        k = self._k
+        if k + n > len(self._noise):
+            fresh = self._rng.standard_normal(max(4 * self.NOISE_BLOCK, n))
+            self._noise = np.concatenate([self._noise[k:], fresh])
+            k = 0
+        self._k = k + n
+        return self._noise[k:k + n]
+
+    def _factor(self, dt: float) -> tuple[float, float, float]:
+        """Cholesky factor (l11, l21, l22) of the white-acceleration noise over ``dt``."""
+        chol = self._chol
+        if chol is None or chol[0] != dt:
+            q = self._q
             c11, c12, c22 = q * q * dt**3 / 3.0, q * q * dt**2 / 2.0, q * q * dt
             l11 = math.sqrt(c11)
             l21 = c12 / l11
             l22 = math.sqrt(max(c22 - l21 * l21, 0.0))
-            dpos = np.array([l11 * w[0], l11 * w[1]])
-            dvel = np.array([l21 * w[0] + l22 * w[2], l21 * w[1] + l22 * w[3]])
-        else:
-            dpos = dvel = np.zeros(2)
-        self.state[:2] += self.state[2:] * dt + dpos
-        self.state[2:] += dvel
+            chol = self._chol = (dt, l11, l21, l22)
+        return chol[1], chol[2], chol[3]
 
-    @property
-    def position(self) -> FloatArray:
-        return self.state[:2].copy()
+    def step(self, dt: float) -> None:
+        """Advance by one physics step ``dt``."""
+        self.advance(dt, 1)
+
+    def advance(self, dt: float, steps: int) -> None:
+        """Advance by ``steps`` physics steps of ``dt``: exactly ``steps`` calls of
+        :meth:`step`. Constant velocity with the exact discretisation of white
+        acceleration noise over dt, per axis, or along the path at its speed."""
+        if self._path is not None:
+            for _ in range(steps):
+                self._s += self._speed * dt
+            self._update_path_state()
+            return
+        w = self._draws(4 * steps).reshape(steps, 4)
+        if self._q > 0.0:
+            l11, l21, l22 = self._factor(dt)
+        else:
+            l11 = l21 = l22 = 0.0  # the step adds exact zeros
+        if steps < self.VECTOR_STEPS:
+            n, e, vn, ve = self._n, self._e, self._vn, self._ve
+            for w0, w1, w2, w3 in w.tolist():
+                n += vn * dt + l11 * w0
+                e += ve * dt + l11 * w1
+                vn += l21 * w0 + l22 * w2
+                ve += l21 * w1 + l22 * w3
+            self._set(n, e, vn, ve)
+            return
+        # The loop's sums in its order: v_k = v_{k-1} + dv_k, p_k = p_{k-1} + (v_{k-1} dt + dp_k).
+        acc = np.add.accumulate
+        vn_seq = acc(np.concatenate([[self._vn], l21 * w[:, 0] + l22 * w[:, 2]]))
+        ve_seq = acc(np.concatenate([[self._ve], l21 * w[:, 1] + l22 * w[:, 3]]))
+        n_end = acc(np.concatenate([[self._n], vn_seq[:-1] * dt + l11 * w[:, 0]]))[-1]
+        e_end = acc(np.concatenate([[self._e], ve_seq[:-1] * dt + l11 * w[:, 1]]))[-1]
+        self._set(n_end, e_end, vn_seq[-1], ve_seq[-1])
 
 
 @dataclass
@@ -152,6 +212,82 @@ def position_nees(mean: FloatArray, cov: FloatArray, truth: FloatArray) -> float
         return math.inf
 
 
+#: An ellipse's exact distance is skipped where a lower bound on it clears the minimum
+#: so far by this much (m) plus :data:`_ELLIPSE_SKIP_REL` of the semi-major axis: far
+#: more than the distance solver's error (1e-6 of the semi-minor axis) and rounding.
+_ELLIPSE_SKIP_M = 1e-3
+_ELLIPSE_SKIP_REL = 1e-5
+
+
+class _EllipseBound:
+    """A lower bound on an ellipse's signed distance, in a few flops.
+
+    With ``A`` the map to the unit circle (``|A x| = 1`` on the ellipse) and
+    ``rho = |A rel|``: outside, ``|A (p - q)| >= rho - 1`` for every point ``q`` of the
+    ellipse and ``|A v| <= |v| / b``, so the distance is at least ``(rho - 1) b``;
+    inside, ``q = p / rho`` lies on it within ``(1 - rho) a``, so the signed distance
+    is at least ``(rho - 1) a``. The bound is lowered by the skip margin.
+    """
+
+    __slots__ = ("a", "b", "m", "margin")
+
+    def __init__(self, shape: Ellipse) -> None:
+        (a00, a01), (a10, a11) = shape.unit_map.tolist()
+        self.m = (a00, a01, a10, a11)
+        self.a, self.b = shape.a, shape.b
+        self.margin = _ELLIPSE_SKIP_M + _ELLIPSE_SKIP_REL * shape.a
+
+    def __call__(self, rx: float, ry: float) -> float:
+        a00, a01, a10, a11 = self.m
+        rho = math.hypot(a00 * rx + a01 * ry, a10 * rx + a11 * ry)
+        return (rho - 1.0) * (self.b if rho >= 1.0 else self.a) - self.margin
+
+
+class _ClearanceZone:
+    """One zone's no-fly and danger distances for the per-step clearance sampling, in
+    python floats (:meth:`~companion.zones.ZoneShape.signed_distance_xy`).
+
+    Two cheaper paths give exactly the minima the plain distances give: the two
+    boundaries of a polygon are growths of one distance field, evaluated once; and an
+    ellipse's exact distance (an iterative solve) is computed only where its lower
+    bound (:class:`_EllipseBound`) does not rule out a new minimum (``inf`` otherwise).
+    """
+
+    __slots__ = ("danger", "ellipse", "nofly", "polygon", "zone")
+
+    def __init__(self, zone: Zone, nofly: ZoneShape, danger: ZoneShape) -> None:
+        self.zone, self.nofly, self.danger = zone, nofly, danger
+        #: (polygon, no-fly growth, danger growth) when both are growths of one polygon.
+        self.polygon: tuple[Polygon, float, float] | None = None
+        if isinstance(nofly, Polygon) and isinstance(danger, Polygon):
+            self.polygon = (nofly, nofly.grow, danger.grow)
+        #: The bounds of the two boundaries when they are ellipses, not circles.
+        self.ellipse: tuple[_EllipseBound, _EllipseBound] | None = None
+        if (isinstance(nofly, Ellipse) and isinstance(danger, Ellipse)
+                and not isinstance(nofly, Circle) and not isinstance(danger, Circle)):
+            self.ellipse = (_EllipseBound(nofly), _EllipseBound(danger))
+
+    def distances(self, pn: float, pe: float, t: float, min_nofly: float,
+                  min_danger: float) -> tuple[float, float]:
+        """(no-fly, danger) signed distances of the position (pn, pe) at time ``t``; an
+        ellipse's may be ``inf`` where it cannot go below ``min_nofly`` / ``min_danger``."""
+        z = self.zone
+        dt = t - z.time  # the offset from Zone.centre_at(t), in the same arithmetic
+        rx = pn - (z.north + z.vel_north * dt)
+        ry = pe - (z.east + z.vel_east * dt)
+        if self.polygon is not None:
+            poly, grow_nofly, grow_danger = self.polygon
+            f = poly.polygon_distance_xy(rx, ry)
+            return f - grow_nofly, f - grow_danger
+        if self.ellipse is not None:
+            bound_nofly, bound_danger = self.ellipse
+            return (self.nofly.signed_distance_xy(rx, ry) if bound_nofly(rx, ry) <= min_nofly
+                    else math.inf,
+                    self.danger.signed_distance_xy(rx, ry)
+                    if bound_danger(rx, ry) <= min_danger else math.inf)
+        return self.nofly.signed_distance_xy(rx, ry), self.danger.signed_distance_xy(rx, ry)
+
+
 class World:
     """Scenario truth advanced at the physics rate, with its sensors and metrics."""
 
@@ -165,7 +301,8 @@ class World:
         self._radar_rng = radar_rng
         rnd = scenario.randomize
         u = scenario.uav
-        dn, de = init_rng.standard_normal(2) * rnd.uav_position_std_m
+        # Python floats from here on: numpy scalars would make every physics step slow.
+        dn, de = (float(x) for x in init_rng.standard_normal(2) * rnd.uav_position_std_m)
         start = UAVState(u.north + dn, u.east + de, u.speed, wrap_pi(math.radians(u.heading_deg)))
         self.limits = u.limits.to_limits()
         self.wind = WindField(scenario.wind, wind_rng(seed), altitude_m=u.altitude_m,
@@ -181,13 +318,14 @@ class World:
         self.navigation = NavigationError(scenario.navigation, navigation_rng(seed))
         self.zones: list[Zone] = []
         for i, ob in enumerate(scenario.obstacles):
-            on, oe = init_rng.standard_normal(2) * rnd.obstacle_position_std_m
+            on, oe = (float(x) for x in init_rng.standard_normal(2) * rnd.obstacle_position_std_m)
             self.zones.append(ob.to_zone(i + 1, on, oe))
         self.target = TargetTruth(scenario, target_rng)
         self.time = 0.0
         self._detected: set[int] = set()
         self.metrics = RunMetrics()
         self._shapes = [(z, nofly_shape(z), danger_shape(z)) for z in self.zones]
+        self._clearance = [_ClearanceZone(z, nofly, danger) for z, nofly, danger in self._shapes]
         self._sample_clearance()
         self._update_detection()
 
@@ -216,15 +354,17 @@ class World:
         """Integrate vehicle, target and zones over ``duration`` at the physics rate."""
         steps = max(1, round(duration / self.physics_dt))
         dt = duration / steps
+        wind, vehicle, target, navigation = self.wind, self.vehicle, self.target, self.navigation
+        sample = self._sample_clearance
         for _ in range(steps):
-            if self.wind.active:
-                self.vehicle.set_wind(*self.wind.velocity)
-                self.wind.step(dt)
-            self.vehicle.step(dt)
-            self.target.step(dt)
-            self.navigation.step(dt)
+            if wind.active:
+                vehicle.set_wind(*wind.velocity)
+                wind.step(dt)
+            vehicle.step(dt)
+            navigation.step(dt)
             self.time += dt
-            self._sample_clearance()
+            sample()
+        target.advance(dt, steps)  # read by nothing in between: integrated at once
         self.time = round(self.time, 9)
         self._update_detection()
 
@@ -232,16 +372,16 @@ class World:
         """The smallest signed distances to the no-fly and the danger boundaries so far
         (negative inside), sampled at every physics step; the shapes are built once
         (:func:`companion.zones.signed_distance` without rebuilding them)."""
-        p = self.vehicle.state.position
         m = self.metrics
-        for z, nofly, danger in self._shapes:
-            rel = p - z.centre_at(self.time)
-            d = nofly.signed_distance(rel)
-            if d < m.min_nofly_clearance:
-                m.min_nofly_clearance = d
-            d = danger.signed_distance(rel)
-            if d < m.min_danger_clearance:
-                m.min_danger_clearance = d
+        vehicle = self.vehicle
+        pn, pe, t = vehicle.north, vehicle.east, self.time
+        for c in self._clearance:
+            d_nofly, d_danger = c.distances(pn, pe, t, m.min_nofly_clearance,
+                                            m.min_danger_clearance)
+            if d_nofly < m.min_nofly_clearance:
+                m.min_nofly_clearance = d_nofly
+            if d_danger < m.min_danger_clearance:
+                m.min_danger_clearance = d_danger
 
     def _update_detection(self) -> None:
         p = self.vehicle.state.position
@@ -290,10 +430,11 @@ class World:
         tp = self.target.position
         m.targets.append((self.time, float(tp[0]), float(tp[1])))
         in_danger = in_nofly = outside_fence = False
-        for z in self.zones:
-            if signed_distance(z, z.r_danger, p, self.time) <= 0.0:
+        for z, nofly, danger in self._shapes:  # signed_distance() with the shapes built once
+            rel = p - z.centre_at(self.time)
+            if danger.signed_distance(rel) <= 0.0:
                 in_danger = True
-            if signed_distance(z, z.r_nofly, p, self.time) <= 0.0:
+            if nofly.signed_distance(rel) <= 0.0:
                 in_nofly = True
                 outside_fence = outside_fence or z.inclusion
         m.danger_waypoints += int(in_danger)

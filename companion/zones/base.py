@@ -49,6 +49,11 @@ class ZoneShape(ABC):
     def signed_distance(self, rel: FloatArray) -> float:
         """Exact Euclidean distance from the offset ``rel`` to the boundary, negative inside."""
 
+    def signed_distance_xy(self, rx: float, ry: float) -> float:
+        """:meth:`signed_distance` of the offset ``(rx, ry)`` given as python floats (the
+        simulator samples the clearance at every physics step)."""
+        return self.signed_distance(np.array([rx, ry]))
+
     @abstractmethod
     def level(self, rel: FloatArray) -> FloatArray:
         """A smooth level function over offsets ``(..., 2)``: below 1 inside, 1 on the

@@ -116,5 +116,8 @@ class Circle(Ellipse):
     def signed_distance(self, rel: FloatArray) -> float:
         return float(math.hypot(rel[0], rel[1]) - self.a)
 
+    def signed_distance_xy(self, rx: float, ry: float) -> float:
+        return math.hypot(rx, ry) - self.a
+
     def separation(self, rel: FloatArray) -> FloatArray:
         return np.hypot(rel[..., 0], rel[..., 1])

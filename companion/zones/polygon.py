@@ -178,6 +178,15 @@ class Polygon(ZoneShape):
         the grown band the growth is subtracted from the polygon's distance."""
         return self._at(float(rel[0]), float(rel[1]))[0]
 
+    def signed_distance_xy(self, rx: float, ry: float) -> float:
+        return self._at(rx, ry)[0]
+
+    def polygon_distance_xy(self, rx: float, ry: float) -> float:
+        """The signed distance of the offset ``(rx, ry)`` to the polygon itself, before the
+        growth (:meth:`signed_distance` is this minus :attr:`grow`): one field serves
+        every boundary of the zone."""
+        return self._sign * _point_field(self._edges, rx, ry)[0]
+
     def level(self, rel: FloatArray) -> FloatArray:
         return 1.0 + self.field(rel)[0] / self.scale
 

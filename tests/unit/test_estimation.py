@@ -9,7 +9,8 @@ import pytest
 from scipy.stats import chi2
 
 from companion.errors import EstimationError
-from companion.estimation import RadarModel, RadarTargetTracker, TrackerConfig
+from companion.estimation import RadarModel, RadarTargetTracker, TrackerConfig, _cv_model
+from companion.maths.models import cv_process_noise, cv_transition
 from companion.types import RadarMeasurement
 
 #: Per-axis variance of the degE7 rounding of the UAV position (uniform over a step of
@@ -374,3 +375,14 @@ def test_settings_are_validated_where_declared() -> None:
         TrackerConfig(method="ukf")
     with pytest.raises(ValidationError):
         TrackerConfig(stale_after_s=20.0)  # beyond the default lost_after_s
+
+
+def test_model_matrices_are_memoised_read_only_copies_of_the_models() -> None:
+    for dt in (0.0, 0.25, 1.0, 1.0):
+        a, q = _cv_model(dt, 0.5)
+        assert np.array_equal(a, cv_transition(dt))
+        assert np.array_equal(q, cv_process_noise(dt, 0.5))
+        assert _cv_model(dt, 0.5)[0] is a
+        with pytest.raises(ValueError):
+            a[0, 2] = 9.0  # shared between filters: never written
+    assert not np.array_equal(_cv_model(1.0, 0.5)[1], _cv_model(1.0, 0.6)[1])

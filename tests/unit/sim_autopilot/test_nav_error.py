@@ -187,3 +187,25 @@ def test_campaign_radar_model_takes_the_scenario_navigation_error() -> None:
     assert noisy.sigma_r == load_scenario("reference").radar.sigma_r
     cfg = guidance_config_for(_scenario("slant", NAV), "constrained")
     assert cfg.radar == noisy
+
+
+def test_block_drawn_noise_is_the_four_at_a_time_recursion_bit_for_bit() -> None:
+    """The error keeps python floats and draws its noise in blocks: the same numbers as
+    drawing four normals per step from the same stream."""
+    nav = Navigation(white_std_m=0.7, bias_std_m=1.5, bias_tau_s=20.0)
+    err = NavigationError(nav, navigation_rng(9))
+    rng = navigation_rng(9)
+    bias = rng.standard_normal(2) * nav.bias_std_m
+    white = rng.standard_normal(2) * nav.white_std_m
+    for k in range(3 * NavigationError.NOISE_BLOCK + 5):
+        dt = 0.02 if k % 7 else 0.05
+        err.step(dt)
+        a = math.exp(-dt / nav.bias_tau_s)
+        w = rng.standard_normal(4)
+        bias = a * bias + math.sqrt(1.0 - a * a) * nav.bias_std_m * w[:2]
+        white = nav.white_std_m * w[2:]
+        assert np.array_equal(err.offset, bias + white)
+    state = UAVState(10.0, -20.0, 18.0, 0.4)
+    rep = err.reported(state)
+    assert (rep.north, rep.east) == (10.0 + float((bias + white)[0]),
+                                     -20.0 + float((bias + white)[1]))

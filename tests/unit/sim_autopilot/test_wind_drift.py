@@ -212,3 +212,17 @@ def test_physical_scenario() -> None:
     lim = s.uav.limits
     assert (p["AIRSPEED_MIN"], p["AIRSPEED_MAX"], p["ROLL_LIMIT_DEG"]) == (
         lim.speed_min, lim.speed_max, lim.bank_max_deg)
+
+
+def test_gust_block_draws_are_the_two_at_a_time_recursion_bit_for_bit() -> None:
+    field = WindField(Wind(speed_mps=5.0, from_deg=30.0, gust_std_mps=1.2), wind_rng(4),
+                      altitude_m=120.0, airspeed=20.0)
+    rng = wind_rng(4)
+    gust = rng.standard_normal(2) * 1.2
+    assert np.array_equal(field.gust, gust)
+    for k in range(3 * WindField.NOISE_BLOCK + 3):
+        dt = 0.02 if k % 5 else 0.1
+        field.step(dt)
+        a = math.exp(-dt / field.tau)
+        gust = a * gust + 1.2 * math.sqrt(1.0 - a * a) * rng.standard_normal(2)
+        assert field.velocity == (field.mean[0] + float(gust[0]), field.mean[1] + float(gust[1]))

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from companion.maths.angles import wrap_pi
+from companion.zones import danger_shape, nofly_shape
 from sim_autopilot.scenario import Scenario, load_scenario, parse_scenario
 from sim_autopilot.world import World
 
@@ -315,3 +316,61 @@ def test_time_advances_and_the_run_finishes() -> None:
     for _ in range(3):
         w.advance(1.0)
     assert w.time == 3.0 and w.finished
+
+
+def _step_by_step_target(state: np.ndarray, q: float, dt: float, draws: np.ndarray) -> None:
+    """The target's constant-velocity step as written per step with numpy (the reference
+    the batched :meth:`TargetTruth.advance` must reproduce to the last bit)."""
+    for w in draws.reshape(-1, 4):
+        c11, c12, c22 = q * q * dt**3 / 3.0, q * q * dt**2 / 2.0, q * q * dt
+        l11 = math.sqrt(c11)
+        l21 = c12 / l11
+        l22 = math.sqrt(max(c22 - l21 * l21, 0.0))
+        state[:2] += state[2:] * dt + np.array([l11 * w[0], l11 * w[1]])
+        state[2:] += np.array([l21 * w[0] + l22 * w[2], l21 * w[1] + l22 * w[3]])
+
+
+@pytest.mark.parametrize("q", [0.05, 2.0])
+def test_target_advance_in_batches_is_the_per_step_integration_bit_for_bit(q: float) -> None:
+    w = World(scenario(target={"north": 100, "east": -50, "vel_north": 3, "vel_east": 15,
+                               "accel_noise_std": q}), 5)
+    ref_rng = copy.deepcopy(w.target._rng)  # the target's own stream, from its start
+    ref = w.target.state
+    sizes = [1, 3, 7, 8, 50, 5, 600, 2, 49, 1]  # loops, arrays, across noise blocks
+    for k, dt in zip(sizes, [0.02, 0.02, 0.1, 0.02, 0.02, 1 / 30, 0.02, 0.05, 0.02, 0.02],
+                     strict=True):
+        w.target.advance(dt, k)
+        _step_by_step_target(ref, q, dt, ref_rng.standard_normal(4 * k))
+        assert np.array_equal(w.target.state, ref)
+    w.target.step(0.02)
+    _step_by_step_target(ref, q, 0.02, ref_rng.standard_normal(4))
+    assert np.array_equal(w.target.state, ref)
+
+
+def test_clearance_sampling_equals_the_plain_signed_distances() -> None:
+    """The per-step sampler's shortcuts (scalar circles, one field for a polygon's two
+    boundaries, ellipses skipped where their bound rules out a new minimum) give the
+    minima of the zones' own ``signed_distance`` over every physics step."""
+    obstacles = [
+        {"north": -132, "east": 150, "r_nofly": 30, "r_danger": 60, "vel_east": -1},
+        {"north": -280, "east": 0, "r_nofly": 60, "r_danger": 90, "minor_ratio": 0.4,
+         "orientation_deg": 30, "vel_north": 0.5},
+        {"polygon": [[-100, -150], [-180, -120], [-150, -200]], "danger_margin_m": 40},
+        {"polygon": [[-2000, -2000], [-2000, 3000], [2000, 3000], [2000, -2000]],
+         "inclusion": True, "danger_margin_m": 100},
+    ]
+    w = World(scenario(obstacles=obstacles, randomize={"uav_position_std_m": 0,
+                                                       "obstacle_position_std_m": 0}), 3)
+    w.vehicle.command_bank(0.3)
+    shapes = [(z, nofly_shape(z), danger_shape(z)) for z in w.zones]
+    n_min = d_min = math.inf
+    for _ in range(60 * 50):
+        w.advance(0.02)
+        p = np.array([w.vehicle.north, w.vehicle.east])
+        for z, nofly, danger in shapes:
+            rel = p - z.centre_at(w.time)
+            n_min = min(n_min, nofly.signed_distance(rel))
+            d_min = min(d_min, danger.signed_distance(rel))
+    assert w.metrics.min_nofly_clearance == n_min
+    assert w.metrics.min_danger_clearance == d_min
+    assert d_min < 0.0  # the turn flies through the danger zones

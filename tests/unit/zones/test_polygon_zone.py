@@ -238,3 +238,22 @@ def test_shape_gradients_match_finite_differences(inclusion: bool) -> None:
         d, gx, gy, gn = shape.approx_distance(float(rel[0]), float(rel[1]))
         assert d == pytest.approx(shape.signed_distance(rel))
         assert np.allclose([gx / gn, gy / gn], num_sd, atol=1e-5)
+
+
+def test_scalar_distances_are_the_array_ones() -> None:
+    """``signed_distance_xy`` (the simulator's per-step form) is ``signed_distance`` of
+    the same offset for every shape, and a polygon's boundaries are its one field less
+    their growth."""
+    zones = [Zone(1, 5.0, -3.0, 30.0, 60.0), Zone(2, 0.0, 0.0, 30.0, 60.0, minor_ratio=0.4,
+                                                  orientation=0.7),
+             polygon_zone(3, [(0.0, 0.0), (100.0, 20.0), (60.0, 120.0)], 25.0),
+             polygon_zone(4, [(-500.0, -500.0), (-500.0, 500.0), (500.0, 500.0),
+                              (500.0, -500.0)], 40.0, inclusion=True)]
+    rng = np.random.default_rng(2)
+    for z in zones:
+        for shape in (nofly_shape(z), danger_shape(z)):
+            for rx, ry in rng.uniform(-700.0, 700.0, (200, 2)).tolist():
+                d = shape.signed_distance(np.array([rx, ry]))
+                assert shape.signed_distance_xy(rx, ry) == d
+                if isinstance(shape, Polygon):
+                    assert shape.polygon_distance_xy(rx, ry) - shape.grow == d
