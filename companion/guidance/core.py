@@ -7,6 +7,7 @@ decisions. It has no I/O and no clock of its own: callers pass autopilot times.
 
 from __future__ import annotations
 
+import logging
 import math
 import time as _time
 from collections.abc import Sequence
@@ -22,6 +23,7 @@ from companion.guidance.policies import POLICIES, Policy
 from companion.guidance.problem import build_avoidance, build_problem
 from companion.guidance.settings import GuidanceFields, Objective, guidance_section
 from companion.guidance.solvers import SolverName
+from companion.maths import kernels
 from companion.maths.trajectory import Model
 from companion.types import (
     Control,
@@ -43,6 +45,7 @@ else:
     #: sub-section per policy with parameters.
     GuidanceSection = guidance_section(POLICIES, __name__)
 
+_log = logging.getLogger(__name__)
 _G = GuidanceFields()
 #: GuidanceConfig's names for the GuidanceFields it carries under another name.
 _RENAMED = {"decision_period_s": "decision_period", "sensor_range_m": "sensor_range",
@@ -143,6 +146,11 @@ class GuidanceCore:
         self.config = config
         self.tracker = RadarTargetTracker(config.tracker, config.radar)
         self.policy = make_policy(config)
+        if self.policy.compiled:
+            took = kernels.warm_up()  # before the first decision, never during one
+            _log.debug("guidance kernels ready in %.2f s", took)
+        elif config.solver == "compiled":
+            _log.warning("numba is not installed: guidance.solver compiled runs as slsqp")
         self._plan: FloatArray | None = None
         self._slant = False  # the last fused radar range was slant (plan in 3-D geometry)
         self._altitude = 0.0  # m above the origin (the target's ground)

@@ -29,6 +29,7 @@ floats (the scalar passes); :func:`exact_rollout` chains steps over a horizon an
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -246,13 +247,6 @@ Step = tuple[complex, float, float, tuple[complex, complex, complex],
              tuple[float, float, float], tuple[float, float, float]]
 
 
-def exact_step(v0: float, a: float, b: float, tau: float, lo: float, hi: float) -> Step:
-    """:func:`exact_steps` for one step in plain floats (the optimisers' scalar passes:
-    numpy costs more than the arithmetic on a handful of numbers), by the compiled
-    kernel :func:`companion.maths.kernels.exact_step` (plain Python without numba)."""
-    c = np.empty((1, 4), dtype=np.complex128)
-    r = np.empty((1, 7))
-    kernels.exact_step(v0, a, b, tau, lo, hi, c, r, 0)
-    cc, rr = c[0].tolist(), r[0].tolist()
-    return (cc[0], rr[0], rr[1], (cc[1], cc[2], cc[3]), (rr[2], rr[3], rr[4]),
-            (rr[5], rr[6], 0.0))
+#: One exact step in plain floats (the optimisers' scalar passes: numpy costs more than
+#: the arithmetic on a handful of numbers): :func:`companion.maths.kernels.exact_step`.
+exact_step: Callable[[float, float, float, float, float, float], Step] = kernels.exact_step

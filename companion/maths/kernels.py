@@ -39,12 +39,14 @@ from companion.types import FloatArray
 F = TypeVar("F", bound=Callable[..., Any])
 
 _njit: Any = None
+_jitable: Any = None
 try:  # the compiled path is optional: the scipy path needs no compiler
     if os.environ.get("FISHER_GUIDANCE_NO_JIT"):
         raise ImportError("FISHER_GUIDANCE_NO_JIT is set")
     import numba
+    from numba.extending import register_jitable
 
-    _njit = numba.njit
+    _njit, _jitable = numba.njit, register_jitable
 except ImportError:  # pragma: no cover - exercised by tests in a subprocess
     pass
 #: The compiled kernels serve (numba imports and FISHER_GUIDANCE_NO_JIT is unset).
@@ -58,6 +60,14 @@ def jit(fn: F) -> F:
     return cast(F, _njit(cache=True, nogil=True, error_model="numpy")(fn))
 
 
+def shared(fn: F) -> F:
+    """A scalar function both the kernels (compiled into them) and the Python passes
+    (as plain Python: a compiled call from Python costs more than its arithmetic) use."""
+    if _jitable is None:
+        return fn
+    return cast(F, _jitable(fn))
+
+
 # Indices into ``state``.
 N0, E0, V0, TH0, DT, LO, HI, WN, WE, SR, SP, RF, G11, G12, G22, HEIGHT, ALPHA, C1, C2, \
     SCALE, EXACT, AOPT = range(22)
@@ -67,7 +77,7 @@ PHI_SERIES = 1e-2  # |w| below which phi1 (arcs) and its derivative are series
 LOG_SERIES = 1e-3  # |x| below which ln(1 + x) / x and its derivative are series
 
 
-@jit
+@shared
 def _phi1(w: complex) -> tuple[complex, complex]:
     if abs(w) < PHI_SERIES:
         f = 1.0 + w * (1 / 2 + w * (1 / 6 + w * (1 / 24 + w * (1 / 120 + w / 720))))
@@ -79,7 +89,7 @@ def _phi1(w: complex) -> tuple[complex, complex]:
     return f, (em1 + 1.0 - f) / w
 
 
-@jit
+@shared
 def _log_ratio(x: float) -> tuple[float, float]:
     if abs(x) < LOG_SERIES:
         return 1.0 - x * (1 / 2 - x * (1 / 3 - x / 4)), -0.5 + x * (2 / 3 - x * (3 / 4 - 4 * x / 5))
@@ -87,12 +97,13 @@ def _log_ratio(x: float) -> tuple[float, float]:
     return lp / x, (x / (1.0 + x) - lp) / (x * x)
 
 
-@jit
-def exact_step(v0: float, a: float, b: float, tau: float, lo: float, hi: float,
-               out_c: Any, out_r: Any, j: int) -> None:
-    """:func:`companion.maths.arcs.exact_step` into row ``j`` of ``out_c`` (K, 4) complex:
-    move, d move / d (v0, a, b), and ``out_r`` (K, 7): turn, end speed, d turn and
-    d speed / d (v0, a)."""
+@shared
+def exact_step(v0: float, a: float, b: float, tau: float, lo: float, hi: float
+               ) -> tuple[complex, float, float, tuple[complex, complex, complex],
+                          tuple[float, float, float], tuple[float, float, float]]:
+    """One step of the exact model (:func:`companion.maths.arcs.exact_steps` for one
+    step, in scalars): (move, turn, end speed, d move, d turn, d speed), the derivatives
+    wrt (v0, a, b)."""
     held = (a > 0.0 and v0 >= hi) or (a < 0.0 and v0 <= lo)
     ae = 0.0 if held else a
     m = 0.0 if held else 1.0
@@ -115,16 +126,10 @@ def exact_step(v0: float, a: float, b: float, tau: float, lo: float, hi: float,
     l_a = m * (tr / v0) ** 2 * dxr + l_t * dtr_a
     j_l = v0 * v0 * (f * w + 1.0)
     j_c = v0 * v0 * big_l * big_l * df
-    dm0 = 2.0 * v0 * big_l * f + j_l * l_v
-    dm1 = j_l * l_a + 2.0 * m * j_c
-    dm2 = 1j * j_c
-    dt0, dt1, dt2 = b * l_v, b * l_a, big_l
-    if not clamped:
-        out_c[j, 0], out_c[j, 1], out_c[j, 2], out_c[j, 3] = move_r, dm0, dm1, dm2
-        out_r[j, 0], out_r[j, 1] = turn_r, v1
-        out_r[j, 2], out_r[j, 3], out_r[j, 4] = dt0, dt1, dt2
-        out_r[j, 5], out_r[j, 6] = 1.0, m * tr
-        return
+    dm = (2.0 * v0 * big_l * f + j_l * l_v, j_l * l_a + 2.0 * m * j_c, 1j * j_c)
+    dtn = (b * l_v, b * l_a, big_l)
+    if not clamped:  # no constant-speed remainder
+        return move_r, turn_r, v1, dm, dtn, (1.0, m * tr, 0.0)
     lc = (tau - tr) / v1
     wc = 1j * b * lc
     fc, dfc = _phi1(wc)
@@ -132,13 +137,24 @@ def exact_step(v0: float, a: float, b: float, tau: float, lo: float, hi: float,
     rot = complex(math.cos(turn_r), math.sin(turn_r))
     jc_l = v1 * v1 * (fc * wc + 1.0)
     lc_v, lc_a = -dtr_v / v1, -dtr_a / v1
-    out_c[j, 0] = move_r + rot * move_c
-    out_c[j, 1] = dm0 + rot * (1j * move_c * dt0 + jc_l * lc_v)
-    out_c[j, 2] = dm1 + rot * (1j * move_c * dt1 + jc_l * lc_a)
-    out_c[j, 3] = dm2 + rot * (1j * move_c * dt2 + 1j * v1 * v1 * lc * lc * dfc)
-    out_r[j, 0], out_r[j, 1] = turn_r + b * lc, v1
-    out_r[j, 2], out_r[j, 3], out_r[j, 4] = dt0 + b * lc_v, dt1 + b * lc_a, dt2 + lc
-    out_r[j, 5], out_r[j, 6] = 0.0, 0.0
+    return (move_r + rot * move_c, turn_r + b * lc, v1,
+            (dm[0] + rot * (1j * move_c * dtn[0] + jc_l * lc_v),
+             dm[1] + rot * (1j * move_c * dtn[1] + jc_l * lc_a),
+             dm[2] + rot * (1j * move_c * dtn[2] + 1j * v1 * v1 * lc * lc * dfc)),
+            (dtn[0] + b * lc_v, dtn[1] + b * lc_a, dtn[2] + lc), (0.0, 0.0, 0.0))
+
+
+@jit
+def _store_step(v0: float, a: float, b: float, tau: float, lo: float, hi: float,
+                out_c: Any, out_r: Any, j: int) -> None:
+    """:func:`exact_step` into row ``j`` of ``out_c`` (K, 4) complex: move, d move /
+    d (v0, a, b); and of ``out_r`` (K, 7): turn, end speed, d turn / d (v0, a, b),
+    d speed / d (v0, a)."""
+    move, turn, v1, dm, dtn, dsp = exact_step(v0, a, b, tau, lo, hi)
+    out_c[j, 0], out_c[j, 1], out_c[j, 2], out_c[j, 3] = move, dm[0], dm[1], dm[2]
+    out_r[j, 0], out_r[j, 1] = turn, v1
+    out_r[j, 2], out_r[j, 3], out_r[j, 4] = dtn[0], dtn[1], dtn[2]
+    out_r[j, 5], out_r[j, 6] = dsp[0], dsp[1]
 
 
 @jit
@@ -161,7 +177,7 @@ def _forward(z: Any, st: Any, px: Any, py: Any, v: Any, cs: Any, sn: Any, tb: An
         cs[j], sn[j] = c, s
         if exact:
             a, b = (z[j], G * tb[j]) if j < h else (0.0, 0.0)
-            exact_step(v[j], a, b, dt, lo, hi, sc, sr, j)
+            _store_step(v[j], a, b, dt, lo, hi, sc, sr, j)
             mv = sc[j, 0]
             px[j + 1] = px[j] + c * mv.real - s * mv.imag
             py[j + 1] = py[j] + s * mv.real + c * mv.imag
@@ -254,7 +270,7 @@ def _information(st: Any, targets: Any, px: Any, py: Any, pxb: Any, pyb: Any,
     return value
 
 
-@jit
+@shared
 def _cone_holds(closing: float, speed: float, d: float) -> bool:
     """:func:`companion.maths.geometry.cone_holds`."""
     if not (speed > 1e-12 and closing > 0.0):
@@ -301,9 +317,16 @@ def _penalty(st: Any, centres: Any, maps: Any, px: Any, py: Any, v: Any, cs: Any
                 coef = -6.0 * c1 * x**5 / scale
             else:
                 continue
-            if want_grad:
-                pxb[i] -= alpha * coef * gx / gn
-                pyb[i] -= alpha * coef * gy / gn
+            if want_grad:  # the exact gradient of d (Ellipse.distance_and_gradient)
+                m00 = a00 * a00 + a10 * a10
+                m01 = a00 * a01 + a10 * a11
+                m11 = a01 * a01 + a11 * a11
+                g2 = gn * gn
+                kk = (rho - 1.0) / (g2 * rho * gn)
+                ddx = gx / gn - kk * (m00 * gx + m01 * gy - g2 * gx)
+                ddy = gy / gn - kk * (m01 * gx + m11 * gy - g2 * gy)
+                pxb[i] -= alpha * coef * ddx
+                pyb[i] -= alpha * coef * ddy
     return total
 
 
@@ -504,8 +527,18 @@ def box_qp(hess: Any, g: Any, lower: Any, upper: Any) -> tuple[Any, bool]:
 
 
 @jit
+def _projected_gradient(x: Any, g: Any, lower: Any, upper: Any) -> float:
+    """``max |P(x - g) - x|``, P the projection on the box: 0 at a KKT point."""
+    worst = 0.0
+    for i in range(x.shape[0]):
+        step = min(max(x[i] - g[i], lower[i]), upper[i]) - x[i]
+        worst = max(worst, abs(step))
+    return worst
+
+
+@jit
 def box_sqp(x0: Any, scale: Any, st: Any, targets: Any, centres: Any, maps: Any,
-            max_iter: int, ftol: float) -> tuple[Any, float, int]:
+            max_iter: int, ftol: float, gtol: float) -> tuple[Any, float, int]:
     """:func:`companion.guidance.solvers.box_sqp` on the scaled objective over
     ``[-1, 1]^n``: SQP with Powell-damped BFGS, box-QP steps and an Armijo search.
     Returns (u, minimised value, iterations)."""
@@ -553,7 +586,7 @@ def box_sqp(x0: Any, scale: Any, st: Any, targets: Any, centres: Any, maps: Any,
         x = xn
         f = fn
         g[:] = gn
-        if done:
+        if done or _projected_gradient(x, g, lower, upper) < gtol:
             return x, f, it
     return x, f, max_iter
 
@@ -561,7 +594,7 @@ def box_sqp(x0: Any, scale: Any, st: Any, targets: Any, centres: Any, maps: Any,
 @jit
 def maximise(starts: Any, warm: bool, count: int, skip_margin: float, scale: Any,
              st: Any, targets: Any, centres: Any, maps: Any, max_iter: int,
-             ftol: float) -> tuple[Any, float]:
+             ftol: float, gtol: float) -> tuple[Any, float]:
     """:meth:`companion.guidance.policies.base.Policy._maximise` in one call: score every
     start (row 0 the warm start when ``warm``), keep the warm start and the best
     others, ``count`` in all, refine each that begins within ``skip_margin`` of the best
@@ -592,7 +625,7 @@ def maximise(starts: Any, warm: bool, count: int, skip_margin: float, scale: Any
         if r > 0 and vals[k] < best_v - skip_margin:
             continue
         u, fmin, _ = box_sqp(starts[k] / scale, scale, st, targets, centres, maps,
-                             max_iter, ftol)
+                             max_iter, ftol, gtol)
         v = -fmin
         finite = True
         for i in range(n):
@@ -645,7 +678,7 @@ def exact_constraints(z: Any, st: Any, c0: Any, maps: Any, per_step: int, out: A
         rot = complex(math.cos(th), math.sin(th))
         for k in range(per_step):  # points inside step j, cut short at s = T (k+1)/M
             s = dt * (k + 1) / per_step
-            exact_step(v, a, b, s, lo, hi, sc, sr, 0)
+            _store_step(v, a, b, s, lo, hi, sc, sr, 0)
             r = h + j * per_step + k
             q[r] = pos + rot * sc[0, 0]
             tq[r] = j * dt + s
@@ -656,7 +689,7 @@ def exact_constraints(z: Any, st: Any, c0: Any, maps: Any, per_step: int, out: A
                 dmove[h + j] += sc[0, 3] * dbank
             for c in range(n):
                 dq[r, c] = dpos[c] + rot * dmove[c]
-        exact_step(v, a, b, dt, lo, hi, sc, sr, 0)
+        _store_step(v, a, b, dt, lo, hi, sc, sr, 0)
         for c in range(n):
             dmove[c] = 1j * sc[0, 0] * dth[c] + sc[0, 1] * dv[c]
         if j < h:
@@ -697,3 +730,33 @@ def exact_constraints(z: Any, st: Any, c0: Any, maps: Any, per_step: int, out: A
             out[row] = rho - 1.0
             for c in range(n):
                 jac[row, c] = gx * dq[r, c].real + gy * dq[r, c].imag
+
+
+def warm_up() -> float:
+    """Compile (first start on a machine: tens of seconds) or load from numba's cache
+    (about a second) every kernel the policies call, with the argument types they pass,
+    so no decision waits for the compiler. Returns the seconds it took (0 without
+    numba)."""
+    if not AVAILABLE:
+        return 0.0
+    import time
+
+    t0 = time.perf_counter()
+    h, n = 2, 4
+    st = np.zeros(STATE_SIZE)
+    st[[V0, DT, LO, HI, SR, SP, RF, SCALE, EXACT]] = (20.0, 1.0, 12.0, 30.0, 0.01, 0.01,
+                                                      1.0, 100.0, 1.0)
+    targets = np.zeros((h + 2, 2))
+    targets[:, 0] = 200.0
+    centres, maps = empty_zones(h)
+    grad = np.empty(n)
+    objective(np.zeros(n), st, targets, centres, maps, grad, True)
+    scale = np.ones(n)
+    maximise(np.zeros((2, n)), True, 2, 2.0, scale, st, targets, centres, maps, 2, 1e-9,
+             1e-6)
+    c0 = np.array([[500.0, 0.0]])
+    one = np.array([[0.01, 0.0, 0.0, 0.01, 0.0, 0.0]])
+    npts = h + (h + 1) * 2
+    exact_constraints(np.zeros(n), st, c0, one, 2, np.empty(npts), np.empty((npts, n)))
+    return time.perf_counter() - t0
+

@@ -95,6 +95,13 @@ class ZoneShape(ABC):
         boundary to first order (exact for a circle) and the outward direction
         ``(gx, gy) / gn`` along which it grows."""
 
+    def distance_and_gradient(self, rx: float, ry: float) -> tuple[float, float, float]:
+        """``(d, dd/drx, dd/dry)``: :meth:`approx_distance` and its gradient (the penalty's
+        adjoint). Here the outward direction, exact where the distance is Euclidean
+        (circles, polygons); an ellipse differentiates its first-order distance."""
+        d, gx, gy, gn = self.approx_distance(rx, ry)
+        return d, gx / gn, gy / gn
+
     @abstractmethod
     def closing_in_cone(self, rx: float, ry: float, vx: float, vy: float) -> bool:
         """:meth:`in_cone` for a point outside at offset ``(rx, ry)`` with relative

@@ -97,6 +97,19 @@ class Ellipse(ZoneShape):
         gn = max(math.hypot(gx, gy), 1e-12)
         return (rho - 1.0) / gn, gx, gy, gn
 
+    def distance_and_gradient(self, rx: float, ry: float) -> tuple[float, float, float]:
+        """The Sampson distance ``d = (rho - 1) / |g|`` (``g = grad rho``) and its exact
+        gradient ``g / |g| - (rho - 1) / |g|^2 grad |g|``, where ``grad |g| = (M g -
+        |g|^2 g) / (rho |g|)`` with ``M = A^T A`` (0 for a circle)."""
+        a00, a01, a10, a11 = self._m
+        d, gx, gy, gn = self.approx_distance(rx, ry)
+        rho = max(math.hypot(a00 * rx + a01 * ry, a10 * rx + a11 * ry), 1e-9)
+        m00, m01, m11 = a00 * a00 + a10 * a10, a00 * a01 + a10 * a11, a01 * a01 + a11 * a11
+        g2 = gn * gn
+        k = (rho - 1.0) / (g2 * rho * gn)
+        return (d, gx / gn - k * (m00 * gx + m01 * gy - g2 * gx),
+                gy / gn - k * (m01 * gx + m11 * gy - g2 * gy))
+
     def closing_in_cone(self, rx: float, ry: float, vx: float, vy: float) -> bool:
         a00, a01, a10, a11 = self._m
         qx = a00 * rx + a01 * ry

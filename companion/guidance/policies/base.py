@@ -25,6 +25,9 @@ from companion.types import Control, Decision, FloatArray, Mode
 KernelArrays = tuple[FloatArray, FloatArray, FloatArray]
 
 _DEFAULTS = GuidanceFields()
+#: The compiled search stops where the projected gradient (wrt the controls scaled to
+#: [-1, 1]) is below this: a KKT point to well within what the objective can tell.
+GTOL = 1e-6
 
 
 class Policy(ABC):
@@ -110,7 +113,7 @@ class Policy(ABC):
             z, v = kernels.maximise(np.array(starts), warm is not None, self.starts,
                                     self.compiled_skip_margin, scale, kernel[0],
                                     problem.target_positions, kernel[1], kernel[2],
-                                    2 * self.iterations(problem), 1e-9)
+                                    2 * self.iterations(problem), 1e-9, GTOL)
             return np.asarray(z, dtype=float), float(v)
         scored = scored_starts(problem, warm, value, self.starts)
         best_z, best_v = scored[0]
@@ -205,4 +208,4 @@ def scored_starts(
 def bounds_arrays(problem: AvoidanceProblem) -> tuple[FloatArray, FloatArray]:
     """Lower and upper bounds of the packed controls."""
     b = np.array(problem.bounds)
-    return b[:, 0], b[:, 1]
+    return np.ascontiguousarray(b[:, 0]), np.ascontiguousarray(b[:, 1])

@@ -58,7 +58,8 @@ class ConstrainedPolicy(Policy):
         self.escape_name = self.params.escape
         self._tracker = TrackingPolicy(**kw)
         self._memo: tuple[bytes, FloatArray, FloatArray] | None = None
-        self._packed: tuple[tuple[int, int], tuple[FloatArray, FloatArray]] | None = None
+        self._packed: tuple[DecisionProblem, list[ZoneTrack],
+                            tuple[FloatArray, FloatArray]] | None = None
 
     def _relevant(self, problem: DecisionProblem) -> list[ZoneTrack]:
         """Zones a plan could reach within the horizon (others cannot bind).
@@ -119,14 +120,15 @@ class ConstrainedPolicy(Policy):
         they cannot serve (not compiled, the paper's model, a zone not an ellipse)."""
         if not (self.compiled and problem.model == "exact"):
             return None
-        key = (id(problem), len(zones))
-        if self._packed is not None and self._packed[0] == key:
-            return self._packed[1]
+        if self._packed is not None and self._packed[0] is problem and len(
+                self._packed[1]) == len(zones) and all(
+                a is b for a, b in zip(self._packed[1], zones, strict=True)):
+            return self._packed[2]
         maps = ellipse_maps(zones)
         if maps is None:
             return None
         c0 = np.array([zt.centres[0] for zt in zones], dtype=np.float64).reshape(-1, 2)
-        self._packed = (key, (c0, maps))
+        self._packed = (problem, list(zones), (c0, maps))  # held: no id is reused
         return c0, maps
 
     def decide(self, problem: DecisionProblem, warm: FloatArray | None = None) -> Decision:

@@ -57,8 +57,9 @@ class PenaltyPolicy(Policy):
         """sum_i f_obstacle(p_i) over waypoints 2..H+1 and zones, and its position adjoints.
 
         The distance to a zone is its shape's first-order distance (for an ellipse the
-        Sampson approximation ``(rho - 1) / |grad rho|``, exact for circles). The cone
-        gate of (16) is piecewise constant in the controls and carries no gradient.
+        Sampson approximation ``(rho - 1) / |grad rho|``, exact for circles), with its
+        exact gradient. The cone gate of (16) is piecewise constant in the controls and
+        carries no gradient.
         """
         prm = self.params
         h = problem.horizon
@@ -73,7 +74,7 @@ class PenaltyPolicy(Policy):
             for i in range(2, h + 2):
                 rx = px[i] - cen[i][0]
                 ry = py[i] - cen[i][1]
-                d, gx, gy, gn = shape.approx_distance(rx, ry)
+                d, ddx, ddy = shape.distance_and_gradient(rx, ry)
                 if d <= 0.0:
                     total += prm.c2 - d / prm.scale
                     coef = -1.0 / prm.scale
@@ -87,8 +88,8 @@ class PenaltyPolicy(Policy):
                     coef = -6.0 * prm.c1 * x**5 / prm.scale
                 else:
                     continue
-                pxb[i] += coef * gx / gn
-                pyb[i] += coef * gy / gn
+                pxb[i] += coef * ddx
+                pyb[i] += coef * ddy
         return total, pxb, pyb
 
     def objective(self, problem: DecisionProblem, z: FloatArray) -> tuple[float, FloatArray]:

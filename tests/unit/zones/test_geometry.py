@@ -429,3 +429,22 @@ def test_circle_separation_is_euclidean_and_ellipse_is_scaled_level():
     np.testing.assert_allclose(danger_shape(circle(r=100.0)).separation(rel), [50.0, 10.0])
     shape = danger_shape(ellipse(0.0, 0.0, 200.0, 0.25, 0.0))
     np.testing.assert_allclose(shape.separation(rel), shape.level(rel) * 200.0)
+
+
+@pytest.mark.parametrize("ratio", [1.0, 0.5, 0.2])
+def test_distance_gradient_is_the_derivative_of_the_first_order_distance(ratio):
+    """The penalty's adjoint: ``distance_and_gradient``'s gradient is the central
+    difference of ``approx_distance`` (for an ellipse the Sampson distance's gradient
+    includes the change of ``|grad rho|``; a circle's is the outward direction)."""
+    shape = danger_shape(Zone(1, 0.0, 0.0, 40.0, 100.0, minor_ratio=ratio, orientation=0.9))
+    rng = np.random.default_rng(5)
+    h = 1e-5
+    for _ in range(100):
+        rx, ry = map(float, rng.uniform(-400.0, 400.0, 2))
+        d, ddx, ddy = shape.distance_and_gradient(rx, ry)
+        assert d == shape.approx_distance(rx, ry)[0]
+        num = [(shape.approx_distance(rx + h, ry)[0] - shape.approx_distance(rx - h, ry)[0])
+               / (2 * h),
+               (shape.approx_distance(rx, ry + h)[0] - shape.approx_distance(rx, ry - h)[0])
+               / (2 * h)]
+        np.testing.assert_allclose([ddx, ddy], num, rtol=1e-6, atol=1e-8)
