@@ -143,48 +143,70 @@ class ConstrainedPolicy(Policy):
             return self._escape(problem, threats_now, ids)  # inside a grown zone
         starts = candidate_starts(problem, warm)
         # Prefer feasible starts (clearance of all points, in one batch), then objective.
-        worst = clearances(problem, np.array(starts), self.params.subpoints, zones).min(axis=1)
+        packed = self._kernel_zones(problem, zones)
+        if packed is not None:
+            worst = kernels.start_clearances(np.array(starts), problem.kernel_state(), *packed,
+                                             self.params.subpoints)
+        else:
+            worst = clearances(problem, np.array(starts), self.params.subpoints,
+                               zones).min(axis=1)
         score = [(min(0.0, float(c)), problem.tracking_value(z)) for c, z in zip(worst, starts,
                                                                                  strict=True)]
         order = sorted(range(len(starts)), key=lambda k: score[k], reverse=True)
         ranked = [starts[k] for k in order[: self.starts]]
 
-        # SLSQP on the controls scaled to [-1, 1] by their limits, as the other policies.
-        scale = bounds_arrays(problem)[1]
+        best = self._refine(problem, zones, ranked)
+        if best is None:  # infeasible within the horizon
+            return self._escape(problem, threats_now, ids)
+        mode = Mode.AVOID if ids else Mode.TRACK
+        return as_decision(best[1], problem, mode, best[0], ids)
 
-        def neg_tracking(u: FloatArray) -> tuple[float, FloatArray]:
-            v, g = problem.tracking(u * scale)
-            return -v, -g * scale
-
-        best: tuple[float, FloatArray] | None = None
+    def _refine(self, problem: DecisionProblem, zones: list[ZoneTrack],
+                ranked: list[FloatArray]) -> tuple[float, FloatArray] | None:
+        """The best feasible plan (value, z) refined from the ``ranked`` starts, None if
+        none is, on the controls scaled to [-1, 1] by their limits as the other
+        policies: by the compiled SQP (:func:`companion.maths.kernels.constrained_sqp`)
+        where it serves (compiled, the exact model, ellipse zones), and by scipy's
+        SLSQP from a start where it does not or found no feasible plan (its QP has no
+        relaxation for contradicting linearised constraints; SLSQP's has)."""
+        lower, scale = bounds_arrays(problem)
+        iters = 2 * self.iterations(problem)
+        packed = self._kernel_zones(problem, zones)
         cons = {
             "type": "ineq",
             "fun": lambda u: self.constraints(problem, zones, u * scale)[0],
             "jac": lambda u: self.constraints(problem, zones, u * scale)[1] * scale,
         }
-        for z0 in ranked:
-            res = minimize(
-                neg_tracking,
-                z0 / scale,
-                jac=True,
-                method="SLSQP",
-                bounds=[(-1.0, 1.0)] * len(scale),
-                constraints=[cons],
-                options={"maxiter": 2 * self.iterations(problem), "ftol": 1e-6},
-            )
-            x = np.clip(res.x * scale, *bounds_arrays(problem))
+
+        def neg_tracking(u: FloatArray) -> tuple[float, FloatArray]:
+            v, g = problem.tracking(u * scale)
+            return -v, -g * scale
+
+        def feasible(u: FloatArray) -> FloatArray | None:
+            x = np.clip(u * scale, lower, scale)
             if not np.all(np.isfinite(x)):
-                continue
+                return None
             c, _ = self.constraints(problem, zones, x)
-            if float(c.min()) < -self.tolerance:
+            return x if float(c.min()) >= -self.tolerance else None
+
+        best: tuple[float, FloatArray] | None = None
+        for z0 in ranked:
+            x = None
+            if packed is not None:
+                x = feasible(kernels.constrained_sqp(
+                    np.ascontiguousarray(z0 / scale), scale, problem.kernel_state(),
+                    problem.target_positions, *packed, self.params.subpoints, iters, 1e-6,
+                    self.tolerance)[0])
+            if x is None:
+                x = feasible(minimize(neg_tracking, z0 / scale, jac=True, method="SLSQP",
+                                      bounds=[(-1.0, 1.0)] * len(scale), constraints=[cons],
+                                      options={"maxiter": iters, "ftol": 1e-6}).x)
+            if x is None:
                 continue
             v = problem.tracking_value(x)
             if best is None or v > best[0]:
                 best = (v, x)
-        if best is None:  # infeasible within the horizon
-            return self._escape(problem, threats_now, ids)
-        mode = Mode.AVOID if ids else Mode.TRACK
-        return as_decision(best[1], problem, mode, best[0], ids)
+        return best
 
     def _escape(self, problem: DecisionProblem, threats: list[tuple[float, ZoneTrack]],
                 ids: tuple[int, ...]) -> Decision:

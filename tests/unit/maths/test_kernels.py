@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 import pytest
+from scipy.optimize import minimize
 
 from companion.estimation import RadarModel
 from companion.guidance import GuidanceConfig, make_policy
@@ -26,6 +27,7 @@ from companion.guidance.policies import (
     PenaltyPolicy,
 )
 from companion.guidance.policies import base as policy_base
+from companion.guidance.policies.escape import clearances
 from companion.guidance.problem import DecisionProblem, build_problem
 from companion.guidance.settings import Objective
 from companion.maths import kernels
@@ -223,6 +225,85 @@ def test_exact_constraints_equal_constrained_policy(wind: Wind, subpoints: int) 
             fd = np.column_stack([(values(z + e) - values(z - e)) / 2e-6
                                   for e in np.eye(2 * H) * 1e-6])
             np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-7)
+
+
+def test_start_clearances_equal_the_escape_clearances() -> None:
+    """start_clearances (the constrained policy's ranking of its starts) is
+    escape.clearances(...).min(axis=1) in the exact model, with wind and moving zones."""
+    zones = [CIRCLE, ELLIPSE, Zone(3, 60.0, -80.0, 15.0, 30.0, vel_east=7.0)]
+    for wind in WINDS:
+        fast = make("exact", wind, zones=zones)
+        policy = ConstrainedPolicy(ConstrainedParams(subpoints=4), solver="compiled")
+        packed = policy._kernel_zones(fast, list(fast.zones))
+        assert packed is not None
+        starts = np.array(list(controls(seed=29, count=8)))
+        got = kernels.start_clearances(starts, fast.kernel_state(), *packed, 4)
+        want = clearances(fast, starts, 4, list(fast.zones)).min(axis=1)
+        assert_close(got, want)
+        assert got.min() < 0.0 < got.max()  # both feasible and infeasible starts seen
+
+
+def test_ineq_qp_kkt_on_random_problems() -> None:
+    """The Goldfarb-Idnani QP: primal feasibility, dual feasibility, stationarity and
+    complementarity on random strictly convex QPs with a feasible point."""
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        n, m = int(rng.integers(1, 12)), int(rng.integers(1, 60))
+        a = rng.normal(size=(n, n))
+        hess = a @ a.T + 0.1 * np.eye(n)
+        g = rng.normal(size=n) * 3.0
+        normals = rng.normal(size=(m, n))
+        rhs = normals @ rng.normal(size=n) - rng.uniform(0.0, 2.0, m)
+        d, lam, ok = kernels.ineq_qp(hess, g, normals, rhs)
+        assert ok
+        slack = normals @ d - rhs
+        assert slack.min() > -1e-8 and lam.min() >= 0.0
+        np.testing.assert_allclose(hess @ d + g, normals.T @ lam, atol=1e-7)
+        assert np.abs(lam * slack).max() < 1e-7
+
+
+def test_ineq_qp_reports_contradicting_constraints() -> None:
+    d, _, ok = kernels.ineq_qp(np.eye(2), np.zeros(2), np.array([[1.0, 0.0], [-1.0, 0.0]]),
+                               np.array([1.0, 0.0]))  # d0 >= 1 and d0 <= 0
+    assert not ok and np.all(np.isfinite(d))
+
+
+def test_constrained_sqp_reaches_slsqps_objective_feasibly() -> None:
+    """From the same starts the compiled SQP's feasible plans are as good as SLSQP's
+    (mean log objective within 1e-3, none worse by more than 0.05 at a feasible plan),
+    and every plan it calls feasible keeps every constraint."""
+    zones = [CIRCLE, ELLIPSE]
+    problem = make("exact", (4.0, -3.0), zones=zones)
+    policy = ConstrainedPolicy(ConstrainedParams(subpoints=4), solver="compiled")
+    packed = policy._kernel_zones(problem, list(problem.zones))
+    assert packed is not None
+    lower, scale = policy_base.bounds_arrays(problem)
+    ours, theirs = [], []
+    for z0 in policy_base.candidate_starts(problem, None):
+        u, fmin, ok = kernels.constrained_sqp(z0 / scale, scale, problem.kernel_state(),
+                                              problem.target_positions, *packed, 4, 120,
+                                              1e-6, 1e-4)
+        policy._memo = None
+        worst = float(policy.constraints(problem, list(problem.zones), u * scale)[0].min())
+        assert ok == (worst >= -1e-4)
+        assert fmin == pytest.approx(-problem.tracking_value(u * scale), abs=1e-9)
+        cons = {"type": "ineq",
+                "fun": lambda v: policy.constraints(problem, list(problem.zones), v * scale)[0],
+                "jac": lambda v: policy.constraints(problem, list(problem.zones),
+                                                    v * scale)[1] * scale}
+        ref = minimize(lambda v: (-problem.tracking(v * scale)[0],
+                                  -problem.tracking(v * scale)[1] * scale),
+                       z0 / scale, jac=True, method="SLSQP", bounds=[(-1.0, 1.0)] * (2 * H),
+                       constraints=[cons], options={"maxiter": 120, "ftol": 1e-6})
+        policy._memo = None
+        ref_ok = float(policy.constraints(problem, list(problem.zones),
+                                          np.clip(ref.x * scale, lower, scale))[0].min())
+        if ok and ref_ok >= -1e-4:
+            ours.append(-fmin)
+            theirs.append(-float(ref.fun))
+    assert len(ours) >= 8
+    diff = np.array(ours) - np.array(theirs)
+    assert diff.mean() > -1e-3 and diff.min() > -0.05
 
 
 # ------------------------------------------------------------------ the box solvers
