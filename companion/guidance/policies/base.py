@@ -28,6 +28,8 @@ _DEFAULTS = GuidanceFields()
 #: The compiled search stops where the projected gradient (wrt the controls scaled to
 #: [-1, 1]) is below this: a KKT point to well within what the objective can tell.
 GTOL = 1e-6
+#: ... and where a step improves the minimised -log f by less than this.
+FTOL = 1e-9
 
 
 class Policy(ABC):
@@ -102,10 +104,10 @@ class Policy(ABC):
 
         With ``kernel`` (the objective as the kernels' ``state``, zone ``centres`` and
         ``maps``, from a ``compiled`` policy), the whole search runs in one compiled call
-        (:func:`companion.maths.kernels.maximise`: the same starts, box-SQP), with twice
-        the iterations, which cost a tenth as much there (at H = 5 the cap of 30 stops
-        it short of SLSQP's objective; 60 passes it on every tracking decision of the
-        reference run, benchmarks/decision_time.py).
+        (:func:`companion.maths.kernels.maximise`: the same starts, box-SQP), with half as
+        many iterations again, which cost a tenth as much there (on the reference run's
+        tracking decisions at H = 5 the cap of 30 leaves box-SQP at SLSQP's mean
+        objective, 45 above it by 0.003, 60 by 0.005 at 20 % more time).
         """
         if kernel is not None:
             starts = candidate_starts(problem, warm)
@@ -113,7 +115,7 @@ class Policy(ABC):
             z, v = kernels.maximise(np.array(starts), warm is not None, self.starts,
                                     self.compiled_skip_margin, scale, kernel[0],
                                     problem.target_positions, kernel[1], kernel[2],
-                                    2 * self.iterations(problem), 1e-9, GTOL)
+                                    3 * self.iterations(problem) // 2, FTOL, GTOL)
             return np.asarray(z, dtype=float), float(v)
         scored = scored_starts(problem, warm, value, self.starts)
         best_z, best_v = scored[0]
