@@ -1023,7 +1023,8 @@ def constrained_sqp(x0: Any, scale: Any, st: Any, targets: Any, c0: Any, maps: A
                 for i in range(n):
                     y[i] -= lam[r] * (jn[r, i] - jac[r, i])
         _damped_bfgs(hess, s, y)
-        done = abs(f - fn) < ftol and (cn.min() if cons_rows > 0 else 0.0) >= -ctol
+        done = (step == 1.0 and abs(f - fn) < ftol
+                and (cn.min() if cons_rows > 0 else 0.0) >= -ctol)
         x = xn
         f = fn
         g[:] = gn
