@@ -46,6 +46,7 @@ else:
     GuidanceSection = guidance_section(POLICIES, __name__)
 
 _log = logging.getLogger(__name__)
+_warned: list[bool] = []  # the fallback is said once per process
 _G = GuidanceFields()
 #: GuidanceConfig's names for the GuidanceFields it carries under another name.
 _RENAMED = {"decision_period_s": "decision_period", "sensor_range_m": "sensor_range",
@@ -149,8 +150,10 @@ class GuidanceCore:
         if self.policy.compiled:
             took = kernels.warm_up()  # before the first decision, never during one
             _log.debug("guidance kernels ready in %.2f s", took)
-        elif config.solver == "compiled":
-            _log.warning("numba is not installed: guidance.solver compiled runs as slsqp")
+        elif config.solver == "compiled" and not _warned:
+            _warned.append(True)
+            _log.warning("the compiled kernels are unavailable (numba missing, or "
+                         "FISHER_GUIDANCE_NO_JIT set): guidance.solver compiled runs as slsqp")
         self._plan: FloatArray | None = None
         self._slant = False  # the last fused radar range was slant (plan in 3-D geometry)
         self._altitude = 0.0  # m above the origin (the target's ground)
