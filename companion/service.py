@@ -170,6 +170,10 @@ async def run_companion(config: FieldConfig, *, sinks: Sequence[DecisionSink] = 
     signing = None
     if mav.signing.key_file is not None:
         signing = SigningConfig.from_key_file(mav.signing.key_file, mav.signing.require)
+    if config.guidance.solver == "compiled":
+        from companion.maths.kernels import warm_up
+
+        warm_up()  # compiled or loaded before the link opens: never a stall of its reads
     dlog = DecisionLog(config.logging.dir, decisions=config.logging.decisions)
     tlog = dlog.tlog_path if config.logging.tlog else None
     try:

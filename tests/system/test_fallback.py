@@ -6,7 +6,8 @@ crosses the no-fly zone (through its inner half), as read from the sim's own str
 ArduPlane (the sim) then drops the forced roll after 3 s and flies to its guided
 waypoint: with ``fallback.reposition`` (the default) the safe loiter point near the
 target the companion kept there, clear of the zone; without it the GUIDED entry point,
-straight through the zone.
+back across the zone (deep into its danger zone, and through or metres past its no-fly
+core, as the turn about falls).
 """
 
 from __future__ import annotations
@@ -54,15 +55,22 @@ async def test_companion_killed_over_the_zone_loiters_clear_of_it(tmp_path: Path
     # one every 2 s or so, not one per decision.
     assert sent and len(sent) <= DURATION_S / 2
     assert all(m["frame"] == mc.MAV_FRAME_GLOBAL_INT and m["param1"] == -1.0 for m in sent)
-    print("fallback on:", s["nofly_waypoints"], s["min_nofly_clearance_m"])
+    print("fallback on:", s["nofly_waypoints"], s["min_nofly_clearance_m"],
+          s["min_danger_clearance_m"])
     assert s["nofly_waypoints"] == 0
     assert s["min_nofly_clearance_m"] > 0.0
+    assert s["min_danger_clearance_m"] > -1.0  # the loiter point keeps the danger zone too
 
 
 async def test_without_the_fallback_the_autopilot_flies_back_through_the_zone(
         tmp_path: Path) -> None:
+    """The control: ArduPlane's own way back (the turn about, then to its loiter circle
+    about the entry point) crosses the zone. Whether it clips the no-fly core or passes
+    it by metres depends on the turn (the straight line back crosses the core's inner
+    half, the flown path is offset by the turn and the loiter circle's tangent); it
+    always goes deep into the danger zone, which the fallback keeps out of."""
     rig, s = await run_kill(tmp_path / "off", reposition=False)
     assert not repositions(rig)
-    print("fallback off:", s["nofly_waypoints"], s["min_nofly_clearance_m"])
-    assert s["nofly_waypoints"] > 0
-    assert s["min_nofly_clearance_m"] < 0.0
+    print("fallback off:", s["nofly_waypoints"], s["min_nofly_clearance_m"],
+          s["min_danger_clearance_m"])
+    assert s["min_danger_clearance_m"] < -10.0
