@@ -1,11 +1,11 @@
-"""Numerical references for tests: a central-difference gradient, and one decision period
-of the continuous kinematics flown by the midpoint rule (what the planner's model (1)
-approximates, and what the sim integrates)."""
+"""Numerical references for tests: a central-difference gradient, random box QPs with
+their KKT check, and one decision period of the continuous kinematics flown by the
+midpoint rule (what the planner's model (1) approximates, and what the sim integrates)."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -23,6 +23,33 @@ def central_gradient(f: Callable[[FloatArray], float], z: FloatArray,
         zm[k] -= step
         grad[k] = (f(zp) - f(zm)) / (2.0 * step)
     return grad
+
+
+def random_box_qps(seed: int, count: int = 200, max_n: int = 11
+                   ) -> Iterator[tuple[FloatArray, FloatArray, FloatArray, FloatArray]]:
+    """``(B, g, lower, upper)`` of random box QPs: B positive definite, ``lower <= 0 <=
+    upper`` with some lower bounds at 0 (active at ``d = 0``)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        n = int(rng.integers(1, max_n + 1))
+        m = rng.normal(size=(n, n))
+        lower = -rng.uniform(0.0, 1.0, n)
+        lower[rng.random(n) < 0.2] = 0.0
+        yield m @ m.T + 0.1 * np.eye(n), rng.normal(size=n) * 3.0, lower, rng.uniform(0.0, 1.0, n)
+
+
+def assert_box_qp_kkt(hess: FloatArray, g: FloatArray, lower: FloatArray, upper: FloatArray,
+                      d: FloatArray) -> None:
+    """``d`` minimises ``g.d + d.B.d / 2`` over the box: within it, the QP's gradient zero
+    on the free variables, >= 0 on those at a lower bound, <= 0 at an upper one."""
+    assert np.all(d >= lower - 1e-12) and np.all(d <= upper + 1e-12)
+    r = hess @ d + g
+    at_lo = d <= lower + 1e-10
+    at_hi = d >= upper - 1e-10
+    free = ~(at_lo | at_hi)
+    assert np.all(np.abs(r[free]) < 1e-8)
+    assert np.all(r[at_lo & ~at_hi] > -1e-8)
+    assert np.all(r[at_hi & ~at_lo] < 1e-8)
 
 
 def fly_period(s: UAVState, accel: float, bank: float, limits: VehicleLimits, period: float,

@@ -14,6 +14,7 @@ from companion.guidance import GuidanceConfig, make_policy
 from companion.guidance.policies import TrackingPolicy
 from companion.guidance.problem import DecisionProblem, build_problem
 from companion.guidance.solvers import BOX_SOLVERS, SolverName, box_qp, box_sqp, slsqp_box
+from companion.testing.numeric import assert_box_qp_kkt, random_box_qps
 from companion.types import FloatArray, TargetEstimate, UAVState, VehicleLimits
 
 #: Every solver ``guidance.solver`` may name (each must be in BOX_SOLVERS).
@@ -88,24 +89,8 @@ def test_box_sqp_projects_an_infeasible_start() -> None:
 
 def test_box_qp_kkt_on_random_problems() -> None:
     """The QP step satisfies the KKT conditions of the box QP."""
-    rng = np.random.default_rng(3)
-    for _ in range(200):
-        n = int(rng.integers(1, 12))
-        m = rng.normal(size=(n, n))
-        hess = m @ m.T + 0.1 * np.eye(n)
-        g = rng.normal(size=n) * 3.0
-        lower = -rng.uniform(0.0, 1.0, n)
-        upper = rng.uniform(0.0, 1.0, n)
-        lower[rng.random(n) < 0.2] = 0.0  # some bounds active at d = 0
-        d = box_qp(hess, g, lower, upper)
-        assert np.all(d >= lower - 1e-12) and np.all(d <= upper + 1e-12)
-        r = hess @ d + g  # the QP's gradient: >= 0 on a held lower, <= 0 on a held upper
-        at_lo = d <= lower + 1e-10
-        at_hi = d >= upper - 1e-10
-        free = ~(at_lo | at_hi)
-        assert np.all(np.abs(r[free]) < 1e-8)
-        assert np.all(r[at_lo & ~at_hi] > -1e-8)
-        assert np.all(r[at_hi & ~at_lo] < 1e-8)
+    for hess, g, lower, upper in random_box_qps(seed=3):
+        assert_box_qp_kkt(hess, g, lower, upper, box_qp(hess, g, lower, upper))
 
 
 def test_setting_switches_the_solver(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -32,7 +32,7 @@ from companion.guidance.problem import DecisionProblem, build_problem
 from companion.guidance.settings import Objective
 from companion.maths import kernels
 from companion.maths.trajectory import Model, Wind
-from companion.testing.numeric import central_gradient
+from companion.testing.numeric import assert_box_qp_kkt, central_gradient, random_box_qps
 from companion.testing.processes import child_env
 from companion.types import Decision, FloatArray, TargetEstimate, UAVState, VehicleLimits, Zone
 
@@ -309,25 +309,10 @@ def test_constrained_sqp_reaches_slsqps_objective_feasibly() -> None:
 # ------------------------------------------------------------------ the box solvers
 def test_box_qp_kkt_on_random_problems() -> None:
     """kernels.box_qp's step satisfies the box QP's KKT conditions and reports ok."""
-    rng = np.random.default_rng(3)
-    for _ in range(200):
-        n = int(rng.integers(1, 12))
-        m = rng.normal(size=(n, n))
-        hess = m @ m.T + 0.1 * np.eye(n)
-        g = rng.normal(size=n) * 3.0
-        lower = -rng.uniform(0.0, 1.0, n)
-        upper = rng.uniform(0.0, 1.0, n)
-        lower[rng.random(n) < 0.2] = 0.0  # some bounds active at d = 0
+    for hess, g, lower, upper in random_box_qps(seed=3):
         d, ok = kernels.box_qp(hess, g, lower, upper)
         assert ok
-        assert np.all(d >= lower - 1e-12) and np.all(d <= upper + 1e-12)
-        r = hess @ d + g  # the QP's gradient: >= 0 on a held lower, <= 0 on a held upper
-        at_lo = d <= lower + 1e-10
-        at_hi = d >= upper - 1e-10
-        free = ~(at_lo | at_hi)
-        assert np.all(np.abs(r[free]) < 1e-8)
-        assert np.all(r[at_lo & ~at_hi] > -1e-8)
-        assert np.all(r[at_hi & ~at_lo] < 1e-8)
+        assert_box_qp_kkt(hess, g, lower, upper, d)
 
 
 def test_box_qp_refuses_an_indefinite_hessian() -> None:
