@@ -42,6 +42,12 @@ _NO_GRAD = np.zeros(0)
 _NO_PENALTY = (0.0, 0.0, 0.0, 1.0)  # alpha, c1, c2, scale
 
 
+def _writable(z: FloatArray) -> FloatArray:
+    """``z`` as a fresh float64 array: numba compiles a read-only array (a row of the
+    cached primitives, say) as another signature, which would compile in flight."""
+    return np.array(z, dtype=np.float64)
+
+
 @dataclass(frozen=True, slots=True)
 class ZoneTrack:
     """A zone with its centre predicted at every waypoint time ``t + i T`` (i = 0..H+1)
@@ -169,7 +175,7 @@ class DecisionProblem(AvoidanceProblem):
         """The tracking objective at controls ``z`` and its gradient wrt ``z`` (adjoint)."""
         if self.compiled:
             grad = np.empty(z.shape[0])
-            val = kernels.objective(np.asarray(z, dtype=float), self._state,
+            val = kernels.objective(_writable(z), self._state,
                                     self.target_positions, *_NO_ZONES, grad, True)
             return val, grad
         path = self.path(z)
@@ -178,7 +184,7 @@ class DecisionProblem(AvoidanceProblem):
 
     def tracking_value(self, z: FloatArray) -> float:
         if self.compiled:
-            return float(kernels.objective(np.asarray(z, dtype=float), self._state,
+            return float(kernels.objective(_writable(z), self._state,
                                            self.target_positions, *_NO_ZONES, _NO_GRAD,
                                            False))
         return self.information(self.path(z), want_grad=False)[0]

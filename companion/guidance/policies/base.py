@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
+from functools import lru_cache
 from typing import Any, ClassVar
 
 import numpy as np
@@ -110,9 +111,13 @@ class Policy(ABC):
         objective, 45 above it by 0.003, 60 by 0.005 at 20 % more time).
         """
         if kernel is not None:
-            starts = candidate_starts(problem, warm)
-            scale = bounds_arrays(problem)[1]
-            z, v = kernels.maximise(np.array(starts), warm is not None, self.starts,
+            lower, scale = bounds_arrays(problem)
+            lim = problem.limits
+            prims = primitives(problem.horizon, lim.accel_max, lim.bank_max)
+            # a writable copy: numba types a read-only array apart (another compile)
+            starts = (prims.copy() if warm is None
+                      else np.vstack([np.clip(warm, lower, scale), prims]))
+            z, v = kernels.maximise(starts, warm is not None, self.starts,
                                     self.compiled_skip_margin, scale, kernel[0],
                                     problem.target_positions, kernel[1], kernel[2],
                                     3 * self.iterations(problem) // 2, FTOL, GTOL)
@@ -173,13 +178,21 @@ def candidate_starts(problem: DecisionProblem, warm: FloatArray | None) -> list[
     or half bank either way) keep the local optimiser out of the poor basins the
     r^-6 objective has, e.g. when overtaking the target or with it behind the UAV.
     """
-    h = problem.horizon
     lim = problem.limits
-    starts = [] if warm is None else [np.clip(warm, *bounds_arrays(problem))]
-    for accel in (0.0, -lim.accel_max, lim.accel_max):
-        for frac in (0.0, 1.0, -1.0, 0.5, -0.5):
-            starts.append(np.concatenate([np.full(h, accel), np.full(h, frac * lim.bank_max)]))
-    return starts
+    prims = list(primitives(problem.horizon, lim.accel_max, lim.bank_max))
+    return prims if warm is None else [np.clip(warm, *bounds_arrays(problem)), *prims]
+
+
+@lru_cache(maxsize=16)
+def primitives(horizon: int, accel_max: float, bank_max: float) -> FloatArray:
+    """The manoeuvre primitives of :func:`candidate_starts`, one per row (read-only):
+    hold, full deceleration, full acceleration, each with level flight, full and half
+    bank either way."""
+    rows = [np.concatenate([np.full(horizon, accel), np.full(horizon, frac * bank_max)])
+            for accel in (0.0, -accel_max, accel_max) for frac in (0.0, 1.0, -1.0, 0.5, -0.5)]
+    out = np.array(rows)
+    out.setflags(write=False)
+    return out
 
 
 def pick_starts(

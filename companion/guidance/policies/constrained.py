@@ -89,7 +89,7 @@ class ConstrainedPolicy(Policy):
             npts = problem.horizon + (problem.horizon + 1) * self.params.subpoints
             vals_out = np.empty(len(zones) * npts)
             jac_out = np.empty((len(zones) * npts, z.size))
-            kernels.exact_constraints(np.asarray(z, dtype=float), problem.kernel_state(), c0,
+            kernels.exact_constraints(np.array(z, dtype=np.float64), problem.kernel_state(), c0,
                                       maps, self.params.subpoints, vals_out, jac_out)
             self._memo = (key, vals_out, jac_out)
             return vals_out, jac_out

@@ -478,3 +478,21 @@ def test_without_numba_the_compiled_setting_is_slsqp(block: str, no_jit: bool) -
                          capture_output=True, text=True, timeout=60, check=False)
     assert res.returncode == 0, res.stderr
     assert "fallback ok" in res.stdout
+
+
+def test_no_decision_compiles_after_warm_up() -> None:
+    """warm_up builds every signature the policies call: deciding with each policy (cold
+    and warm-started, without a zone, with a circle and a moving ellipse, in wind) adds
+    none, so no decision ever waits for the compiler (a read-only or non-contiguous
+    array would be a new signature)."""
+    kernels.warm_up()
+    dispatchers = {name: f for name, f in vars(kernels).items() if hasattr(f, "signatures")}
+    before = {name: set(f.signatures) for name, f in dispatchers.items()}
+    for policy in ("none", "penalty", "hierarchical", "constrained"):
+        decider = make_policy(GuidanceConfig(policy=policy))
+        for zones in ([], [CIRCLE], [ELLIPSE]):
+            problem = make("exact", (4.0, -3.0), zones=zones)
+            first = decider.decide(problem)
+            decider.decide(problem, np.concatenate([first.plan[0], first.plan[1]]))
+    after = {name: set(f.signatures) for name, f in dispatchers.items()}
+    assert after == before
