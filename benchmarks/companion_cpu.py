@@ -27,7 +27,7 @@ from loop_speed import cpu_seconds, peak_rss_mb
 
 from companion.config import nested_overrides
 from companion.demo import free_udp_port, scenario_overrides
-from companion.testing.processes import child_env
+from companion.testing.processes import child_env, stop
 from sim_autopilot.scenario import load_scenario
 
 
@@ -75,12 +75,7 @@ def one_run(work: Path, scenario_file: Path, policy: str, seconds: float,
         rss = peak_rss_mb(comp.pid)
     finally:
         for proc in (comp, sim):
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(5)
+            stop(proc)
     return {"first_command_s": (t_first - t0) if t_first is not None else math.nan,
             "cpu_share": (cpu1 - cpu0) / max(w1 - w0, 1e-9), "peak_rss_mb": rss}
 

@@ -154,6 +154,15 @@ def bench(scenario: str, policy_name: str, horizon: int, seed: int, solver: str,
     ours_t, prev_t, base_t, ours_v, prev_v, base_v = [], [], [], [], [], []
     base_infeasible = 0
     clock = time.process_time
+    # ours alone, back to back (the main loop interleaves the slow solvers, whose work
+    # evicts ours from the caches), on a fresh policy of its own
+    alone = make_policy(replace(cfg, solver=solver))  # type: ignore[arg-type]
+    solo_t = []
+    for problem, warm in problems:
+        t0 = clock()
+        alone.decide(problem, warm)
+        solo_t.append(clock() - t0)
+    zone_ours, zone_prev = [], []  # constrained decisions with a zone within reach
     for problem, warm in problems:
         t0 = clock()
         d = policy.decide(problem, warm)
@@ -162,6 +171,9 @@ def bench(scenario: str, policy_name: str, horizon: int, seed: int, solver: str,
         t0 = clock()
         d_prev = previous.decide(plain, warm)
         prev_t.append(clock() - t0)
+        if isinstance(policy, ConstrainedPolicy) and policy._relevant(problem):
+            zone_ours.append(ours_t[-1])
+            zone_prev.append(prev_t[-1])
         z_ours = np.concatenate([d.plan[0], d.plan[1]])
         z_prev = np.concatenate([d_prev.plan[0], d_prev.plan[1]])
         z0 = warm if warm is not None else np.zeros(2 * horizon)
@@ -188,6 +200,10 @@ def bench(scenario: str, policy_name: str, horizon: int, seed: int, solver: str,
         "ours_not_worse": float(np.mean(np.asarray(ours_v) >= np.asarray(base_v) - 1e-4))
         if ours_v else math.nan,
         "base_infeasible": base_infeasible,
+        "solo_median_ms": q(solo_t, 50) * 1e3,
+        "zone_n": len(zone_ours),
+        "zone_ours_median_ms": q(zone_ours, 50) * 1e3 if zone_ours else math.nan,
+        "zone_prev_median_ms": q(zone_prev, 50) * 1e3 if zone_prev else math.nan,
     }
 
 
@@ -209,10 +225,13 @@ def main() -> int:
           "times = process CPU ms;\n"
           "objective = mean log f (f_H for penalty) over the decisions compared;\n"
           "hierarchical's avoid cycles are (19) over u_0, solved the same way, not compared;\n"
-          "ours>=base: share of decisions where ours is within 1e-4 of the baseline or better")
+          "ours>=base: share of decisions where ours is within 1e-4 of the baseline or better;\n"
+          "alone: ours timed back to back, nothing between decisions; zone: constrained's "
+          "median over the decisions with a zone within reach, ours / prev (count)")
     print(f"{'policy':<13}{'H':>3}{'n':>5}{'ours med':>10}{'ours p99':>10}{'prev med':>10}"
           f"{'prev p99':>10}{'base med':>10}{'base p99':>10}{'obj ours':>10}{'obj prev':>10}"
-          f"{'obj base':>10}{'ours>=base':>11}{'base infeasible':>16}")
+          f"{'obj base':>10}{'ours>=base':>11}{'base infeasible':>16}{'alone med':>11}"
+          f"{'zone ours/prev (n)':>22}")
     for h in (int(x) for x in args.horizons.split(",")):
         for p in args.policies.split(","):
             r = bench(args.scenario, p, h, args.seed, args.solver, not args.no_baseline)
@@ -221,7 +240,10 @@ def main() -> int:
                   f"{r['base_median_ms']:>9.2f}m{r['base_p99_ms']:>9.2f}m"
                   f"{r['ours_objective']:>10.4f}{r['prev_objective']:>10.4f}"
                   f"{r['base_objective']:>10.4f}"
-                  f"{r['ours_not_worse']:>10.0%}{r['base_infeasible']:>16d}")
+                  f"{r['ours_not_worse']:>10.0%}{r['base_infeasible']:>16d}"
+                  f"{r['solo_median_ms']:>10.2f}m"
+                  + (f"{r['zone_ours_median_ms']:>8.2f}m/{r['zone_prev_median_ms']:.2f}m "
+                     f"({r['zone_n']})" if r["zone_n"] else ""))
             sys.stdout.flush()
     return 0
 

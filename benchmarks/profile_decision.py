@@ -19,7 +19,9 @@ from __future__ import annotations
 import argparse
 import cProfile
 import pstats
+import statistics
 import sys
+import time
 from collections import defaultdict
 from dataclasses import replace
 
@@ -109,13 +111,21 @@ def profile_runs(policies: list[str], solver: str | None) -> None:
     scenario = load_scenario("reference")
     cols = [g for g, _ in RUN_GROUPS] + ["other"]
     print("\nPart 2: one reference run (seed 0) per policy, shares of the profiled run time; "
-          "decide/build = cumulative shares of policy.decide and build_problem")
-    print(f"{'policy':<13}{'run s':>7}{'decide':>8}{'build':>7}"
+          "decide/build = cumulative shares of policy.decide and build_problem;\n"
+          "rest ms = the run's CPU less its decisions', unprofiled (the median of 3 runs, "
+          "seeds 1-3, after one to warm up)")
+    print(f"{'policy':<13}{'run s':>7}{'decide':>8}{'build':>7}{'rest ms':>9}"
           + "".join(f"{c[:16]:>18}" for c in cols))
     for name in policies:
         cfg = guidance_config_for(scenario, name)
         if solver is not None:
             cfg = replace(cfg, solver=solver)  # type: ignore[arg-type]
+        run_one(scenario, name, 0, cfg)
+        rest = []
+        for seed in (1, 2, 3):
+            t0 = time.process_time()
+            res = run_one(scenario, name, seed, cfg)
+            rest.append(time.process_time() - t0 - sum(res.decision_times))
         prof = cProfile.Profile()
         prof.enable()
         run_one(scenario, name, 0, cfg)
@@ -124,6 +134,7 @@ def profile_runs(policies: list[str], solver: str | None) -> None:
         decide = cumulative(prof, "decide", "companion/guidance/core.py")
         build = cumulative(prof, "build_problem", "companion/guidance/problem.py")
         print(f"{name:<13}{total:>7.2f}{decide / total:>8.0%}{build / total:>7.0%}"
+              f"{statistics.median(rest) * 1e3:>9.0f}"
               + "".join(f"{parts.get(c, 0.0) / total:>18.0%}" for c in cols))
         sys.stdout.flush()
 

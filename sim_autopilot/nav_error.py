@@ -16,12 +16,11 @@ times. The radar measures from the true position.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from companion.estimation import RadarModel
 from companion.types import FloatArray, UAVState
+from sim_autopilot.noise import BlockNormals, MarkovDecay
 from sim_autopilot.scenario import Navigation, Scenario
 
 __all__ = ["NAVIGATION_STREAM", "NavigationError", "navigation_rng", "radar_model_for"]
@@ -38,22 +37,16 @@ def navigation_rng(seed: int) -> np.random.Generator:
 class NavigationError:
     """Gauss-Markov bias plus white noise on the reported north/east position.
 
-    Python floats, with the draws taken from the stream :data:`NOISE_BLOCK` steps at a
-    time (a Generator's normals come in the same sequence however they are grouped):
+    Python floats, the draws taken from the stream in blocks (:mod:`sim_autopilot.noise`):
     the physics loop steps it at every physics step.
     """
 
-    #: Physics steps of noise drawn at a time.
-    NOISE_BLOCK = 64
-
     def __init__(self, spec: Navigation | None, rng: np.random.Generator) -> None:
         self._spec = spec
-        self._rng = rng
         self._bias = (0.0, 0.0)
         self._white = (0.0, 0.0)
-        self._noise: list[float] = []
-        self._k = 0  # next unused draw in _noise
-        self._decay: tuple[float, float, float] | None = None  # (dt, a, sqrt(1 - a^2) std)
+        self._normals = BlockNormals(rng, 4)  # bias north, east; white north, east
+        self._decay = MarkovDecay(spec.bias_tau_s, spec.bias_std_m) if spec else None
         if spec is not None:
             b = rng.standard_normal(2) * spec.bias_std_m
             w = rng.standard_normal(2) * spec.white_std_m
@@ -72,19 +65,10 @@ class NavigationError:
     def step(self, dt: float) -> None:
         """Advance the bias by ``dt`` and draw the white noise of the new step."""
         spec = self._spec
-        if spec is None:
+        if spec is None or self._decay is None:
             return
-        decay = self._decay
-        if decay is None or decay[0] != dt:
-            a = math.exp(-dt / spec.bias_tau_s)
-            decay = self._decay = (dt, a, math.sqrt(1.0 - a * a) * spec.bias_std_m)
-        _, a, gain = decay
-        k = self._k
-        if k + 4 > len(self._noise):
-            self._noise = self._rng.standard_normal(4 * self.NOISE_BLOCK).tolist()
-            k = 0
-        self._k = k + 4
-        w = self._noise
+        a, gain = self._decay(dt)
+        w, k = self._normals.take()
         b0, b1 = self._bias
         self._bias = (a * b0 + gain * w[k], a * b1 + gain * w[k + 1])
         std = spec.white_std_m

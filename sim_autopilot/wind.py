@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from companion.types import FloatArray
+from sim_autopilot.noise import BlockNormals, MarkovDecay
 from sim_autopilot.scenario import Wind
 
 #: Spawn key of the wind's random stream, far from the world's own spawned children.
@@ -48,13 +49,10 @@ def wind_vector(wind: Wind) -> tuple[float, float]:
 class WindField:
     """The wind at the vehicle: :attr:`velocity` (north, east m/s), advanced by :meth:`step`.
 
-    The gust is kept in python floats and its draws taken from the stream
-    :data:`NOISE_BLOCK` steps at a time (the same sequence as two at a time): the
-    physics loop reads and steps it at every physics step.
+    The gust is kept in python floats, its draws taken from the stream in blocks
+    (:mod:`sim_autopilot.noise`): the physics loop reads and steps it at every physics
+    step.
     """
-
-    #: Physics steps of gust noise drawn at a time.
-    NOISE_BLOCK = 64
 
     def __init__(self, wind: Wind | None, rng: np.random.Generator, *,
                  altitude_m: float, airspeed: float) -> None:
@@ -62,10 +60,8 @@ class WindField:
         self.mean = wind_vector(wind) if wind is not None else (0.0, 0.0)
         self.gust_std = wind.gust_std_mps if wind is not None else 0.0
         self.tau = dryden_scale_length(altitude_m) / max(airspeed, 1.0)
-        self._rng = rng
-        self._noise: list[float] = []
-        self._k = 0  # next unused draw in _noise
-        self._decay: tuple[float, float, float] | None = None  # (dt, a, std sqrt(1 - a^2))
+        self._normals = BlockNormals(rng, 2)
+        self._decay = MarkovDecay(self.tau, self.gust_std)
         g = rng.standard_normal(2) * self.gust_std if self.gust_std > 0.0 else np.zeros(2)
         self._gust = (float(g[0]), float(g[1]))
 
@@ -83,16 +79,7 @@ class WindField:
         """Advance the gust by ``dt`` seconds (nothing to do without one)."""
         if self.gust_std <= 0.0:
             return
-        decay = self._decay
-        if decay is None or decay[0] != dt:
-            a = math.exp(-dt / self.tau)
-            decay = self._decay = (dt, a, self.gust_std * math.sqrt(1.0 - a * a))
-        _, a, gain = decay
-        k = self._k
-        if k + 2 > len(self._noise):
-            self._noise = self._rng.standard_normal(2 * self.NOISE_BLOCK).tolist()
-            k = 0
-        self._k = k + 2
-        w = self._noise
+        a, gain = self._decay(dt)
+        w, k = self._normals.take()
         g0, g1 = self._gust
         self._gust = (a * g0 + gain * w[k], a * g1 + gain * w[k + 1])

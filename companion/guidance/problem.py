@@ -37,7 +37,6 @@ from companion.types import FloatArray, TargetEstimate, UAVState, VehicleLimits,
 from companion.zones import ZoneShape, danger_shape
 from companion.zones.ellipse import Ellipse
 
-_NO_ZONES = (np.zeros((0, 1, 2)), np.zeros((0, 6)))  # the kernels' "no zone"
 _NO_GRAD = np.zeros(0)
 _NO_PENALTY = (0.0, 0.0, 0.0, 1.0)  # alpha, c1, c2, scale
 
@@ -127,17 +126,21 @@ class DecisionProblem(AvoidanceProblem):
     #: rather than the Python passes (the same numbers, to rounding).
     compiled: bool = field(default=False, kw_only=True)
     _targets: list[list[float]] = field(init=False, repr=False, compare=False)
-    _state: FloatArray = field(init=False, repr=False, compare=False)
+    _state: FloatArray | None = field(init=False, repr=False, compare=False, default=None)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_targets", self.target_positions.tolist())
-        object.__setattr__(self, "_state", self._kernel_state(_NO_PENALTY))
 
     def kernel_state(self, penalty: tuple[float, float, float, float] | None = None
                      ) -> FloatArray:
         """The problem as the kernels' ``state`` vector (:mod:`companion.maths.kernels`),
         with the penalty's ``(alpha, c1, c2, scale)`` (default none; do not modify)."""
-        return self._state if penalty is None else self._kernel_state(penalty)
+        if penalty is not None:
+            return self._kernel_state(penalty)
+        if self._state is None:  # built once, at first use (compiled problems only use it)
+            object.__setattr__(self, "_state", self._kernel_state(_NO_PENALTY))
+        assert self._state is not None
+        return self._state
 
     def _kernel_state(self, penalty: tuple[float, float, float, float]) -> FloatArray:
         air, r = self.air, self.radar
@@ -175,8 +178,9 @@ class DecisionProblem(AvoidanceProblem):
         """The tracking objective at controls ``z`` and its gradient wrt ``z`` (adjoint)."""
         if self.compiled:
             grad = np.empty(z.shape[0])
-            val = kernels.objective(_writable(z), self._state,
-                                    self.target_positions, *_NO_ZONES, grad, True)
+            val = kernels.objective(_writable(z), self.kernel_state(),
+                                    self.target_positions, *kernels.empty_zones(self.horizon), grad,
+                                    True)
             return val, grad
         path = self.path(z)
         val, pxb, pyb = self.information(path)
@@ -184,8 +188,9 @@ class DecisionProblem(AvoidanceProblem):
 
     def tracking_value(self, z: FloatArray) -> float:
         if self.compiled:
-            return float(kernels.objective(_writable(z), self._state,
-                                           self.target_positions, *_NO_ZONES, _NO_GRAD,
+            return float(kernels.objective(_writable(z), self.kernel_state(),
+                                           self.target_positions,
+                                           *kernels.empty_zones(self.horizon), _NO_GRAD,
                                            False))
         return self.information(self.path(z), want_grad=False)[0]
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable
+from functools import lru_cache
 from typing import Any, TypeVar, cast
 
 import numpy as np
@@ -645,8 +646,9 @@ def maximise(starts: Any, warm: bool, count: int, skip_margin: float, scale: Any
     return best_z, best_v
 
 
+@lru_cache(maxsize=32)
 def empty_zones(horizon: int) -> tuple[FloatArray, FloatArray]:
-    """``centres`` and ``maps`` for no zone (tracking alone)."""
+    """``centres`` and ``maps`` for no zone (tracking alone); empty, so shared."""
     return np.zeros((0, horizon + 2, 2)), np.zeros((0, 6))
 
 

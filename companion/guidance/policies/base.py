@@ -106,9 +106,9 @@ class Policy(ABC):
         With ``kernel`` (the objective as the kernels' ``state``, zone ``centres`` and
         ``maps``, from a ``compiled`` policy), the whole search runs in one compiled call
         (:func:`companion.maths.kernels.maximise`: the same starts, box-SQP), with half as
-        many iterations again, which cost a tenth as much there (on the reference run's
-        tracking decisions at H = 5 the cap of 30 leaves box-SQP at SLSQP's mean
-        objective, 45 above it by 0.003, 60 by 0.005 at 20 % more time).
+        many iterations again, which cost a tenth as much there: at SLSQP's cap box-SQP
+        stops short of SLSQP's mean objective, with 1.5x it passes it
+        (benchmarks/decision_time.py, H = 5).
         """
         if kernel is not None:
             lower, scale = bounds_arrays(problem)

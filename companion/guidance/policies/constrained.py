@@ -58,8 +58,6 @@ class ConstrainedPolicy(Policy):
         self.escape_name = self.params.escape
         self._tracker = TrackingPolicy(**kw)
         self._memo: tuple[bytes, FloatArray, FloatArray] | None = None
-        self._packed: tuple[DecisionProblem, list[ZoneTrack],
-                            tuple[FloatArray, FloatArray]] | None = None
 
     def _relevant(self, problem: DecisionProblem) -> list[ZoneTrack]:
         """Zones a plan could reach within the horizon (others cannot bind).
@@ -120,22 +118,16 @@ class ConstrainedPolicy(Policy):
         they cannot serve (not compiled, the paper's model, a zone not an ellipse)."""
         if not (self.compiled and problem.model == "exact"):
             return None
-        if self._packed is not None and self._packed[0] is problem and len(
-                self._packed[1]) == len(zones) and all(
-                a is b for a, b in zip(self._packed[1], zones, strict=True)):
-            return self._packed[2]
         maps = ellipse_maps(zones)
         if maps is None:
             return None
-        c0 = np.array([zt.centres[0] for zt in zones], dtype=np.float64).reshape(-1, 2)
-        self._packed = (problem, list(zones), (c0, maps))  # held: no id is reused
-        return c0, maps
+        return np.array([zt.centres[0] for zt in zones], dtype=np.float64).reshape(-1, 2), maps
 
     def decide(self, problem: DecisionProblem, warm: FloatArray | None = None) -> Decision:
         zones = self._relevant(problem)
         if not zones:
             return self._tracker.decide(problem, warm)
-        self._memo = self._packed = None
+        self._memo = None
         threats_now = problem.threats()
         ids = tuple(zt.zone.zone_id for _, zt in threats_now)
         pos = problem.uav.position[None, :]
@@ -155,23 +147,24 @@ class ConstrainedPolicy(Policy):
         order = sorted(range(len(starts)), key=lambda k: score[k], reverse=True)
         ranked = [starts[k] for k in order[: self.starts]]
 
-        best = self._refine(problem, zones, ranked)
+        best = self._refine(problem, zones, ranked, packed)
         if best is None:  # infeasible within the horizon
             return self._escape(problem, threats_now, ids)
         mode = Mode.AVOID if ids else Mode.TRACK
         return as_decision(best[1], problem, mode, best[0], ids)
 
     def _refine(self, problem: DecisionProblem, zones: list[ZoneTrack],
-                ranked: list[FloatArray]) -> tuple[float, FloatArray] | None:
+                ranked: list[FloatArray], packed: tuple[FloatArray, FloatArray] | None,
+                ) -> tuple[float, FloatArray] | None:
         """The best feasible plan (value, z) refined from the ``ranked`` starts, None if
         none is, on the controls scaled to [-1, 1] by their limits as the other
         policies: by the compiled SQP (:func:`companion.maths.kernels.constrained_sqp`)
         where it serves (compiled, the exact model, ellipse zones), and by scipy's
         SLSQP from a start where it does not or found no feasible plan (its QP has no
-        relaxation for contradicting linearised constraints; SLSQP's has)."""
+        relaxation for contradicting linearised constraints; SLSQP's has). ``packed``:
+        :meth:`_kernel_zones` of the zones."""
         lower, scale = bounds_arrays(problem)
         iters = 2 * self.iterations(problem)
-        packed = self._kernel_zones(problem, zones)
         cons = {
             "type": "ineq",
             "fun": lambda u: self.constraints(problem, zones, u * scale)[0],

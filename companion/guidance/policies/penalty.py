@@ -43,8 +43,9 @@ class PenaltyPolicy(Policy):
     summary = "penalty function (15)-(16)"
     Params = PenaltyParams
     #: The compiled search refines every start: the cone gate makes f_H piecewise, and a
-    #: start far below the best can overtake it (reference run: mean f_H +0.03 over
-    #: SLSQP's with every start refined, -0.0003 with the skip).
+    #: start far below the best can overtake it; with the skip the compiled search falls
+    #: below SLSQP's mean f_H, with every start refined it is above it
+    #: (benchmarks/decision_time.py, H = 5).
     compiled_skip_margin = math.inf
 
     def __init__(self, params: PenaltyParams | None = None, **kw: Any) -> None:

@@ -14,6 +14,7 @@ from companion.stats import ServiceStats
 from companion.types import RadarMeasurement, UAVState
 from companion.vehicle import RadarQueue, StateHistory, StateSample
 from companion.vehicle.radar import RadarFix
+from sim_autopilot import noise
 from sim_autopilot.airframe import mode_machine_for
 from sim_autopilot.inprocess import SimVehicle, guidance_config_for
 from sim_autopilot.nav_error import NavigationError, navigation_rng, radar_model_for
@@ -197,7 +198,7 @@ def test_block_drawn_noise_is_the_four_at_a_time_recursion_bit_for_bit() -> None
     rng = navigation_rng(9)
     bias = rng.standard_normal(2) * nav.bias_std_m
     white = rng.standard_normal(2) * nav.white_std_m
-    for k in range(3 * NavigationError.NOISE_BLOCK + 5):
+    for k in range(3 * noise.BLOCK + 5):
         dt = 0.02 if k % 7 else 0.05
         err.step(dt)
         a = math.exp(-dt / nav.bias_tau_s)

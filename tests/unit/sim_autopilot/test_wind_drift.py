@@ -14,6 +14,7 @@ from companion.mavlink import constants as mav
 from companion.mavlink.messages import wind_vector as decode_wind
 from companion.types import UAVState, VehicleLimits
 from sim_autopilot import autopilot_reports as report
+from sim_autopilot import noise
 from sim_autopilot.airframe import GuidedAirframe, mode_machine_for, nav_state
 from sim_autopilot.commands import HEADING_TYPE_COURSE_OVER_GROUND, HEADING_TYPE_HEADING
 from sim_autopilot.dynamics import VehicleDynamics
@@ -220,7 +221,7 @@ def test_gust_block_draws_are_the_two_at_a_time_recursion_bit_for_bit() -> None:
     rng = wind_rng(4)
     gust = rng.standard_normal(2) * 1.2
     assert np.array_equal(field.gust, gust)
-    for k in range(3 * WindField.NOISE_BLOCK + 3):
+    for k in range(3 * noise.BLOCK + 3):
         dt = 0.02 if k % 5 else 0.1
         field.step(dt)
         a = math.exp(-dt / field.tau)
