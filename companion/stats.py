@@ -27,6 +27,7 @@ class ServiceStats:
     clock_resets: int = 0  # autopilot clock restarts (reboots) handled
     radar_waits_expired: int = 0  # decisions that waited for a due measurement in vain
     speed_retries: int = 0  # speed commands sent again for want of a COMMAND_ACK
+    stream_requests_repeated: int = 0  # streams asked for again, short of their rate
     faults: int = 0
     rejected: Counter[str] = field(default_factory=Counter)
 

@@ -34,6 +34,7 @@ from companion.mavlink.messages import (
 )
 from companion.mavlink.outbox import BankHold, Outbox, reposition_params
 from companion.mavlink.params import PARAM_MESSAGES, ParamServer, ParamTable
+from companion.mavlink.streams import StreamWatch
 from companion.mavlink.transports.base import Link, Message
 from companion.mavlink.vehicle_identity import VehicleIdentity
 from companion.stats import ServiceStats
@@ -56,6 +57,10 @@ __all__ = ["MavlinkVehicle"]
 #: ATTITUDE and VFR_HUD: for the flight report, from the tlog; FENCE_STATUS: the stand-down.
 STREAM_IDS = (mc.MSG_ID_GLOBAL_POSITION_INT, mc.MSG_ID_ATTITUDE, mc.MSG_ID_VFR_HUD,
               mc.MSG_ID_WIND, mc.MSG_ID_FENCE_STATUS, mc.MSG_ID_ADSB_VEHICLE)
+#: The periodic ones, watched until they come at the rate asked (companion.mavlink.streams).
+WATCHED_STREAMS = {"GLOBAL_POSITION_INT": mc.MSG_ID_GLOBAL_POSITION_INT,
+                   "ATTITUDE": mc.MSG_ID_ATTITUDE, "VFR_HUD": mc.MSG_ID_VFR_HUD,
+                   "WIND": mc.MSG_ID_WIND}
 MAX_EARLY = 500  # messages kept while waiting for the autopilot's first heartbeat
 WATCHDOG_PERIOD_S = 0.2
 #: Messages taken only from the autopilot component (HEARTBEAT and GLOBAL_POSITION_INT
@@ -78,6 +83,8 @@ class MavlinkVehicle(VehiclePort):
         self.stats = stats
         self._clock = clock
         self.ident = VehicleIdentity(link, mav)
+        self.streams = StreamWatch(WATCHED_STREAMS, mav.stream_rate_hz, mav.link_timeout_s)
+        self._home_asked = -math.inf  # wall time of the last HOME_POSITION request
         self.outbox = Outbox(link, self._target)
         self.params = ParamServer.over(config, self.outbox, params)  # GUID_* parameters
         self.watch = AutopilotWatch(mav.link_timeout_s)
@@ -229,6 +236,7 @@ class MavlinkVehicle(VehiclePort):
             self.fence.tick(now)
             if self.watch.up:
                 self._request_limits(now)
+                self._re_request_streams(now)
             self.ident.report_link_rejects(self.link.stats.rejected, now)
             await asyncio.sleep(WATCHDOG_PERIOD_S)
 
@@ -293,6 +301,8 @@ class MavlinkVehicle(VehiclePort):
             if self.params.handle(msg, self.vehicle_id):
                 self.hold = None  # GUID_ENABLE=0: the forced roll stops at once
             return
+        if msg.name in self.streams:
+            self._stream_seen(msg)
         handler = self._handlers.get(msg.name)
         if handler is None:
             return
@@ -338,8 +348,8 @@ class MavlinkVehicle(VehiclePort):
 
     def autopilot_now(self) -> float:
         """The latest autopilot time known (s), from the last accepted UAV state."""
-        last = self.history.latest
-        return last.t_ms * 1e-3 if last is not None else 0.0
+        t = self._autopilot_time()
+        return 0.0 if t is None else t
 
     # -- handlers ---------------------------------------------------------------------
 
@@ -393,13 +403,52 @@ class MavlinkVehicle(VehiclePort):
             self.outbox.to_autopilot("PARAM_REQUEST_READ", param_id=name, param_index=-1)
 
     def _request_streams(self) -> None:
-        """Ask for the streams (and HOME_POSITION while the origin is unknown)."""
-        interval_us = 1e6 / self.config.mavlink.stream_rate_hz
+        """Ask for the streams (and HOME_POSITION while the origin is unknown); a new
+        connection or autopilot clock, so the stream watch starts over."""
+        now = self._clock()
         for msg_id in STREAM_IDS:
-            self.outbox.command_long(mc.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+            self._ask_stream(msg_id)
         self.outbox.command_long(mc.MAV_CMD_SET_MESSAGE_INTERVAL, mc.MSG_ID_HEARTBEAT, 1e6)
+        self.streams.asked(WATCHED_STREAMS, self._autopilot_time(), now, fresh=True)
+        self._ask_home(now)
+
+    def _ask_stream(self, msg_id: int) -> None:
+        interval_us = 1e6 / self.config.mavlink.stream_rate_hz
+        self.outbox.command_long(mc.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+
+    def _ask_home(self, now: float) -> None:
         if self.home is None:  # the origin (unless configured) and FENCE_RADIUS's centre
             self.outbox.command_long(mc.MAV_CMD_REQUEST_MESSAGE, mc.MSG_ID_HOME_POSITION)
+            self._home_asked = now
+
+    def _re_request_streams(self, now: float) -> None:
+        """Requests lost on the link go again: the streams short of their rate
+        (companion.mavlink.streams), and HOME_POSITION while it has not come."""
+        names = self.streams.due(self._autopilot_time(), now)
+        for name in names:
+            self._ask_stream(WATCHED_STREAMS[name])
+            self.stats.stream_requests_repeated += 1
+        if names:
+            self.streams.asked(names, self._autopilot_time(), now)
+            log.debug("streams asked for again: %s", ", ".join(names))
+        if now - self._home_asked >= self.config.mavlink.link_timeout_s:
+            self._ask_home(now)
+
+    def _stream_seen(self, msg: Message) -> None:
+        """One arrival of a watched stream from the autopilot, at its autopilot time (its
+        own stamp where it has one; else the latest position's)."""
+        if (msg.src_system != self.vehicle_id
+                or msg.src_component != self.config.mavlink.autopilot_component):
+            return
+        stamp = msg.get("time_boot_ms")
+        t = (stamp * 1e-3 if isinstance(stamp, int) and stamp >= 0
+             else self._autopilot_time())
+        if t is not None:
+            self.streams.seen(msg.name, t)
+
+    def _autopilot_time(self) -> float | None:
+        last = self.history.latest
+        return last.t_ms * 1e-3 if last is not None else None
 
     def _on_home(self, msg: Message) -> None:
         lat, lon = int(msg["latitude"]) * 1e-7, int(msg["longitude"]) * 1e-7

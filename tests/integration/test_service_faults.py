@@ -105,3 +105,30 @@ async def test_radar_whose_position_was_lost_uses_the_states_either_side() -> No
         await ap.expect(attitude(2000))
         assert service.stats.radar_fused == 3
         assert not service.stats.rejected["radar_no_recent_state"]
+
+
+async def test_a_lost_stream_request_is_made_again_by_the_watchdog() -> None:
+    """The autopilot streams positions at its default 4 Hz (the SET_MESSAGE_INTERVAL was
+    lost): once a whole window of autopilot time shows it short of the 10 Hz asked, the
+    watchdog asks again; a position stream at 10 Hz is left alone."""
+    async with on_bus(field_config(), heartbeat=True) as (service, ap):
+        def asked_positions() -> int:
+            return sum(1 for m in ap.received if m.name == "COMMAND_LONG"
+                       and m["command"] == mc.MAV_CMD_SET_MESSAGE_INTERVAL
+                       and int(m["param1"]) == mc.MSG_ID_GLOBAL_POSITION_INT)
+
+        await ap.expect(named("COMMAND_LONG", command=mc.MAV_CMD_SET_MESSAGE_INTERVAL))
+        await ap.drain(0.3)
+        on_connect = asked_positions()
+        uav = UAV0
+        for t_ms in range(0, 4000, 250):  # 4 Hz: short of the rate asked
+            ap.position(t_ms, fly(uav, t_ms * 1e-3))
+        await ap.drain(0.5)  # two watchdog ticks
+        assert asked_positions() == on_connect + 1
+        assert service.stats.stream_requests_repeated >= 1
+        repeated = service.stats.stream_requests_repeated
+        for t_ms in range(4000, 12000, 100):  # 10 Hz: the request took
+            ap.position(t_ms, fly(uav, t_ms * 1e-3))
+        await ap.drain(0.5)
+        assert asked_positions() == on_connect + 1
+        assert service.stats.stream_requests_repeated - repeated <= 3  # ATTITUDE, VFR_HUD, WIND
