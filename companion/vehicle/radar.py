@@ -45,10 +45,13 @@ class RadarCadence:
     """When the next radar measurement is due, from the stamps seen so far.
 
     The period is the shortest interval between the last few distinct stamps (a lost
-    measurement only lengthens an interval). A measurement is *due* at instant ``t``
-    when one to three periods have passed since the newest stamp: the radar is
-    running but its report for this instant has not arrived (late on the link, or
-    lost). After more misses than that the radar is taken as silent: nothing is due.
+    measurement only lengthens an interval); until three stamps are known, the caller's
+    ``fallback_us`` (the decision period) stands in for it, so that the first reports,
+    the ones acquisition depends on most, are waited for too. A measurement is *due* at
+    instant ``t`` when one to three periods have passed since the newest stamp: the
+    radar is running but its report for this instant has not arrived (late on the link,
+    or lost). After more misses than that the radar is taken as silent: nothing is due.
+    Before any stamp nothing is due (no radar yet, or a GPS beacon instead).
     """
 
     def __init__(self, keep: int = 8, max_missing: int = 3) -> None:
@@ -66,12 +69,15 @@ class RadarCadence:
     def newest(self) -> int | None:
         return self._stamps[-1] if self._stamps else None
 
-    def due(self, t_us: int) -> int | None:
+    def due(self, t_us: int, fallback_us: int | None = None) -> int | None:
         """The stamp expected at or before ``t_us`` and not seen yet, or None."""
         s = self._stamps
-        if len(s) < 3:
+        if len(s) >= 3:
+            period = min(b - a for a, b in itertools.pairwise(s))
+        elif s and fallback_us is not None:
+            period = fallback_us
+        else:
             return None
-        period = min(b - a for a, b in itertools.pairwise(s))
         if period <= 0:
             return None
         tol = period // 10
@@ -154,7 +160,7 @@ class RadarQueue:
         then but not here yet, for at most RADAR_WAIT_FRACTION of the decision period of
         autopilot time or RADAR_WAIT_WALL_S of wall time. Reordering on the link then
         costs a little latency instead of a measurement per decision."""
-        expected = self.cadence.due(t_ms * 1000)
+        expected = self.cadence.due(t_ms * 1000, period_ms * 1000)
         if expected is None:
             return
         until_ms = t_ms + RADAR_WAIT_FRACTION * period_ms

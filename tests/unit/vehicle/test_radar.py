@@ -35,10 +35,22 @@ def cadence(*stamps: int) -> RadarCadence:
 # -- RadarCadence ------------------------------------------------------------------------
 
 
-def test_nothing_is_due_before_three_stamps() -> None:
+def test_nothing_is_due_before_three_stamps_without_a_fallback_period() -> None:
     assert cadence().due(5_000_000) is None
     assert cadence(0, 1_000_000).due(2_000_000) is None
     assert cadence().newest is None
+
+
+def test_before_three_stamps_the_fallback_period_stands_in() -> None:
+    """Acquisition: the second and third reports are waited for on the decision period."""
+    assert cadence().due(1_000_000, 1_000_000) is None  # no radar yet: nothing due
+    assert cadence(0).due(1_000_000, 1_000_000) == 900_000
+    assert cadence(0).due(800_000, 1_000_000) is None  # not a period yet
+    assert cadence(0, 1_000_000).due(2_000_000, 1_000_000) == 1_900_000
+    assert cadence(0, 1_000_000).due(3_000_000, 1_000_000) == 2_900_000  # one lost
+    assert cadence(0).due(5_000_000, 1_000_000) is None  # silent past max_missing
+    # From three stamps on, the radar's own period rules, not the fallback.
+    assert cadence(0, 500_000, 1_000_000).due(1_500_000, 1_000_000) == 1_450_000
 
 
 def test_the_next_stamp_is_due_one_period_on() -> None:
@@ -201,6 +213,24 @@ async def test_a_due_measurement_is_waited_for() -> None:
     newest = q.cadence.newest
     await arrival
     assert newest == 3_000_000  # returned with it, not before
+    assert stats.radar_waits_expired == 0
+
+
+async def test_the_second_report_is_waited_for_on_the_decision_period() -> None:
+    """Acquisition: one stamp known, the report at the next decision instant is due (the
+    velocity depends on it); it arrives a little late on the link and is waited for."""
+    q, _, stats = queue(StateSample(0, EAST, 100.0))
+    q.add(0, meas(0))
+
+    async def arrive() -> None:
+        await asyncio.sleep(0.02)
+        q.add(1_000_000, meas(1_000_000))
+
+    arrival = asyncio.create_task(arrive())
+    await q.await_due(1000, 1000)
+    newest = q.cadence.newest
+    await arrival
+    assert newest == 1_000_000
     assert stats.radar_waits_expired == 0
 
 
