@@ -18,6 +18,9 @@ from sim_autopilot.world import World
 
 __all__ = ["CompanionReports", "TruthHistory"]
 
+#: Estimates remembered to recognise a duplicated datagram (they arrive within jitter).
+RECENT_ESTIMATES = 16
+
 
 class TruthHistory:
     """Target truth positions by time, to score estimates stamped in the past."""
@@ -61,7 +64,9 @@ class CompanionReports:
         self.policy: str | None = None
         self.estimates_received = 0
         self.estimates_unscored = 0
+        self.estimates_repeated = 0  # the same decision's estimate again (a duplicate)
         self.info_gains: list[float] = []
+        self._scored: deque[tuple[int, int, int]] = deque(maxlen=RECENT_ESTIMATES)
 
     def observe(self, msg: Message) -> None:
         if msg.name == "STATUSTEXT":
@@ -81,15 +86,23 @@ class CompanionReports:
             self._score(msg)
 
     def _score(self, msg: Message) -> None:
+        """Score one decision's estimate (design section 8: each decision's once; a
+        datagram the link duplicated, the same ``timestamp`` and position, is not scored
+        again)."""
         try:
             t, north, east = follow_target_position(msg.fields, self._world.scenario.origin.frame)
+            key = (int(msg.fields["timestamp"]), int(msg.fields["lat"]), int(msg.fields["lon"]))
         except (KeyError, TypeError, ValueError):
             self.estimates_unscored += 1
+            return
+        if key in self._scored:
+            self.estimates_repeated += 1
             return
         truth = self._truth.at(t)
         if truth is None:
             self.estimates_unscored += 1
             return
+        self._scored.append(key)
         metrics = self._world.metrics
         metrics.estimates.append((t, north, east))
         metrics.distance_errors.append(math.hypot(north - truth[0], east - truth[1]))
