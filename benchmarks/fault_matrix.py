@@ -23,9 +23,9 @@ every SET_ATTITUDE_TARGET and GUIDED_CHANGE_SPEED the companion sent (delivered 
 not), decoded from the proxy's capture (the quaternion's roll, the airspeed), against
 the sim autopilot's parameters (ROLL_LIMIT_DEG, AIRSPEED_MIN/MAX, STALL_PREVENTION's
 bank cap: companion/testing/wire_limits.py); any is a failure of the row.
-``--network-seeds N`` adds the network acceptance over N seeded fault runs: the median
-ratio of their distance error to the clean run's, against the 2x target
-(tests/system/test_faults.py runs a smaller median).
+``--network-seeds N`` adds the network acceptance over N seeded fault runs and N/2 clean
+ones (at least one), four at a time: their median distance errors, against the 2x
+target (tests/system/test_faults.py runs 12 fault seeds and 4 clean runs).
 What each fault does is described in docs/reliability.md. Takes about 5 minutes for the
 whole matrix on two cores.
 """
@@ -46,7 +46,7 @@ from companion.mavlink import constants as mc
 from companion.testing import rig
 from companion.testing.faultproxy import TO_SERVER, Faults
 from companion.testing.kill_point import await_kill_point
-from companion.testing.network_median import NETWORK_TARGET, error_ratios, median_ratio
+from companion.testing.network_median import NETWORK_TARGET, network_acceptance
 from companion.testing.stranger import run_stranger
 from companion.testing.wire_limits import PARAMS, AutopilotReport, judge_commands
 from sim_autopilot.params import autopilot_params
@@ -250,17 +250,16 @@ async def _matrix(args: argparse.Namespace, rows: list[Row], root: Path) -> int:
 
 
 async def _network_median(args: argparse.Namespace, root: Path) -> list[str]:
-    """The network acceptance in full: a clean run and ``--network-seeds`` fault runs
-    (proxy seeds 1..N); their median error ratio against the 2x target."""
+    """The network acceptance in full: ``--network-seeds`` fault runs (proxy seeds 1..N)
+    and half as many clean runs, four at a time (companion/testing/network_median.py);
+    the median fault error against 2x the median clean error."""
     run = {"duration_s": args.duration, "seed": args.seed, "scenario": args.scenario,
            "clock": _rt(args)}
-    clean = await rig.run_network(root / "median-clean", None, **run)
-    runs = await error_ratios(root / "median", clean, range(1, args.network_seeds + 1), **run)
-    median = median_ratio(runs)
-    print(f"\nnetwork faults over {len(runs)} seeds: error ratio to clean "
-          f"{', '.join(f'{r:.2f}' for _, r in runs)}; median {median:.2f} "
-          f"(target {NETWORK_TARGET:g}x)")
-    return ["network-median"] if median > NETWORK_TARGET else []
+    acc = await network_acceptance(root / "median", range(1, args.network_seeds + 1),
+                                   clean_runs=max(1, args.network_seeds // 2), **run)
+    print(f"\nnetwork faults: {acc.describe()}")
+    return ["network-median"] if acc.ratio > NETWORK_TARGET else []
+
 
 if __name__ == "__main__":
     sys.exit(asyncio.run(main()))

@@ -1,40 +1,94 @@
-"""The network-fault acceptance as a statistic: the median, over seeded fault runs, of
-the distance error relative to the clean run's.
+"""The network-fault acceptance as a statistic: the median distance error of seeded fault
+runs against the median of clean runs.
 
-One run is noisy (0.9-3.5x over nine runs in docs/reliability.md: a lost radar report
-during acquisition costs metres), so the target, an error at most twice the clean
-run's, is judged on the median of several runs with independent fault seeds.
-``tests/system/test_faults.py`` runs a small median (CI time);
-``python benchmarks/fault_matrix.py --only clean --network-seeds 9`` the full one.
+One run is noisy: the error under the faults ranges 1.3-2.5x a clean run's over nine
+seeds (docs/reliability.md: a radar report lost during acquisition, while the velocity
+is not yet known, costs metres; a lost second near the obstacle can send the UAV the
+long way round), and the clean run's own error varies by some 20 % between real-time
+runs. So the target, an error at most twice the clean one, is judged on medians:
+:func:`network_acceptance` runs clean and fault runs several at a time (the rigs are
+light: about a third of a core each at 5x), every batch mixing both so that every run
+sees the same load, and compares the median fault error with the median clean error.
+``tests/system/test_faults.py`` runs it in CI (12 fault seeds, 4 clean runs);
+``python benchmarks/fault_matrix.py --only clean --network-seeds N`` with N of your choice.
 """
 
 from __future__ import annotations
 
+import asyncio
 import statistics
-from collections.abc import Iterable
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from companion.testing.rig import NETWORK, Outcome, run_network
 
-__all__ = ["NETWORK_TARGET", "error_ratios", "median_ratio"]
+__all__ = ["AT_ONCE", "NETWORK_TARGET", "Acceptance", "network_acceptance"]
 
 #: The issue's target: the median error with network faults at most twice the clean one.
 NETWORK_TARGET = 2.0
+#: Rigs run at once by :func:`network_acceptance` (each: the sim, the companion, and
+#: the proxy in this process).
+AT_ONCE = 4
 
 
-async def error_ratios(workdir: Path, clean: Outcome, proxy_seeds: Iterable[int],
-                       **run: Any) -> list[tuple[Outcome, float]]:
-    """Each fault run (``NETWORK``, one per proxy seed, ``run`` passed on to
-    :func:`~companion.testing.rig.run_network`) and its error ratio to ``clean``'s."""
-    assert clean.error_m, "the clean run has no distance error to compare with"
-    out = []
-    for seed in proxy_seeds:
-        faulty = await run_network(workdir / f"seed-{seed}", NETWORK, proxy_seed=seed, **run)
-        assert faulty.error_m is not None, f"fault run {seed} did not finish"
-        out.append((faulty, faulty.error_m / clean.error_m))
-    return out
+@dataclass(frozen=True)
+class Acceptance:
+    """Clean and fault runs, and the ratio of their median errors."""
+
+    clean: list[Outcome]
+    faults: list[Outcome]
+
+    @staticmethod
+    def _errors(runs: Sequence[Outcome]) -> list[float]:
+        errors = [r.error_m for r in runs]
+        assert all(e for e in errors), f"a run did not finish: {errors}"
+        return [float(e) for e in errors if e]
+
+    @property
+    def clean_errors(self) -> list[float]:
+        return self._errors(self.clean)
+
+    @property
+    def fault_errors(self) -> list[float]:
+        return self._errors(self.faults)
+
+    @property
+    def ratio(self) -> float:
+        return statistics.median(self.fault_errors) / statistics.median(self.clean_errors)
+
+    def describe(self) -> str:
+        return (f"median fault error {statistics.median(self.fault_errors):.3f} m over "
+                f"{len(self.faults)} seeds ({', '.join(f'{e:.3f}' for e in self.fault_errors)})"
+                f", median clean {statistics.median(self.clean_errors):.3f} m over "
+                f"{len(self.clean)} ({', '.join(f'{e:.3f}' for e in self.clean_errors)}): "
+                f"ratio {self.ratio:.2f} (target {NETWORK_TARGET:g}x)")
 
 
-def median_ratio(runs: list[tuple[Outcome, float]]) -> float:
-    return statistics.median(r for _, r in runs)
+async def network_acceptance(workdir: Path, proxy_seeds: Sequence[int], *, clean_runs: int = 4,
+                             at_once: int = AT_ONCE, **run: Any) -> Acceptance:
+    """``clean_runs`` clean runs and one fault run (``NETWORK``) per proxy seed, ``at_once``
+    at a time, the clean ones spread over the batches (``run`` is passed on to
+    :func:`~companion.testing.rig.run_network`)."""
+    jobs: list[tuple[str, int]] = [("clean", k) for k in range(clean_runs)]
+    faults = [("seed", s) for s in proxy_seeds]
+    # Interleave: each batch gets its share of clean runs, so load is alike for both.
+    order: list[tuple[str, int]] = []
+    per_batch = max(1, len(faults) // max(1, clean_runs))
+    while jobs or faults:
+        if jobs:
+            order.append(jobs.pop(0))
+        order.extend(faults[:per_batch])
+        del faults[:per_batch]
+
+    async def one(kind: str, k: int) -> tuple[str, Outcome]:
+        if kind == "clean":
+            return kind, await run_network(workdir / f"clean-{k}", None, **run)
+        return kind, await run_network(workdir / f"seed-{k}", NETWORK, proxy_seed=k, **run)
+
+    done: list[tuple[str, Outcome]] = []
+    for i in range(0, len(order), at_once):
+        done += await asyncio.gather(*(one(*job) for job in order[i:i + at_once]))
+    return Acceptance([o for kind, o in done if kind == "clean"],
+                      [o for kind, o in done if kind == "seed"])

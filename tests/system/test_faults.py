@@ -21,13 +21,12 @@ import pytest
 
 from companion.mavlink import constants as mc
 from companion.testing.faultproxy import TO_CLIENT, TO_SERVER
-from companion.testing.network_median import NETWORK_TARGET, error_ratios, median_ratio
+from companion.testing.network_median import NETWORK_TARGET, network_acceptance
 from companion.testing.rig import (
     first,
     run_clock_restart,
     run_companion_kill,
     run_link_loss,
-    run_network,
     run_radar_silence,
 )
 from sim_autopilot.params import autopilot_params
@@ -190,31 +189,33 @@ async def test_autopilot_clock_restart_resets_the_track_and_flies_on(tmp_path: P
 
 
 #: The network faults' acceptance is a statistic (companion/testing/network_median.py):
-#: one run ranges 0.9-3.5x the clean run's error (docs/reliability.md; most of the
-#: excess is information the link lost: a lost radar report is a 1 s prediction, and
-#: during acquisition at 250 m each costs metres), so the median over seeded fault runs
-#: is held to the issue's 2x. CI runs three seeds;
-#: ``python benchmarks/fault_matrix.py --only clean --network-seeds 9`` the full median.
-NETWORK_SEEDS = (1, 2, 3)
+#: one fault run ranges 1.3-2.5x a clean run's error and the clean run's own error
+#: varies by some 20 % (docs/reliability.md: a radar report lost during acquisition, or
+#: a lost second near the obstacle, costs metres), so the median error of twelve seeded
+#: fault runs is held to the issue's 2x of the median of four clean runs, four rigs at
+#: a time (each batch mixing both, so every run sees the same load).
+NETWORK_SEEDS = tuple(range(1, 13))
+CLEAN_RUNS = 4
 
 
 @pytest.mark.timeout(420)
 async def test_network_faults_no_nofly_and_median_error_at_most_twice_clean(
         tmp_path: Path) -> None:
-    clean = await run_network(tmp_path / "clean", None)
-    c = clean.summary
-    assert c is not None and c["nofly_waypoints"] == 0
-    runs = await error_ratios(tmp_path, clean, NETWORK_SEEDS)
-    for faulty, _ in runs:
+    acc = await network_acceptance(tmp_path, NETWORK_SEEDS, clean_runs=CLEAN_RUNS)
+    assert len(acc.clean) == CLEAN_RUNS and len(acc.faults) == len(NETWORK_SEEDS)
+    for clean in acc.clean:
+        c = clean.summary
+        assert c is not None and c["nofly_waypoints"] == 0
+    sim_time = acc.clean[0].summary["sim_time_s"]  # type: ignore[index]
+    for faulty in acc.faults:
         f = faulty.summary
         assert f is not None and f["nofly_waypoints"] == 0
         instants = math.floor(faulty.rig.scenario.duration_s / T)  # type: ignore[union-attr]
-        assert c["sim_time_s"] == pytest.approx(f["sim_time_s"])
+        assert f["sim_time_s"] == pytest.approx(sim_time)
         assert f["decisions_applied"] >= 0.9 * instants
         lost = faulty.proxy[TO_CLIENT]["lost"] / faulty.proxy[TO_CLIENT]["received"]
         assert 0.25 < lost < 0.35  # the faults did happen
         assert faulty.proxy[TO_SERVER]["duplicated"] > 0
         assert faulty.proxy[TO_SERVER]["reordered"] > 0
-    ratios = [r for _, r in runs]
-    print("network faults: error ratios to clean", [f"{r:.2f}" for r in ratios])
-    assert median_ratio(runs) <= NETWORK_TARGET, (ratios, c["mean_distance_error_m"])
+    print("network faults:", acc.describe())
+    assert acc.ratio <= NETWORK_TARGET, acc.describe()
