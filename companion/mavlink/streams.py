@@ -26,11 +26,11 @@ log = logging.getLogger("companion.mavlink.vehicle")
 __all__ = ["MAX_ASKS", "RATE_FRACTION", "WINDOW_S", "StreamWatch"]
 
 #: Autopilot time (s) over which a stream's rate is judged after a request.
-WINDOW_S = 3.0
+WINDOW_S = 5.0
 #: A stream counted below this fraction of the rate asked is asked for again.
 RATE_FRACTION = 0.5
 #: Requests in a row without the rate before the watch gives up on a stream.
-MAX_ASKS = 5
+MAX_ASKS = 10
 
 
 @dataclass(slots=True)

@@ -121,13 +121,13 @@ async def test_a_lost_stream_request_is_made_again_by_the_watchdog() -> None:
         await ap.drain(0.3)
         on_connect = asked_positions()
         uav = UAV0
-        for t_ms in range(0, 4000, 250):  # 4 Hz: short of the rate asked
+        for t_ms in range(0, 6000, 250):  # 4 Hz for 6 s: short of the rate asked
             ap.position(t_ms, fly(uav, t_ms * 1e-3))
         await ap.drain(0.5)  # two watchdog ticks
         assert asked_positions() == on_connect + 1
         assert service.stats.stream_requests_repeated >= 1
         repeated = service.stats.stream_requests_repeated
-        for t_ms in range(4000, 12000, 100):  # 10 Hz: the request took
+        for t_ms in range(6000, 18000, 100):  # 10 Hz: the request took
             ap.position(t_ms, fly(uav, t_ms * 1e-3))
         await ap.drain(0.5)
         assert asked_positions() == on_connect + 1
