@@ -1,16 +1,17 @@
 """The network-fault acceptance as a statistic: the median distance error of seeded fault
 runs against the median of clean runs.
 
-One run is noisy: the error under the faults ranges 1.3-2.5x a clean run's over nine
-seeds (docs/reliability.md: a radar report lost during acquisition, while the velocity
-is not yet known, costs metres; a lost second near the obstacle can send the UAV the
-long way round), and the clean run's own error varies by some 20 % between real-time
-runs. So the target, an error at most twice the clean one, is judged on medians:
-:func:`network_acceptance` runs clean and fault runs several at a time (the rigs are
-light: about a third of a core each at 5x), every batch mixing both so that every run
-sees the same load, and compares the median fault error with the median clean error.
-``tests/system/test_faults.py`` runs it in CI (12 fault seeds, 4 clean runs);
-``python benchmarks/fault_matrix.py --only clean --network-seeds N`` with N of your choice.
+One run is noisy: the error under the faults ranged 1.15-2.14x the median clean run's
+over twelve seeds (docs/reliability.md: a radar report lost during acquisition, while
+the velocity is not yet known, costs metres; a lost second near the obstacle can send
+the UAV the long way round), and the clean run's own error 0.50-0.66 m over six. So
+the target, an error at most twice the clean one, is judged on medians:
+:func:`network_acceptance` runs clean and fault runs several at a time (a rig is
+light: two processes mostly waiting on the wall clock), every batch mixing both so
+that every run sees the same load, and compares the median fault error with the
+median clean error. ``tests/system/test_faults.py`` runs it in CI (12 fault seeds, 4
+clean runs); ``python benchmarks/fault_matrix.py --only clean --network-seeds N``
+with N of your choice.
 """
 
 from __future__ import annotations
