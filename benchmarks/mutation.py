@@ -50,11 +50,15 @@ EQUIVALENT: dict[str, str] = {
     "companion.loop.xǁDecisionLoopǁemit__mutmut_15":
         "the remembered fault is only compared with a fault text, never empty: '' and None "
         "both differ from it",
-    "companion.vehicle.radar.xǁRadarCadenceǁdue__mutmut_8":
+    "companion.vehicle.radar.xǁRadarCadenceǁdue__mutmut_11":
         "stamps are kept strictly increasing (seen()), so the period is at least 1 us",
-    "companion.vehicle.radar.xǁRadarQueueǁawait_due__mutmut_13":
-        "due() needs three stamps, so `newest` is never None when a wait starts",
-    "companion.vehicle.radar.xǁRadarQueueǁawait_due__mutmut_19":
+    "companion.vehicle.radar.xǁRadarQueueǁawait_due__mutmut_9":
+        "a fallback period of 1.001 T shifts the expected stamp by 1 ms, well within the "
+        "tenth of a period due() allows",
+    "companion.vehicle.radar.xǁRadarQueueǁawait_due__mutmut_18":
+        "due() returns None before the first stamp, so `newest` is never None when a "
+        "wait starts",
+    "companion.vehicle.radar.xǁRadarQueueǁawait_due__mutmut_24":
         "`left < 0` for `left <= 0`: a wall-clock difference of exactly 0.0",
     "companion.vehicle.history.xǁStateHistoryǁbetween__mutmut_5":
         "`<` for `<=` differs only at a state's own stamp, and RadarQueue.take calls "
@@ -63,6 +67,10 @@ EQUIVALENT: dict[str, str] = {
         "'' for None as the last fused stamp: no integer stamp equals either",
     **{f"companion.zones.x_in_collision_cone__mutmut_{n}": _PROMOTED for n in (4, 6, 16, 18)},
     **{f"companion.zones.x_signed_distance__mutmut_{n}": _PROMOTED for n in (13, 15)},
+    **{f"companion.zones.base.xǁZoneShapeǁdistance_and_gradient__mutmut_{n}":
+       "gx * gn for gx / gn: the only shape on the base method, the polygon, returns "
+       "gn = 1 (its distance is Euclidean); the ellipse (and circle) overrides it"
+       for n in (6, 7)},
     "companion.zones.ellipse.xǁEllipseǁlevel_and_gradient__mutmut_8":
         "axis=+1 for axis=-1 on the (N, 2) points the [:, None] below requires",
     **{f"companion.zones.ellipse.xǁEllipseǁgrown__mutmut_{n}": _RATIO for n in (23, 25, 26, 27)},

@@ -75,7 +75,7 @@ class StreamWatch:
         if s.asked_ap is None:
             s.asked_ap = t_ap  # asked before any autopilot time was known
         s.arrivals.append(t_ap)
-        while s.arrivals and s.arrivals[0] < t_ap - WINDOW_S:
+        while s.arrivals and s.arrivals[0] <= t_ap - WINDOW_S:  # never counted again
             s.arrivals.popleft()
 
     def due(self, now_ap: float | None, wall: float) -> list[str]:

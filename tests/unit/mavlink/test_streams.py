@@ -5,6 +5,8 @@ given up after MAX_ASKS requests."""
 
 from __future__ import annotations
 
+import logging
+from collections import deque
 from typing import Any
 
 import pytest
@@ -105,6 +107,91 @@ def test_arrivals_before_the_request_do_not_count() -> None:
     w.asked(["GLOBAL_POSITION_INT"], WINDOW_S, 1.0)
     feed(w, "GLOBAL_POSITION_INT", WINDOW_S, 2 * WINDOW_S, 2.0)
     assert w.due(2 * WINDOW_S, 2.0) == ["GLOBAL_POSITION_INT"]
+
+
+def test_each_stream_is_judged_on_its_own() -> None:
+    """One stream given up, one within its first window, one short, one never started:
+    only the short and the unstarted ones are due, whatever their order."""
+    names = ("ATTITUDE", "GLOBAL_POSITION_INT", "VFR_HUD", "WIND")
+    w = StreamWatch(names, RATE, WAIT)
+    w.asked(names, 0.0, 0.0, fresh=True)
+    for _ in range(MAX_ASKS - 1):
+        w.asked(["ATTITUDE"], 0.0, 0.0)  # ATTITUDE at its last ask
+    w.asked(["VFR_HUD"], WINDOW_S - 1.0, 0.0)  # asked again a second before the end
+    feed(w, "ATTITUDE", 0.0, WINDOW_S, 1.0)
+    feed(w, "VFR_HUD", WINDOW_S - 1.0, WINDOW_S, 1.0)
+    feed(w, "GLOBAL_POSITION_INT", 0.0, WINDOW_S, 4.0)
+    assert w.due(WINDOW_S, WAIT) == ["GLOBAL_POSITION_INT", "WIND"]  # ATTITUDE given up
+    assert w.due(WINDOW_S, WAIT) == ["GLOBAL_POSITION_INT", "WIND"]  # ... and stays so
+
+
+def test_a_stream_waiting_to_start_does_not_hold_up_the_others() -> None:
+    names = ("ATTITUDE", "GLOBAL_POSITION_INT")
+    w = StreamWatch(names, RATE, WAIT)
+    w.asked(names, 0.0, 0.0, fresh=True)
+    w.asked(["ATTITUDE"], None, WAIT - 1.0)  # asked again a second ago, nothing yet
+    feed(w, "GLOBAL_POSITION_INT", 0.0, WINDOW_S, 4.0)
+    assert w.due(WINDOW_S, WAIT) == ["GLOBAL_POSITION_INT"]
+
+
+def test_the_rate_is_judged_at_exactly_half_over_exactly_the_window() -> None:
+    threshold = round(0.5 * RATE * WINDOW_S)  # arrivals needed over a window
+    at = new_watch()
+    for k in range(threshold):  # exactly the threshold, the first at the window's edge
+        at.seen("GLOBAL_POSITION_INT", WINDOW_S * k / threshold)
+    assert at.due(WINDOW_S, 1.0) == ["GLOBAL_POSITION_INT"]  # the edge one is out
+    at = new_watch()
+    for k in range(threshold):
+        at.seen("GLOBAL_POSITION_INT", WINDOW_S * (k + 0.5) / threshold)
+    assert at.due(WINDOW_S, 1.0) == []  # exactly half the rate: enough
+    below = new_watch()
+    for k in range(threshold - 1):
+        below.seen("GLOBAL_POSITION_INT", WINDOW_S * (k + 0.5) / threshold)
+    assert below.due(WINDOW_S, 1.0) == ["GLOBAL_POSITION_INT"]
+
+
+def test_arrivals_older_than_a_window_are_forgotten_at_the_edge() -> None:
+    w = new_watch()
+    w.seen("GLOBAL_POSITION_INT", 0.0)
+    w.seen("GLOBAL_POSITION_INT", WINDOW_S)  # 0.0 is a whole window older: dropped
+    assert w._streams["GLOBAL_POSITION_INT"].arrivals == deque([WINDOW_S])
+
+
+def test_giving_up_is_logged_once_with_the_rate_found(caplog: pytest.LogCaptureFixture) -> None:
+    w = new_watch()
+    t = 0.0
+    with caplog.at_level(logging.INFO, logger="companion.mavlink.vehicle"):
+        for _ in range(MAX_ASKS + 3):
+            feed(w, "GLOBAL_POSITION_INT", t, t + WINDOW_S, 4.0)
+            t += WINDOW_S
+            due = w.due(t, t)
+            if due:
+                w.asked(due, t, t)
+    records = [r.getMessage() for r in caplog.records]
+    assert records == [f"autopilot streams GLOBAL_POSITION_INT at 4.0 Hz after {MAX_ASKS} "
+                       f"requests for 10 Hz"]
+
+
+def test_a_later_shortfall_gets_the_full_max_asks_again() -> None:
+    w = new_watch()
+    t = 0.0
+    for _ in range(MAX_ASKS - 1):
+        feed(w, "GLOBAL_POSITION_INT", t, t + WINDOW_S, 4.0)
+        t += WINDOW_S
+        w.asked(w.due(t, t), t, t)
+    feed(w, "GLOBAL_POSITION_INT", t, t + WINDOW_S, RATE)  # at the rate
+    t += WINDOW_S
+    assert w.due(t, t) == []
+    asks = 0
+    while True:
+        feed(w, "GLOBAL_POSITION_INT", t, t + WINDOW_S, 4.0)
+        t += WINDOW_S
+        due = w.due(t, t)
+        if not due:
+            break
+        w.asked(due, t, t)
+        asks += 1
+    assert asks == MAX_ASKS - 1  # the fresh count starts at 1, as after a request
 
 
 # -- on the vehicle port ----------------------------------------------------------------
