@@ -392,7 +392,12 @@ async def soak(seconds: float, seed: int, *, signing: bool = False,
             check_record(service, checker.violations)
             await asyncio.sleep(0)
         # Liveness: once the garbage stops, the real vehicle is obeyed again at once
-        # (a step or two may go to out-of-order positions the fuzz dated ahead).
+        # (a step or two may go to out-of-order positions the fuzz dated ahead). A fuzzed
+        # heartbeat of the vehicle's own may have reported a failsafe (system_status
+        # CRITICAL): the companion then stands down until a fresh hand-over, as it must
+        # (AutopilotWatch). So the pilot hands over again first: out of GUIDED, and back.
+        vehicle.heartbeat(mode=mc.PLANE_MODE_LOITER)
+        await asyncio.sleep(0.05)
         t_ms += 10_000
         for _ in range(8):
             if task.done():
