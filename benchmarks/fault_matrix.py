@@ -24,7 +24,7 @@ not), decoded from the proxy's capture (the quaternion's roll, the airspeed), ag
 the sim autopilot's parameters (ROLL_LIMIT_DEG, AIRSPEED_MIN/MAX, STALL_PREVENTION's
 bank cap: companion/testing/wire_limits.py); any is a failure of the row.
 ``--network-seeds N`` adds the network acceptance over N seeded fault runs and N/2 clean
-ones (at least one), four at a time: their median distance errors, against the 2x
+ones (at least one), three at a time: their median distance errors, against the 2x
 target (tests/system/test_faults.py runs 12 fault seeds and 4 clean runs).
 What each fault does is described in docs/reliability.md. Takes about 5 minutes for the
 whole matrix on two cores.
@@ -251,7 +251,7 @@ async def _matrix(args: argparse.Namespace, rows: list[Row], root: Path) -> int:
 
 async def _network_median(args: argparse.Namespace, root: Path) -> list[str]:
     """The network acceptance in full: ``--network-seeds`` fault runs (proxy seeds 1..N)
-    and half as many clean runs, four at a time (companion/testing/network_median.py);
+    and half as many clean runs, three at a time (companion/testing/network_median.py);
     the median fault error against 2x the median clean error."""
     run = {"duration_s": args.duration, "seed": args.seed, "scenario": args.scenario,
            "clock": _rt(args)}

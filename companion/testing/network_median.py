@@ -30,8 +30,10 @@ __all__ = ["AT_ONCE", "NETWORK_TARGET", "Acceptance", "network_acceptance"]
 #: The issue's target: the median error with network faults at most twice the clean one.
 NETWORK_TARGET = 2.0
 #: Rigs run at once by :func:`network_acceptance` (each: the sim, the companion, and
-#: the proxy in this process).
-AT_ONCE = 4
+#: the proxy in this process). The proxies share this process's event loop, whose lag
+#: adds to the faults' jitter: four at once measured 2.05x in one CI run against
+#: 1.59-1.78x run on their own, so three.
+AT_ONCE = 3
 
 
 @dataclass(frozen=True)

@@ -192,7 +192,7 @@ async def test_autopilot_clock_restart_resets_the_track_and_flies_on(tmp_path: P
 #: one fault run ranged 1.15-2.14x the median clean run's error, and the clean run's own
 #: error 0.50-0.66 m (docs/reliability.md: a radar report lost during acquisition, or a
 #: lost second near the obstacle, costs metres), so the median error of twelve seeded
-#: fault runs is held to the issue's 2x of the median of four clean runs, four rigs at
+#: fault runs is held to the issue's 2x of the median of four clean runs, three rigs at
 #: a time (each batch mixing both, so every run sees the same load).
 NETWORK_SEEDS = tuple(range(1, 13))
 CLEAN_RUNS = 4
