@@ -31,9 +31,9 @@ __all__ = ["AT_ONCE", "NETWORK_TARGET", "Acceptance", "network_acceptance"]
 NETWORK_TARGET = 2.0
 #: Rigs run at once by :func:`network_acceptance` (each: the sim, the companion, and
 #: the proxy in this process). The proxies share this process's event loop, whose lag
-#: adds to the faults' jitter. Four at once measured 1.59-1.78x from a script and 2.05x
-#: in one CI run, where the test process is busier, so three; the proxy in a process of
-#: its own would remove the question.
+#: adds to the faults' jitter, more so in a busy test process than from a script
+#: (docs/reliability.md): three at once, not four; the proxy in a process of its own
+#: would remove the question.
 AT_ONCE = 3
 
 

@@ -201,18 +201,24 @@ def cadenced_queue() -> tuple[RadarQueue, StateHistory, ServiceStats]:
     return q, history, stats
 
 
-async def test_a_due_measurement_is_waited_for() -> None:
-    q, _, stats = cadenced_queue()
+async def wait_while_it_arrives(q: RadarQueue, t_ms: int) -> int | None:
+    """``await_due(t_ms)`` while the report stamped ``t_ms`` arrives 20 ms late; the
+    newest stamp when the wait returned."""
 
     async def arrive() -> None:
         await asyncio.sleep(0.02)
-        q.add(3_000_000, meas(3_000_000))
+        q.add(t_ms * 1000, meas(t_ms * 1000))
 
     arrival = asyncio.create_task(arrive())
-    await q.await_due(3000, 1000)
+    await q.await_due(t_ms, 1000)
     newest = q.cadence.newest
     await arrival
-    assert newest == 3_000_000  # returned with it, not before
+    return newest
+
+
+async def test_a_due_measurement_is_waited_for() -> None:
+    q, _, stats = cadenced_queue()
+    assert await wait_while_it_arrives(q, 3000) == 3_000_000  # returned with it, not before
     assert stats.radar_waits_expired == 0
 
 
@@ -221,16 +227,7 @@ async def test_the_second_report_is_waited_for_on_the_decision_period() -> None:
     velocity depends on it); it arrives a little late on the link and is waited for."""
     q, _, stats = queue(StateSample(0, EAST, 100.0))
     q.add(0, meas(0))
-
-    async def arrive() -> None:
-        await asyncio.sleep(0.02)
-        q.add(1_000_000, meas(1_000_000))
-
-    arrival = asyncio.create_task(arrive())
-    await q.await_due(1000, 1000)
-    newest = q.cadence.newest
-    await arrival
-    assert newest == 1_000_000
+    assert await wait_while_it_arrives(q, 1000) == 1_000_000
     assert stats.radar_waits_expired == 0
 
 
