@@ -66,7 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("before", type=Path)
     parser.add_argument("after", type=Path)
-    parser.add_argument("--rtol", type=float, default=0.0, help="relative tolerance (default exact)")
+    parser.add_argument(
+        "--rtol", type=float, default=0.0, help="relative tolerance (default exact)"
+    )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     before = json.loads(args.before.read_text())
