@@ -1,4 +1,4 @@
-"""Geodetic <-> local NED (design section 2), on the WGS-84 ellipsoid.
+"""Geodetic <-> local NED (docs/conventions.md, Frames and units), on the WGS-84 ellipsoid.
 
 The conversions are pymap3d's (``geodetic2ned``, ``ned2geodetic``: the ECEF route, with
 You's (2000) non-iterative ECEF -> geodetic inverse) written out for one point in

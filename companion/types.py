@@ -1,6 +1,6 @@
 """Data types shared by estimation, guidance, the service and the simulator.
 
-Frames and units (design section 2): local NED metres (north, east), angles in
+Frames and units (docs/conventions.md): local NED metres (north, east), angles in
 radians clockwise from north, speeds in m/s. Plain frozen dataclasses: no behaviour
 beyond small derived quantities, so algorithms stay in their own modules.
 
@@ -182,7 +182,7 @@ class Zone:
 
     @property
     def is_circle(self) -> bool:
-        """A minor ratio of 0 or 1 means a circle (design section 4)."""
+        """A minor ratio of 0 or 1 means a circle (docs/mavlink.md, NO_FLY_ZONE)."""
         return self.minor_ratio >= 1.0 - 1e-12 or self.minor_ratio <= 0.0
 
     @property

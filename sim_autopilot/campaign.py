@@ -1,4 +1,5 @@
-"""The Monte Carlo campaign (design section 6): Table I and Figures 2-5, in-process.
+"""The Monte Carlo campaign (docs/conventions.md, Command lines): Table I and Figures 2-5,
+in-process.
 
 Run ``i`` uses seed ``S + i`` for every policy (common random numbers), so policies
 are compared run by run (:mod:`sim_autopilot.statistics`: paired differences, their
@@ -116,7 +117,7 @@ def guidance_margin(config: GuidanceConfig) -> float:
 
 def summarise(scenario: Scenario, results: Sequence[RunResult], runs: int, seed: int,
               config: GuidanceConfig) -> dict[str, Any]:
-    """The ``summary.json`` document of design section 7."""
+    """The ``summary.json`` document (docs/conventions.md, Output schemas)."""
     policies: dict[str, Any] = {}
     for name in dict.fromkeys(r.policy for r in results):
         rs = sorted((r for r in results if r.policy == name), key=lambda r: r.run)

@@ -213,7 +213,7 @@ class SimVehicle(VehiclePort):
 
 @dataclass
 class RunResult:
-    """Per-run metrics (design sections 7 and 10) and the traces the plots draw.
+    """Per-run metrics (docs/conventions.md, Output schemas) and the traces the plots draw.
 
     ``metrics`` holds the world's (:meth:`~sim_autopilot.world.RunMetrics.per_run`)
     and the decision loop's: ``mode_switches`` (the announcer's count of mode changes

@@ -86,7 +86,7 @@ class CompanionReports:
             self._score(msg)
 
     def _score(self, msg: Message) -> None:
-        """Score one decision's estimate (design section 8: each decision's once; a
+        """Score one decision's estimate (docs/conventions.md, Metrics: each decision's once; a
         datagram the link duplicated, the same ``timestamp`` and position, is not scored
         again)."""
         try:

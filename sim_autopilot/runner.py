@@ -5,7 +5,7 @@ Two clocks:
 * **Real time** with a speedup X: simulated time runs X times faster than the wall
   clock; telemetry streams, the radar (every ``radar.period_s``) and the obstacle
   sensor (every decision period) follow simulated time.
-* **Lockstep** (design section 4): for decision step k the sim publishes, at
+* **Lockstep** (docs/mavlink.md, the software autopilot): for decision step k the sim publishes, at
   autopilot time ``k*T``, the radar measurements due, the zones in sensor range, the
   due streams and last ``GLOBAL_POSITION_INT`` (the companion decides on the position
   message), after a settle time (default 1 s wall) once the companion is first heard.
@@ -15,9 +15,9 @@ Two clocks:
   :class:`~sim_autopilot.schedule.DecisionSchedule` (shared with the in-process
   campaign), so both agree for one seed.
 
-What the companion reports feeds the run summary (design section 7): its policy from
-a ``STATUSTEXT`` ``"policy=<name>"`` (sent once at start), decision times from
-``NAMED_VALUE_FLOAT`` ``"dec_time"`` (seconds), and target estimates from
+What the companion reports feeds the run summary (docs/conventions.md, Output schemas):
+its policy from a ``STATUSTEXT`` ``"policy=<name>"`` (sent once at start), decision times
+from ``NAMED_VALUE_FLOAT`` ``"dec_time"`` (seconds), and target estimates from
 ``FOLLOW_TARGET``, compared with the truth at their timestamps. Setpoints stamped
 older than the newest one seen are dropped (``attitude_stale``) so a late re-send
 cannot undo a decision.
@@ -163,7 +163,7 @@ class SimRunner:
         return summary
 
     def summary(self) -> dict[str, Any]:
-        """The run summary of design section 7 (NaN / infinity written as null)."""
+        """The run summary (docs/conventions.md, Output schemas; NaN / infinity written as null)."""
         per_run = self.world.metrics.per_run()
         out: dict[str, Any] = {
             "scenario": self.scenario.name,
@@ -370,14 +370,14 @@ async def run_sim(
 
 
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the flags of ``sim-autopilot --mavlink URL ...`` (design section 6)."""
+    """Add the flags of ``sim-autopilot --mavlink URL ...`` (docs/conventions.md, Command lines)."""
     parser.add_argument("--mavlink", default=DEFAULT_URL, metavar="URL",
                         help=f"link URL as pymavlink spells it (default {DEFAULT_URL})")
     parser.add_argument("--scenario", default="reference", metavar="FILE",
                         help="scenario YAML or bundled name (default: reference)")
     parser.add_argument("--seed", type=int, default=0, metavar="N")
     parser.add_argument("--lockstep", action="store_true",
-                        help="hold simulated time for each decision (design section 4)")
+                        help="hold simulated time for each decision (docs/mavlink.md)")
     parser.add_argument("--speedup", type=float, default=1.0, metavar="X",
                         help="real-time mode: simulated seconds per wall second")
     parser.add_argument("--summary", metavar="PATH", help="write the run summary JSON here")

@@ -1,4 +1,4 @@
-"""Scenario files (design section 5): schema, validation and loading.
+"""Scenario files (docs/conventions.md): schema, validation and loading.
 
 A bad scenario raises :class:`~companion.errors.ConfigError` whose message is one
 line naming the file and the key. Bundled scenarios ship in ``sim_autopilot/scenarios``
@@ -66,8 +66,9 @@ class UAV(BaseModel):
     """The UAV's start, limits and how the sim flies it.
 
     ``dynamics``: ``kinematic`` (model (1) integrated at the physics rate) or ``jsbsim``
-    (design section 10: the 6-DoF JSBSim aircraft named by ``airframe``, one that ships
-    with the ``jsbsim`` package, flown by ArduPlane-like inner loops, see
+    (docs/conventions.md, Scenario files: the 6-DoF JSBSim aircraft named by
+    ``airframe``, one that ships with the ``jsbsim`` package, flown by ArduPlane-like
+    inner loops, see
     :mod:`sim_autopilot.jsbsim_dynamics`; needs ``pip install '.[jsbsim]'``).
     ``response``: ``ideal`` (default, the paper's vehicle: the bank follows the demand at
     once, or through SIM_ROLL_TC's lag, and the airspeed ramps at the demanded rate) or
@@ -106,7 +107,7 @@ class UAV(BaseModel):
 
 
 class Beacon(BaseModel):
-    """A GPS beacon on the target (design section 10): GLOBAL_POSITION_INT of the target
+    """A GPS beacon on the target (docs/conventions.md): GLOBAL_POSITION_INT of the target
     from system ``sysid`` at ``rate_hz``, with white noise of ``std_m`` per axis, stamped
     on a clock that booted ``clock_offset_s`` before the autopilot's. ``radar: false``:
     the radar is silent (the beacon is the only target source)."""
@@ -206,7 +207,7 @@ class Wind(BaseModel):
 
 
 class PolygonObstacle(BaseModel):
-    """A static polygon (design section 10): ``polygon`` [[north, east], ...] is the
+    """A static polygon (docs/conventions.md): ``polygon`` [[north, east], ...] is the
     no-fly boundary and the danger zone is it grown by ``danger_margin_m``; with
     ``inclusion: true`` it is a fence to stay inside instead (outside is no-fly, the
     danger band lies ``danger_margin_m`` inside its edge). Served as fence polygons."""
@@ -266,7 +267,7 @@ class Scenario(BaseModel):
     navigation: Navigation | None = None
     #: The air's motion (absent: calm, the paper's world).
     wind: Wind | None = None
-    #: ArduPlane parameters overriding the sim autopilot's defaults (design section 10);
+    #: ArduPlane parameters overriding the sim autopilot's defaults (docs/conventions.md);
     #: absent: the paper's vehicle (see :meth:`autopilot_overrides`).
     autopilot_params: dict[str, float] | None = None
 
@@ -292,7 +293,7 @@ class Scenario(BaseModel):
     def autopilot_overrides(self) -> dict[str, float]:
         """The ArduPlane parameters the sim flies with, over ArduPlane's defaults.
 
-        Given: ``autopilot_params``. Absent (design section 10: absent = the paper's
+        Given: ``autopilot_params``. Absent (docs/conventions.md: absent = the paper's
         model): the scenario's own vehicle, i.e. AIRSPEED_MIN/MAX and ROLL_LIMIT_DEG from
         ``uav.limits``, cruise at the start speed, and no stall prevention (model (1)
         has none), so a scenario written before these keys flies as it always did.

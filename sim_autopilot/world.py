@@ -144,7 +144,7 @@ class TargetTruth:
 
 @dataclass
 class RunMetrics:
-    """What a run is judged on (design section 8), collected as it flies."""
+    """What a run is judged on (docs/conventions.md, Metrics), collected as it flies."""
 
     danger_waypoints: int = 0
     nofly_waypoints: int = 0  # inside a no-fly zone, or outside an inclusion fence
@@ -423,7 +423,7 @@ class World:
 
     # -- metrics ----------------------------------------------------------------
     def record_waypoint(self) -> None:
-        """Count the current position as a waypoint (design section 3)."""
+        """Count the current position as a waypoint (docs/conventions.md, Metrics)."""
         p = self.vehicle.state.position
         m = self.metrics
         m.waypoints.append((self.time, float(p[0]), float(p[1])))

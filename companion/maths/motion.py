@@ -1,8 +1,8 @@
 """Where the UAV was between two reported states: dead reckoning and turn interpolation.
 
 Used to pair a radar measurement with the UAV state at its own time when the autopilot's
-positions arrive at another rate (design section 3: each measurement is fused with the
-state at its time). Pure functions of :class:`~companion.types.UAVState`.
+positions arrive at another rate (docs/conventions.md, Frames and units: each measurement
+is fused with the state at its time). Pure functions of :class:`~companion.types.UAVState`.
 """
 
 from __future__ import annotations

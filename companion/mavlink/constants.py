@@ -143,10 +143,10 @@ ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE: Final = 2
 ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE: Final = 4
 ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE: Final = 64
 ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE: Final = 128
-#: The mask the companion sends (design section 4). ArduPlane inverts the mask and reads
-#: "roll-rate bit clear" as "take roll from q", so 0xC6 forces roll only; pitch and
-#: throttle stay with its own controllers (ArduPlane GCS_Mavlink.cpp,
-#: ``handle_set_attitude_target``).
+#: The mask the companion sends (docs/mavlink.md, what the companion sends). ArduPlane
+#: inverts the mask and reads "roll-rate bit clear" as "take roll from q", so 0xC6 forces
+#: roll only; pitch and throttle stay with its own controllers (ArduPlane
+#: GCS_Mavlink.cpp, ``handle_set_attitude_target``).
 GUIDED_ROLL_ONLY_TYPE_MASK: Final = 0xC6
 
 # --- ArduPlane flight modes (ArduPlane/mode.h, Mode::Number) -----------------------

@@ -75,7 +75,7 @@ def uav_state_from_global_position(
     """(time_s, state, altitude_m) from GLOBAL_POSITION_INT.
 
     Ground speed and course come from the NED velocity (vx, vy in cm/s): course is
-    the direction of the ground velocity, not yaw (design section 2). Below
+    the direction of the ground velocity, not yaw (docs/conventions.md, Frames and units). Below
     ``speed_floor`` the course is undefined and the heading (hdg, cdeg) is used.
     """
     lat = fields["lat"] * 1e-7

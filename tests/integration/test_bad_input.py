@@ -129,8 +129,9 @@ async def test_bad_radar_is_rejected_counted_and_the_loop_goes_on(over: dict[str
     {"range": 0.0},
 ], ids=["pi", "near-minus-pi", "zero-std", "tiny-std", "huge-std", "zero-range"])
 async def test_edge_radar_values_are_fused_safely(over: dict[str, Any]) -> None:
-    """Zero std means "unknown" (design section 4), not bad input; the other edges are
-    legal values: fused, and the decisions stay finite and within the limits."""
+    """Zero std means "unknown" (docs/mavlink.md, RADAR_TARGET_MEASUREMENT), not bad
+    input; the other edges are legal values: fused, and the decisions stay finite and
+    within the limits."""
     async with companion() as (h, v):
         await _started(h, v)
         v.radar(1000, **over)

@@ -222,7 +222,7 @@ def _check(obj: dict[str, Any], spec: dict[str, Any], where: str) -> None:
         assert ok, f"{where}.{key} = {obj[key]!r}"
 
 
-def test_summary_json_matches_the_design_schema_exactly(
+def test_summary_json_matches_the_documented_schema_exactly(
     campaign: tuple[Path, dict[str, Any]],
 ) -> None:
     out, returned = campaign

@@ -48,7 +48,7 @@ def test_defaults_without_a_file() -> None:
     assert cfg == FieldConfig()
     assert cfg.mavlink.component_id == 191 and cfg.mavlink.system_id is None
     assert cfg.obstacles.use_fence is True and cfg.setpoints.bank_resend_hz >= 5
-    # The defaults are the guidance core's defaults (design section 3).
+    # The defaults are the guidance core's defaults (docs/field-config.md).
     assert cfg.guidance_config() == GuidanceConfig()
 
 

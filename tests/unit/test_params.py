@@ -25,7 +25,7 @@ def table(path: Path | None = None) -> ParamTable:
     return ParamTable(load_config(None), path)
 
 
-def test_the_design_names_and_policy_numbers() -> None:
+def test_the_documented_names_and_policy_numbers() -> None:
     t = table()
     assert {"GUID_ENABLE", "GUID_POLICY", "GUID_HORIZON", "GUID_MARGIN"} <= set(t.names())
     assert list(POLICIES)[:4] == ["none", "penalty", "hierarchical", "constrained"]

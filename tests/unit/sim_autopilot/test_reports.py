@@ -1,5 +1,5 @@
 """The sim's scoring of the companion's estimates (sim_autopilot/reports.py): each
-decision's FOLLOW_TARGET once (design section 8), a duplicated datagram not twice."""
+decision's FOLLOW_TARGET once (docs/conventions.md, Metrics), a duplicated datagram not twice."""
 
 from __future__ import annotations
 

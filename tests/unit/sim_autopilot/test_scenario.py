@@ -1,4 +1,4 @@
-"""Scenario files (design section 5): bundled scenarios, loading, validation errors."""
+"""Scenario files (docs/conventions.md): bundled scenarios, loading, validation errors."""
 
 from __future__ import annotations
 
@@ -256,7 +256,7 @@ def test_bundled_scenarios_match_their_vehicle_in_autopilot_params() -> None:
 
 
 def test_autopilot_params_are_optional(tmp_path: Path) -> None:
-    """Absent, the sim flies the scenario's own vehicle (design section 10: absent = the
+    """Absent, the sim flies the scenario's own vehicle (docs/conventions.md: absent = the
     paper's model), which is what the bundled scenarios spell out."""
     data = reference_dict()
     data.pop("autopilot_params")

@@ -130,7 +130,7 @@ def test_zero_velocity_outside_is_not_in_cone():
 @pytest.mark.parametrize("vel", [(20.0, 0.0), (-20.0, 0.0), (0.0, 5.0), (0.0, 0.0)])
 def test_inside_zone_is_always_a_collision(vel):
     assert in_collision_cone(np.array([30.0, -40.0]), np.array(vel), circle(), 100.0)
-    # on the boundary counts as inside (design section 3: "inside or on")
+    # on the boundary counts as inside (docs/conventions.md, Metrics: "inside or on")
     assert in_collision_cone(np.array([100.0, 0.0]), np.array(vel), circle(), 100.0)
 
 
