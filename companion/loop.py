@@ -123,7 +123,7 @@ class DecisionLoop:
         if result.command is not None:
             port.set_airspeed(result.command.airspeed, result.command.ramp)
             port.set_bank(result.command.bank, stamp)
-            self.step.stats.commands += 1
+            self.step.commanded()
         else:
             port.release()
         if result.reposition is not None:

@@ -129,6 +129,10 @@ class DecisionStep:
         self.config = config
         self.lost_after_s = config.tracker.lost_after_s
 
+    def commanded(self) -> None:
+        """Count a result whose command went to the autopilot (the loop sent it)."""
+        self.stats.commands += 1
+
     def __call__(self, snapshot: Snapshot, fixes: Sequence[Fix]) -> StepResult:
         """The whole step with the snapshot's authority (the in-process path)."""
         self.fuse(fixes)

@@ -97,18 +97,15 @@ class Policy(ABC):
         best few starts.
 
         A dense BFGS model (SLSQP's, or box-sqp's) converges in far fewer
-        iterations than L-BFGS-B on these 2H-variable problems (measured: to within
-        1e-4 of the baseline's objective 83 % of the time vs 23 % at the same cost,
-        benchmarks/decision_time.py). The search runs on controls scaled to [-1, 1] by
-        their limits: acceleration (m/s^2) and bank (rad) differ in scale and
-        sensitivity by an order of magnitude. Returns (z, value).
+        iterations than L-BFGS-B on these 2H-variable problems (see docs/results.md).
+        The search runs on controls scaled to [-1, 1] by their limits: acceleration
+        (m/s^2) and bank (rad) differ in scale and sensitivity by an order of magnitude.
+        Returns (z, value).
 
         With ``kernel`` (the objective as the kernels' ``state``, zone ``centres`` and
         ``maps``, from a ``compiled`` policy), the whole search runs in one compiled call
         (:func:`companion.maths.kernels.maximise`: the same starts, box-SQP), with half as
-        many iterations again, which cost a tenth as much there: at SLSQP's cap box-SQP
-        stops short of SLSQP's mean objective, with 1.5x it passes it
-        (benchmarks/decision_time.py, H = 5).
+        many iterations again, which cost far less there (see docs/results.md).
         """
         if kernel is not None:
             lower, scale = bounds_arrays(problem)
