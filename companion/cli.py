@@ -19,44 +19,22 @@ import asyncio
 import logging
 import sys
 from collections.abc import Sequence
-from typing import Any, NoReturn
+from typing import Any
 
+from companion.cli_common import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILURE,
+    EXIT_OK,
+    add_config_arguments,
+    add_verbosity_argument,
+    configure_logging,
+    fail,
+)
 from companion.errors import ConfigError, GuidanceError
-from companion.guidance import POLICIES
 
 log = logging.getLogger("companion")
 
-__all__ = [
-    "add_config_arguments",
-    "add_verbosity_argument",
-    "configure_logging",
-    "main",
-    "run_parser",
-]
-
-EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
-
-
-# -- argument builders shared by the subcommands -----------------------------------
-
-
-def add_config_arguments(parser: argparse.ArgumentParser) -> None:
-    """--config and --policy (every subcommand that runs the guidance takes them)."""
-    parser.add_argument("--config", metavar="FIELD.yaml",
-                        help="field config (docs/field-config.md); flags override it")
-    parser.add_argument("--policy", choices=list(POLICIES),
-                        help="avoidance policy (overrides guidance.policy)")
-
-
-def add_verbosity_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
-
-
-def configure_logging(level: str | int, verbose: bool) -> None:
-    """Log lines to stderr (stdout carries the live status line)."""
-    logging.basicConfig(
-        level=logging.DEBUG if verbose else level, stream=sys.stderr,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s", force=True)
+__all__ = ["main", "run_parser"]
 
 
 def run_parser() -> argparse.ArgumentParser:
@@ -74,12 +52,6 @@ def run_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-dir", metavar="DIR", help="where run logs go (overrides logging.dir)")
     add_verbosity_argument(p)
     return p
-
-
-def _fail(prog: str, exc: BaseException, code: int) -> NoReturn:
-    text = " ".join(str(exc).split())  # guaranteed one line
-    sys.stderr.write(f"{prog}: error: {text}\n")
-    raise SystemExit(code)
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -104,7 +76,7 @@ def run_service(argv: Sequence[str]) -> int:
             raise ConfigError("required (give --mavlink URL or set it in the config)",
                               source="--mavlink", key="mavlink.url")
     except ConfigError as exc:
-        _fail("companion", exc, EXIT_BAD_INPUT)
+        fail("companion", exc, EXIT_BAD_INPUT)
     configure_logging(config.logging.level, args.verbose)
     status = StatusLine(interval_s=config.logging.status_interval_s)
     status.attach_to_logging()
@@ -112,10 +84,10 @@ def run_service(argv: Sequence[str]) -> int:
     try:
         run = asyncio.run(run_companion(config, sinks=(status,), params_file=params_file))
     except ConfigError as exc:  # e.g. a malformed URL or signing key, found on opening
-        _fail("companion", exc, EXIT_BAD_INPUT)
+        fail("companion", exc, EXIT_BAD_INPUT)
     except (GuidanceError, OSError) as exc:
         status.close()
-        _fail("companion", exc, EXIT_FAILURE)
+        fail("companion", exc, EXIT_FAILURE)
     except KeyboardInterrupt:
         status.close()
         return EXIT_FAILURE

@@ -27,6 +27,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from companion.cli_common import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILURE,
+    add_config_arguments,
+    add_verbosity_argument,
+    configure_logging,
+    fail,
+)
 from companion.config import FieldConfig, load_config
 from companion.decision_log import read_decisions
 from companion.errors import ConfigError, GuidanceError
@@ -339,8 +347,6 @@ def plot_trajectory(decisions: Sequence[Mapping[str, Any]], path: Path, *,
 
 
 def demo_parser() -> argparse.ArgumentParser:
-    from companion.cli import add_config_arguments, add_verbosity_argument
-
     p = argparse.ArgumentParser(
         prog="companion demo",
         description="Run the bundled sim autopilot and the companion over loopback UDP; "
@@ -363,8 +369,6 @@ def demo_parser() -> argparse.ArgumentParser:
 
 def demo_main(argv: Sequence[str]) -> int:
     """``companion demo ...``; exit 0 ok, 2 bad input, 1 the run failed."""
-    from companion.cli import EXIT_BAD_INPUT, EXIT_FAILURE, _fail, configure_logging
-
     args = demo_parser().parse_args(argv)
     configure_logging(logging.INFO, args.verbose)
     options = DemoOptions(
@@ -374,8 +378,8 @@ def demo_main(argv: Sequence[str]) -> int:
     try:
         result = asyncio.run(run_demo(options))
     except ConfigError as exc:
-        _fail("companion demo", exc, EXIT_BAD_INPUT)
+        fail("companion demo", exc, EXIT_BAD_INPUT)
     except (GuidanceError, OSError) as exc:
-        _fail("companion demo", exc, EXIT_FAILURE)
+        fail("companion demo", exc, EXIT_FAILURE)
     log_summary(result)
     return result.exit_code

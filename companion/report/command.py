@@ -32,7 +32,7 @@ def report_parser() -> argparse.ArgumentParser:
 def report_main(argv: Sequence[str]) -> int:
     """Print the report's path on stdout; a bad input is one line on stderr and exit 2,
     after writing whatever the log can show."""
-    from companion.cli import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, _fail
+    from companion.cli_common import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, fail
     from companion.report import write_report
     from companion.report.load import load_flight
 
@@ -40,12 +40,12 @@ def report_main(argv: Sequence[str]) -> int:
     try:
         flight = load_flight(args.logdir)
     except FileNotFoundError as exc:
-        _fail("companion report", exc, EXIT_BAD_INPUT)
+        fail("companion report", exc, EXIT_BAD_INPUT)
     try:
         report = write_report(flight, args.out)
     except OSError as exc:
         where = os.fspath(args.out or flight.run_dir)
-        _fail("companion report",
+        fail("companion report",
               OSError(f"{where}: cannot write the report: {exc.strerror or exc}"), EXIT_FAILURE)
     sys.stdout.write(f"{report.path}\n")
     bad = flight.bad_input
