@@ -23,7 +23,7 @@ from companion.types import Control, TargetEstimate, UAVState, Zone
 
 log = logging.getLogger(__name__)
 
-__all__ = ["DecisionLog", "DecisionRecord", "make_run_dir", "read_decisions"]
+__all__ = ["DecisionLog", "DecisionRecord", "make_run_dir", "read_decisions", "zone_to_json"]
 
 DECISIONS_FILE = "decisions.jsonl"
 TLOG_FILE = "mavlink.tlog"
@@ -64,10 +64,11 @@ def _num(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def _zone_json(z: Zone) -> dict[str, Any]:
-    """One zone of a record: a circle or an ellipse by its centre and radii; a fence
-    polygon also by its absolute (north, east) ``vertices`` and whether it is the
-    ``inclusion`` fence (the report draws it from them)."""
+def zone_to_json(z: Zone) -> dict[str, Any]:
+    """A zone as JSON, the one schema of the decision log and the campaign's runs: a
+    circle or an ellipse by its centre and radii; a fence polygon also by its absolute
+    (north, east) ``vertices`` and whether it is the ``inclusion`` fence
+    (:func:`companion.plotting.add_zone` draws it from them)."""
     out: dict[str, Any] = {
         "id": z.zone_id,
         "north": _num(z.north),
@@ -109,7 +110,7 @@ def record_to_json(rec: DecisionRecord) -> dict[str, Any]:
             "altitude_m": _num(rec.altitude_m),
         },
         "target": est,
-        "obstacles": [_zone_json(z) for z in rec.zones],
+        "obstacles": [zone_to_json(z) for z in rec.zones],
         "control": {"accel": _num(rec.control.accel),
                     "bank_deg": _num(math.degrees(rec.control.bank))},
         "airspeed_cmd": _num(rec.airspeed_cmd),

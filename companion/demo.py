@@ -328,9 +328,7 @@ def plot_trajectory(decisions: Sequence[Mapping[str, Any]], path: Path, *,
             last[int(z["id"])] = z
             tracks.setdefault(int(z["id"]), []).append((z["east"], z["north"]))
     for zid, z in last.items():
-        add_zone(ax, float(z["north"]), float(z["east"]), float(z["r_danger"]),
-                 float(z["r_nofly"]), minor_ratio=float(z.get("minor_ratio") or 1.0),
-                 orientation=math.radians(float(z.get("orientation_deg") or 0.0)))
+        add_zone(ax, z)
         pts = tracks[zid]
         if len(set(pts)) > 1:
             ax.plot([p[0] for p in pts], [p[1] for p in pts], ":", color="tab:red", lw=1)

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.decision_log import DecisionRecord
+from companion.decision_log import DecisionRecord, zone_to_json
 from companion.guidance import GuidanceConfig
 from companion.guidance.fallback import FallbackSettings
 from companion.loop import DecisionLoop
@@ -287,12 +287,7 @@ def run_one(
         estimates=[(n, e) for _, n, e in vehicle.estimates],
         modes=[r.policy_mode for r in records],
         banks=banks,
-        zones=[{"north": z.north, "east": z.east, "r_nofly": z.r_nofly,
-                "r_danger": z.r_danger, "vel_north": z.vel_north, "vel_east": z.vel_east,
-                "minor_ratio": z.minor_ratio, "orientation": z.orientation,
-                "vertices": None if z.vertices is None else [list(v) for v in z.vertices],
-                "inclusion": z.inclusion}
-               for z in world.zones],
+        zones=[zone_to_json(z) for z in world.zones],
     )
 
 

@@ -29,6 +29,11 @@ def _centre(z: dict[str, Any], t: float) -> tuple[float, float]:
     return z["north"] + z["vel_north"] * t, z["east"] + z["vel_east"] * t
 
 
+def _moved(z: dict[str, Any], t: float) -> tuple[float, float]:
+    """How far (north, east m) a zone has moved by time ``t``."""
+    return z["vel_north"] * t, z["vel_east"] * t
+
+
 def draw_zones(ax: Axes, zones: Sequence[dict[str, Any]], times: Sequence[float]) -> None:
     """Danger (dashed) and no-fly (shaded) boundaries; a moving zone at several times
     (fainter the earlier)."""
@@ -36,10 +41,7 @@ def draw_zones(ax: Axes, zones: Sequence[dict[str, Any]], times: Sequence[float]
         ts = times if _moving(z) else [0.0]
         for k, t in enumerate(ts):
             a = 1.0 if not _moving(z) else 0.25 + 0.75 * k / max(1, len(ts) - 1)
-            n, e = _centre(z, t)
-            add_zone(ax, n, e, z["r_danger"], z["r_nofly"], minor_ratio=z["minor_ratio"],
-                     orientation=z["orientation"], alpha=a, vertices=z.get("vertices"),
-                     inclusion=bool(z.get("inclusion")))
+            add_zone(ax, z, alpha=a, shift=_moved(z, t))
 
 
 def encounter_time(zone: dict[str, Any], runs: Sequence[RunResult]) -> float:
@@ -75,9 +77,7 @@ def plot_trajectories(path: Path, scenario: Scenario, runs: Sequence[RunResult],
             continue
         t_enc = encounter_time(z, [r for r in runs if r.policy != "none"] or runs)
         for t, alpha in ((max(0.0, t_enc - 10.0), 0.3), (t_enc + 10.0, 0.3), (t_enc, 1.0)):
-            n, e = _centre(z, t)
-            add_zone(ax, n, e, z["r_danger"], z["r_nofly"], minor_ratio=z["minor_ratio"],
-                     orientation=z["orientation"], alpha=alpha)
+            add_zone(ax, z, alpha=alpha, shift=_moved(z, t))
         for r in runs:
             k = int(np.argmin([abs(t - t_enc) for t in r.waypoint_times]))
             n, e = r.waypoints[k]
@@ -108,8 +108,7 @@ def plot_trajectories(path: Path, scenario: Scenario, runs: Sequence[RunResult],
 def _fit_view(ax: Axes, runs: Sequence[RunResult], tgt: np.ndarray) -> None:
     """Equal axes around the paths and the target, with room for a zone's boundary."""
     polygons = [z for z in runs[0].zones if z.get("vertices") is not None]
-    corners = [np.asarray(z["vertices"], dtype=float) + np.array([z["north"], z["east"]])
-               for z in polygons]
+    corners = [np.asarray(z["vertices"], dtype=float) for z in polygons]
     pts = np.vstack([tgt, *(np.asarray(r.waypoints) for r in runs), *corners])
     pad = max([150.0, *(float(z["r_danger"]) for z in runs[0].zones
                         if z.get("vertices") is None),

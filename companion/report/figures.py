@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from companion.plotting import NOFLY_STYLE, add_zone
+from companion.plotting import add_zone
 from companion.report.load import FlightLog
 
 __all__ = ["MODES", "MODE_COLOURS", "Plot", "decision_time_histogram",
-           "decision_time_series", "draw_zone", "estimate_std_plot", "get", "innovation_plot",
+           "decision_time_series", "estimate_std_plot", "get", "innovation_plot",
            "innovations", "mode_of", "mode_timeline", "new_figure", "times", "to_png",
-           "trajectory_plot", "zone_vertices"]
+           "trajectory_plot"]
 
 #: The rows of the mode timeline; "stand-down" is a decision that commanded nothing.
 MODES = ("TRACK", "AVOID", "COAST", "IDLE", "stand-down")
@@ -126,42 +126,6 @@ def _no_decisions(key: str, title: str) -> Plot:
 # -- map ----------------------------------------------------------------------------
 
 
-def zone_vertices(zone: dict[str, Any]) -> list[tuple[float, float]] | None:
-    """A polygon zone's (north, east) vertices, or None for a circle or an ellipse.
-
-    The hook for fence polygons: a record's obstacle carrying ``vertices`` (or
-    ``polygon``) as ``[[north, east], ...]`` is drawn as that polygon.
-    """
-    pts = zone.get("vertices", zone.get("polygon"))
-    if not isinstance(pts, list) or len(pts) < 3:
-        return None
-    try:
-        return [(float(p[0]), float(p[1])) for p in pts]
-    except (TypeError, ValueError, IndexError):
-        return None
-
-
-def draw_zone(ax: Any, z: dict[str, Any], alpha: float = 1.0) -> None:
-    from matplotlib.patches import Polygon
-
-    verts = zone_vertices(z)
-    if verts is not None:
-        if z.get("inclusion"):  # the fence to stay inside: its edge, the area left clear
-            ax.add_patch(Polygon([(e, n) for n, e in verts], closed=True, fill=False,
-                                 edgecolor="tab:red", lw=1.2, alpha=alpha))
-            return
-        ax.add_patch(Polygon([(e, n) for n, e in verts], closed=True,
-                             **{**NOFLY_STYLE, "alpha": NOFLY_STYLE["alpha"] * alpha}))
-        return
-    r_danger, r_nofly = get(z, "r_danger"), get(z, "r_nofly")
-    if not all(math.isfinite(v) for v in (get(z, "north"), get(z, "east"), r_danger)):
-        return
-    add_zone(ax, get(z, "north"), get(z, "east"), r_danger,
-             r_nofly if math.isfinite(r_nofly) else 0.0,
-             minor_ratio=float(z.get("minor_ratio") or 1.0),
-             orientation=math.radians(float(z.get("orientation_deg") or 0.0)), alpha=alpha)
-
-
 def _ellipse(ax: Any, mean: np.ndarray, cov: np.ndarray) -> None:
     from matplotlib.patches import Ellipse
 
@@ -211,10 +175,10 @@ def trajectory_plot(log: FlightLog) -> Plot:
                 last[z.get("id")] = z
                 tracks.setdefault(z.get("id"), []).append((get(z, "east"), get(z, "north")))
     for zid, z in last.items():
-        draw_zone(ax, z)
+        add_zone(ax, z)
         track = tracks[zid]
         if len(set(track)) > 1:
-            draw_zone(ax, next(o for d in ds for o in d.get("obstacles") or ()
+            add_zone(ax, next(o for d in ds for o in d.get("obstacles") or ()
                                 if isinstance(o, dict) and o.get("id") == zid), alpha=0.3)
             ax.plot([p[0] for p in track], [p[1] for p in track], ":", color="tab:red", lw=1)
     targets = [(i, tc) for i, d in enumerate(ds) if (tc := _target(d)) is not None]

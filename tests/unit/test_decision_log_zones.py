@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 from companion.decision_log import DecisionRecord, record_to_json
-from companion.report.figures import zone_vertices
+from companion.plotting import zone_vertices
 from companion.types import Control, UAVState, Zone
 from companion.zones import polygon_zone
 

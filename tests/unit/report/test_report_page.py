@@ -10,15 +10,9 @@ from pathlib import Path
 import pytest
 from report_logs import record, write_decisions, write_field_tlog, zone
 
+from companion.plotting import add_zone, zone_vertices
 from companion.report import build_report, load_flight
-from companion.report.figures import (
-    draw_zone,
-    innovations,
-    mode_of,
-    new_figure,
-    trajectory_plot,
-    zone_vertices,
-)
+from companion.report.figures import innovations, mode_of, new_figure, trajectory_plot
 from companion.report.html import events
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -117,9 +111,9 @@ def test_zones_circles_ellipses_and_polygons_are_drawn(tmp_path: Path) -> None:
     assert zone_vertices(poly) == [(0.0, 0.0), (0.0, 100.0), (100.0, 100.0)]
     assert zone_vertices(zone(1)) is None
     ax = new_figure().add_subplot()
-    draw_zone(ax, zone(1))
-    draw_zone(ax, zone(2, minor_ratio=0.5, orientation_deg=30.0))
-    draw_zone(ax, poly)
+    add_zone(ax, zone(1))
+    add_zone(ax, zone(2, minor_ratio=0.5, orientation_deg=30.0))
+    add_zone(ax, poly)
     kinds = [type(p) for p in ax.patches]
     assert kinds.count(Ellipse) == 4 and kinds.count(Polygon) == 1
     moving = [record(float(t), zones=[zone(1), zone(4, east=300.0 + 10 * t)]) for t in range(3)]
