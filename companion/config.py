@@ -33,7 +33,7 @@ from companion.frames import LocalFrame
 from companion.guidance import GuidanceConfig, GuidanceSection
 from companion.guidance.fallback import FallbackSettings
 from companion.mavlink.streams import MAX_ASKS, WINDOW_S
-from companion.types import VehicleSection, section
+from companion.types import VehicleSection, not_below, one_of, section
 from companion.vehicle.beacon import TargetSection
 
 __all__ = [
@@ -170,13 +170,7 @@ class ObstaclesSection:
                                   "not refreshed for this long (autopilot clock) is forgotten; "
                                   "fence zones stay.")
 
-    @field_validator("adsb_danger_radius_m")
-    @classmethod
-    def _danger_outside(cls, v: float, info: ValidationInfo) -> float:
-        prot = info.data.get("adsb_protection_radius_m")
-        if prot is not None and v < prot:
-            raise ValueError("adsb_danger_radius_m must not be below adsb_protection_radius_m")
-        return v
+    _danger_outside = not_below("adsb_danger_radius_m", "adsb_protection_radius_m")
 
     @field_validator("adsb_receiver_sysids")
     @classmethod
@@ -245,13 +239,7 @@ class LoggingSection:
                                      "terminal, the status line is logged this often instead "
                                      "of refreshed in place.")
 
-    @field_validator("level")
-    @classmethod
-    def _level(cls, v: str) -> str:
-        up = v.upper()
-        if up not in _LOG_LEVELS:
-            raise ValueError(f"unknown level {v!r} (one of {', '.join(_LOG_LEVELS)})")
-        return up
+    _level = one_of("level", _LOG_LEVELS, "level", fold=str.upper)
 
 
 class FieldConfig(BaseModel):

@@ -40,7 +40,7 @@ import math
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import Field
 
 from companion.errors import EstimationError
 from companion.maths.angles import wrap_pi
@@ -51,7 +51,14 @@ from companion.maths.models import (
     polar_jacobian,
     polar_measurement,
 )
-from companion.types import FloatArray, RadarMeasurement, TargetEstimate, section
+from companion.types import (
+    FloatArray,
+    RadarMeasurement,
+    TargetEstimate,
+    not_below,
+    one_of,
+    section,
+)
 
 log = logging.getLogger(__name__)
 
@@ -109,20 +116,8 @@ class TrackerConfig:
     min_std_bearing: float = Field(default=1e-4, gt=0, description="rad, floor on a "
                                    "measurement's bearing std.")
 
-    @field_validator("method")
-    @classmethod
-    def _method(cls, v: str) -> str:
-        if v not in TRACKER_METHODS:
-            raise ValueError(f"unknown method {v!r} (one of {', '.join(TRACKER_METHODS)})")
-        return v
-
-    @field_validator("lost_after_s")
-    @classmethod
-    def _after_stale(cls, v: float, info: ValidationInfo) -> float:
-        stale = info.data.get("stale_after_s")
-        if stale is not None and v < stale:
-            raise ValueError("lost_after_s must not be below stale_after_s")
-        return v
+    _method = one_of("method", TRACKER_METHODS, "method")
+    _after_stale = not_below("lost_after_s", "stale_after_s")
 
 
 #: m, the step of a degE7 latitude on the wire (GLOBAL_POSITION_INT lat/lon): the UAV

@@ -13,9 +13,10 @@ description) and is at the same time a block of the field config
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import TypeVar, cast
+from typing import Any, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,6 +39,32 @@ def section(cls: type[_T]) -> type[_T]:
     default, bounds and description (the field-config docs are generated from them)."""
     made = _pydantic_dataclass(frozen=True, slots=True, config=STRICT)
     return cast("type[_T]", made(cls))
+
+
+def one_of(name: str, allowed: Sequence[str], what: str,
+           fold: Callable[[str], str] | None = None) -> Any:
+    """A section's validator of field ``name``: one of ``allowed`` (after ``fold``, which
+    also gives the stored value), else "unknown ``what`` 'v' (one of ...)"."""
+
+    def check(_cls: type, v: str) -> str:
+        got = fold(v) if fold is not None else v
+        if got not in allowed:
+            raise ValueError(f"unknown {what} {v!r} (one of {', '.join(allowed)})")
+        return got
+
+    return field_validator(name)(classmethod(check))
+
+
+def not_below(name: str, other: str) -> Any:
+    """A section's validator of field ``name``: not below the (earlier declared) ``other``."""
+
+    def check(_cls: type, v: float, info: ValidationInfo) -> float:
+        low = info.data.get(other)
+        if low is not None and v < low:
+            raise ValueError(f"{name} must not be below {other}")
+        return v
+
+    return field_validator(name)(classmethod(check))
 
 
 class Mode(str, Enum):
@@ -81,13 +108,7 @@ class VehicleSection:
     bank_max_deg: float = Field(default=35.0, gt=0, lt=90, description="deg, largest bank "
                                 "commanded; keep it at or below ArduPlane's `ROLL_LIMIT_DEG`.")
 
-    @field_validator("speed_max")
-    @classmethod
-    def _ordered(cls, v: float, info: ValidationInfo) -> float:
-        lo = info.data.get("speed_min")
-        if lo is not None and v < lo:
-            raise ValueError("speed_max must not be below speed_min")
-        return v
+    _ordered = not_below("speed_max", "speed_min")
 
     def limits(self) -> VehicleLimits:
         """The limits in the units the models use (bank in radians)."""

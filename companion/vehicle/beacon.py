@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator
 
-from companion.types import FloatArray, section
+from companion.types import FloatArray, one_of, section
 from companion.vehicle.radar import RadarFix
 
 __all__ = ["CLOCK_JUMP_S", "OFFSET_WINDOW_S", "TARGET_SOURCES", "BeaconClock", "BeaconQueue",
@@ -81,12 +81,7 @@ class TargetSection:
                                       "Off: ArduPilot's own senders fill it with 1.0 "
                                       "placeholders.")
 
-    @field_validator("source")
-    @classmethod
-    def _source(cls, v: str) -> str:
-        if v not in TARGET_SOURCES:
-            raise ValueError(f"unknown source {v!r} (one of {', '.join(TARGET_SOURCES)})")
-        return v
+    _source = one_of("source", TARGET_SOURCES, "source")
 
     @field_validator("beacon_system_id")
     @classmethod
