@@ -108,7 +108,7 @@ def record(scenario_name: str, policy: str, seed: int, horizon: int
            ) -> list[tuple[DecisionProblem, FloatArray | None]]:
     """The decision problems a run meets, with the warm start each had."""
     scenario = load_scenario(scenario_name)
-    cfg = replace(guidance_config_for(scenario, policy), horizon=horizon)
+    cfg = guidance_config_for(scenario, policy).with_guidance(horizon=horizon)
     seen: list[tuple[DecisionProblem, FloatArray | None]] = []
     original = Policy.decide
 
@@ -148,15 +148,15 @@ def bench(scenario: str, policy_name: str, horizon: int, seed: int, solver: str,
           baseline: bool = True) -> dict[str, float]:
     problems = record(scenario, policy_name, seed, horizon)
     sc = load_scenario(scenario)
-    cfg = replace(guidance_config_for(sc, policy_name), horizon=horizon)
-    policy = make_policy(replace(cfg, solver=solver))  # type: ignore[arg-type]
-    previous = make_policy(replace(cfg, solver="slsqp"))
+    cfg = guidance_config_for(sc, policy_name).with_guidance(horizon=horizon)
+    policy = make_policy(cfg.with_guidance(solver=solver))  # type: ignore[arg-type]
+    previous = make_policy(cfg.with_guidance(solver="slsqp"))
     ours_t, prev_t, base_t, ours_v, prev_v, base_v = [], [], [], [], [], []
     base_infeasible = 0
     clock = time.process_time
     # ours alone, back to back (the main loop interleaves the slow solvers, whose work
     # evicts ours from the caches), on a fresh policy of its own
-    alone = make_policy(replace(cfg, solver=solver))  # type: ignore[arg-type]
+    alone = make_policy(cfg.with_guidance(solver=solver))  # type: ignore[arg-type]
     solo_t = []
     for problem, warm in problems:
         t0 = clock()

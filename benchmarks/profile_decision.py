@@ -23,7 +23,6 @@ import statistics
 import sys
 import time
 from collections import defaultdict
-from dataclasses import replace
 
 # Run as a script, this folder is on the import path: the problems are decision_time's.
 from decision_time import record
@@ -92,9 +91,9 @@ def profile_decisions(horizons: list[int], policies: list[str], solver: str | No
     for h in horizons:
         for name in policies:
             problems = record("reference", name, 0, h)
-            cfg = replace(guidance_config_for(load_scenario("reference"), name), horizon=h)
+            cfg = guidance_config_for(load_scenario("reference"), name).with_guidance(horizon=h)
             if solver is not None:
-                cfg = replace(cfg, solver=solver)  # type: ignore[arg-type]
+                cfg = cfg.with_guidance(solver=solver)  # type: ignore[arg-type]
             policy = make_policy(cfg)
             prof = cProfile.Profile()
             prof.enable()
@@ -119,7 +118,7 @@ def profile_runs(policies: list[str], solver: str | None) -> None:
     for name in policies:
         cfg = guidance_config_for(scenario, name)
         if solver is not None:
-            cfg = replace(cfg, solver=solver)  # type: ignore[arg-type]
+            cfg = cfg.with_guidance(solver=solver)  # type: ignore[arg-type]
         run_one(scenario, name, 0, cfg)
         rest = []
         for seed in (1, 2, 3):

@@ -194,22 +194,6 @@ class SetpointsSection:
 
 
 @section
-class FallbackSection:
-    """The companion's own fallback: where ArduPlane circles once no bank is forced (the
-    companion silent or dead, or the target lost)."""
-
-    reposition: bool = Field(default=True, description="While commanding, keep ArduPlane's "
-                             "guided waypoint (MAV_CMD_DO_REPOSITION) on a safe loiter point "
-                             "near the target estimate, outside every danger zone by the "
-                             "loiter radius plus `guidance.margin_m`; on target lost, release "
-                             "the bank and loiter there. `false`: ArduPlane circles where "
-                             "GUIDED was entered, and a lost target is flown wings level.")
-    loiter_radius_m: float = Field(default=60.0, gt=0, le=5000, description="m, the loiter "
-                                   "radius sent with the point (ArduPlane's WP_LOITER_RAD "
-                                   "default).")
-
-
-@section
 class OriginSection:
     """Geodetic origin of the local NED frame."""
 
@@ -253,7 +237,7 @@ class FieldConfig(BaseModel):
     tracker: TrackerConfig = Field(default_factory=TrackerConfig)
     obstacles: ObstaclesSection = Field(default_factory=ObstaclesSection)
     setpoints: SetpointsSection = Field(default_factory=SetpointsSection)
-    fallback: FallbackSection = Field(default_factory=FallbackSection)
+    fallback: FallbackSettings = Field(default_factory=FallbackSettings)
     origin: OriginSection | None = Field(default=None, description="Local NED origin `{lat_deg, "
                                          "lon_deg, alt_m}`. `null`: the autopilot's "
                                          "HOME_POSITION, else its first position. It never "
@@ -270,12 +254,10 @@ class FieldConfig(BaseModel):
         return v
 
     def guidance_config(self) -> GuidanceConfig:
-        """The :class:`GuidanceConfig` the service (and an equivalent campaign) runs with."""
-        return GuidanceConfig.from_settings(self.guidance, self.vehicle, self.radar, self.tracker)
-
-    def fallback_settings(self) -> FallbackSettings:
-        """The decision step's :class:`FallbackSettings`."""
-        return FallbackSettings(self.fallback.reposition, self.fallback.loiter_radius_m)
+        """The :class:`GuidanceConfig` the decision step of the service (and of an
+        equivalent campaign) runs with."""
+        return GuidanceConfig.from_settings(self.guidance, self.vehicle, self.radar,
+                                            self.tracker, self.fallback)
 
 
 def parse_yaml(text: str, source: str) -> Any:

@@ -54,8 +54,7 @@ class CompanionService:
         self._stop = asyncio.Event()
         self.vehicle = MavlinkVehicle(config, link, self.stats, clock=clock, params=self.params)
         self._flown = config  # with the GUID_* parameters set since
-        self.step = DecisionStep(self._guidance_config(config), stats=self.stats,
-                                 fallback=config.fallback_settings())
+        self.step = DecisionStep(self._guidance_config(config), stats=self.stats)
         self.loop = DecisionLoop(self.step, self.vehicle, sinks)
 
     @property

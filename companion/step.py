@@ -43,7 +43,7 @@ import numpy as np
 
 from companion.decision_log import DecisionRecord
 from companion.guidance import GuidanceConfig, GuidanceCore
-from companion.guidance.fallback import FallbackPoint, FallbackSettings
+from companion.guidance.fallback import FallbackPoint
 from companion.maths.airspeed import airspeed_setpoint
 from companion.maths.models import clamp_control
 from companion.stats import ServiceStats
@@ -95,10 +95,11 @@ class StepResult:
 class DecisionStep:
     """The guidance core plus the rules around it (see the module docstring)."""
 
-    def __init__(self, config: GuidanceConfig, *, stats: ServiceStats | None = None,
-                 fallback: FallbackSettings | None = None) -> None:
+    def __init__(self, config: GuidanceConfig, *, stats: ServiceStats | None = None) -> None:
+        """The step ``config`` describes: the service's and the campaign's alike, each from
+        :meth:`companion.config.FieldConfig.guidance_config` (or the defaults)."""
         self.config = config
-        self.fallback = FallbackPoint(fallback if fallback is not None else FallbackSettings())
+        self.fallback = FallbackPoint(config.fallback)
         self._near: tuple[float, float] | None = None  # the last estimate's position
         self.core = GuidanceCore(config)
         self.lost_after_s = config.tracker.lost_after_s
@@ -172,7 +173,7 @@ class DecisionStep:
 
     def _level(self) -> Decision:
         return Decision(Control(0.0, 0.0), Mode.IDLE, math.nan,
-                        np.zeros((2, self.config.horizon)))
+                        np.zeros((2, self.config.guidance.horizon)))
 
     def track_lost(self, t: float) -> bool:
         """Whether the radar has been silent past ``lost_after_s`` on a track we had."""
@@ -220,7 +221,8 @@ class DecisionStep:
         t, uav = snap.time, snap.sample.state
         lim = self.config.limits
         control = clamp_control(decision.control, lim)
-        airspeed = airspeed_setpoint(uav, control.accel, lim, self.config.decision_period,
+        airspeed = airspeed_setpoint(uav, control.accel, lim,
+                                     self.config.guidance.decision_period_s,
                                      snap.wind)
         estimate = self.core.estimate(t)
         loiter = (proposal.lost and decision.mode != Mode.AVOID
@@ -252,7 +254,8 @@ class DecisionStep:
             return None
         uav = snap.sample.state
         near = self._near if self._near is not None else (uav.north, uav.east)
-        point = self.fallback.update(near, snap.zones, snap.time, self.config.margin)
+        point = self.fallback.update(near, snap.zones, snap.time,
+                                     self.config.guidance.margin_m)
         return None if point is None else (*point, snap.sample.altitude_m)
 
     @staticmethod

@@ -111,7 +111,7 @@ def _finite_mean(values: Iterable[float]) -> float:
 
 def guidance_margin(config: GuidanceConfig) -> float:
     """The safety margin (m) every avoidance policy plans with (``guidance.margin_m``)."""
-    return float(config.margin)
+    return float(config.guidance.margin_m)
 
 
 def summarise(scenario: Scenario, results: Sequence[RunResult], runs: int, seed: int,
@@ -148,8 +148,8 @@ def summarise(scenario: Scenario, results: Sequence[RunResult], runs: int, seed:
         "scenario": scenario.name,
         "runs": runs,
         "seed": seed,
-        "horizon": config.horizon,
-        "decision_period_s": config.decision_period,
+        "horizon": config.guidance.horizon,
+        "decision_period_s": config.guidance.decision_period_s,
         "margin_m": guidance_margin(config),
         "policies": policies,
         "comparisons": [c.as_dict() for c in comparisons],

@@ -57,7 +57,6 @@ def campaign_parser() -> argparse.ArgumentParser:
 def run_campaign_cli(argv: Sequence[str]) -> int:
     args = campaign_parser().parse_args(argv)
     _logging(args.verbose)
-    from dataclasses import replace
 
     from sim_autopilot.campaign import run_campaign
     from sim_autopilot.scenario import load_scenario
@@ -78,7 +77,7 @@ def run_campaign_cli(argv: Sequence[str]) -> int:
         from sim_autopilot.inprocess import guidance_config_for
 
         base = config or guidance_config_for(scenario, args.policies[0])
-        config = replace(base, horizon=args.horizon)
+        config = base.with_guidance(horizon=args.horizon)
     summary = run_campaign(
         scenario, args.policies, args.runs, args.seed, args.out, config=config,
         workers=args.workers, executor=args.executor, scheduler=args.scheduler,

@@ -65,8 +65,9 @@ def guidance_config_for(
     give it), the given policy, and — when no base is given — the scenario's obstacle
     sensor range."""
     if base is None:
-        base = GuidanceConfig(sensor_range=scenario.obstacle_detection_range_m)
-    return replace(base, policy=policy, limits=scenario.uav.limits.to_limits(),
+        base = GuidanceConfig().with_guidance(
+            sensor_range_m=scenario.obstacle_detection_range_m)
+    return replace(base.with_guidance(policy=policy), limits=scenario.uav.limits.to_limits(),
                    radar=radar_model_for(scenario))
 
 
@@ -77,12 +78,13 @@ class SimVehicle(VehiclePort):
     decision loop reads it and commands the world's GUIDED mode machine.
     """
 
-    def __init__(self, world: World, modes: GuidedModeMachine) -> None:
+    def __init__(self, world: World, modes: GuidedModeMachine, *,
+                 loiter_radius_m: float = FallbackSettings().loiter_radius_m) -> None:
         self.world = world
         self.modes = modes
         self.frame = world.scenario.origin.frame
         self.altitude = world.scenario.uav.altitude_m
-        self.loiter_radius_m = FallbackSettings().loiter_radius_m
+        self.loiter_radius_m = loiter_radius_m  # sent with each loiter point, as the wire
         self._fixes: list[RadarFix] = []
         self._zones: tuple[Zone, ...] = ()
         self._sample: StateSample | None = None
@@ -254,11 +256,11 @@ def run_one(
     world = World(scenario, seed, physics_rate_hz)
     modes = mode_machine_for(world, scenario.uav.speed)
     airframe = GuidedAirframe(world, modes)
-    vehicle = SimVehicle(world, modes)
+    vehicle = SimVehicle(world, modes, loiter_radius_m=cfg.fallback.loiter_radius_m)
     records: list[DecisionRecord] = []
     step = DecisionStep(cfg)
     loop = DecisionLoop(step, vehicle, sinks=(records.append,))
-    schedule = DecisionSchedule(world, cfg.decision_period)
+    schedule = DecisionSchedule(world, cfg.guidance.decision_period_s)
     vehicle.report_policy(step.policy_name)
     nees: list[float] = []
     for t in schedule.instants():

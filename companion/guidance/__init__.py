@@ -5,7 +5,6 @@ from companion.estimation import RadarModel
 from companion.guidance.core import (
     GuidanceConfig,
     GuidanceCore,
-    GuidanceSection,
     default_params,
     make_policy,
 )
@@ -14,6 +13,7 @@ from companion.guidance.policies import (
     POLICIES,
     ConstrainedParams,
     ConstrainedPolicy,
+    GuidanceSection,
     HierarchicalParams,
     HierarchicalPolicy,
     PenaltyParams,

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
+from pydantic import Field
 
-from companion.types import Zone
+from companion.types import Zone, section
 from companion.zones import danger_shape
 
 __all__ = ["MOVE_M", "FallbackPoint", "FallbackSettings", "safe_point"]
@@ -32,13 +32,20 @@ _SLACK_M = 1.0  # pushed this far beyond the required clearance
 _RING_STEP_M, _RING_MAX_M, _RING_POINTS = 10.0, 5000.0, 36  # the fallback search
 
 
-@dataclass(frozen=True, slots=True)
+@section
 class FallbackSettings:
-    """Whether the companion keeps the autopilot's loiter point (DO_REPOSITION), and the
-    autopilot's loiter radius (ArduPlane's WP_LOITER_RAD)."""
+    """The companion's own fallback: where ArduPlane circles once no bank is forced (the
+    companion silent or dead, or the target lost)."""
 
-    reposition: bool = True
-    loiter_radius_m: float = 60.0
+    reposition: bool = Field(default=True, description="While commanding, keep ArduPlane's "
+                             "guided waypoint (MAV_CMD_DO_REPOSITION) on a safe loiter point "
+                             "near the target estimate, outside every danger zone by the "
+                             "loiter radius plus `guidance.margin_m`; on target lost, release "
+                             "the bank and loiter there. `false`: ArduPlane circles where "
+                             "GUIDED was entered, and a lost target is flown wings level.")
+    loiter_radius_m: float = Field(default=60.0, gt=0, le=5000, description="m, the loiter "
+                                   "radius sent with the point (ArduPlane's WP_LOITER_RAD "
+                                   "default).")
 
 
 def safe_point(near: tuple[float, float], zones: Sequence[Zone], t: float,

@@ -9,18 +9,13 @@ brings its settings with it.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Literal
 
 from pydantic import Field, field_validator
 
 from companion.guidance.solvers import SolverName
 from companion.maths.trajectory import Model
 from companion.types import section
-
-if TYPE_CHECKING:
-    from companion.guidance.policies.base import Policy
-
 
 #: The tracking objectives (``guidance.objective``): (12) as printed, A-optimal, and (12)
 #: from the belief's information ``G_0 = P^-1`` instead of 0.
@@ -68,32 +63,3 @@ class GuidanceFields:
         if abs(v * 1000.0 - round(v * 1000.0)) > 1e-6:
             raise ValueError("must be a whole number of milliseconds")
         return v
-
-
-def guidance_section(policies: Mapping[str, type[Policy]], module: str) -> type[GuidanceFields]:
-    """:class:`GuidanceFields` with ``policy`` checked against (and documented from)
-    ``policies``, plus a sub-section named after each policy that declares ``Params``;
-    the caller binds it to the name ``GuidanceSection`` in ``module`` (for pickling)."""
-    names = tuple(policies)
-    listing = ", ".join(f"`{name}` ({cls.summary})" for name, cls in policies.items())
-    default = GuidanceFields().policy
-    annotations: dict[str, Any] = {"policy": str}
-    namespace: dict[str, Any] = {
-        "__doc__": GuidanceFields.__doc__,
-        "__module__": module,
-        "__qualname__": "GuidanceSection",
-        "policy": Field(default=default, description=f"{listing}."),
-    }
-    for name, cls in policies.items():
-        if cls.Params is not None:
-            annotations[name] = cls.Params
-            namespace[name] = Field(default_factory=cls.Params)
-
-    def known(_cls: type, v: str) -> str:
-        if v not in names:
-            raise ValueError(f"unknown policy {v!r} (one of {', '.join(names)})")
-        return v
-
-    namespace["__annotations__"] = annotations
-    namespace["_known_policy"] = field_validator("policy")(classmethod(known))
-    return section(type("GuidanceSection", (GuidanceFields,), namespace))

@@ -130,18 +130,19 @@ def test_common_random_numbers_pair_the_policies() -> None:
 def test_guidance_config_for_takes_scenario_limits_radar_and_policy() -> None:
     sc = short_scenario()
     cfg = guidance_config_for(sc, "penalty")
-    assert cfg.policy == "penalty"
+    assert cfg.guidance.policy == "penalty"
     assert cfg.limits == sc.uav.limits.to_limits()
     assert cfg.limits.bank_max == pytest.approx(math.radians(35))
     assert (cfg.radar.sigma_r, cfg.radar.sigma_phi) == (0.01, 0.0001)
-    assert cfg.sensor_range == 500
-    base = GuidanceConfig(radar=RadarModel(0.05, 0.001), sensor_range=300.0, horizon=3)
+    assert cfg.guidance.sensor_range_m == 500
+    base = GuidanceConfig(radar=RadarModel(0.05, 0.001)).with_guidance(sensor_range_m=300.0,
+                                                                       horizon=3)
     cfg2 = guidance_config_for(sc, "constrained", base)
-    assert cfg2.policy == "constrained" and cfg2.horizon == 3
+    assert cfg2.guidance.policy == "constrained" and cfg2.guidance.horizon == 3
     # The radar is the sensor the sim plays (as a MAVLink run's scenario overrides):
     # a field config's radar section does not replace it; its guidance settings stay.
     assert cfg2.radar == radar_model_for(sc)
-    assert cfg2.sensor_range == 300.0
+    assert cfg2.guidance.sensor_range_m == 300.0
     assert cfg2.limits == sc.uav.limits.to_limits()
 
 
@@ -405,7 +406,7 @@ def test_summarise_aggregates_by_hand() -> None:
         _result("constrained", 0, 2.0, 0, 0, 30.0, [0.05]),
         _result("constrained", 1, 4.0, 0, 0, 25.0, [0.05], 2, 1, 3.0),
     ]
-    cfg = GuidanceConfig(horizon=7, decision_period=0.5)
+    cfg = GuidanceConfig().with_guidance(horizon=7, decision_period_s=0.5)
     doc = summarise(short_scenario(), results, 2, 100, cfg)
     assert (doc["horizon"], doc["decision_period_s"], doc["runs"], doc["seed"]) == (7, 0.5, 2, 100)
     assert list(doc["policies"]) == ["penalty", "constrained"]  # first-seen order
@@ -444,8 +445,8 @@ def test_summarise_aggregates_by_hand() -> None:
 
 def test_guidance_margin_reads_the_configured_margin() -> None:
     """``guidance.margin_m``, the one margin every avoidance policy keeps."""
-    assert guidance_margin(GuidanceConfig(margin=7.5)) == 7.5
-    assert guidance_margin(GuidanceConfig(margin=0.0)) == 0.0
+    assert guidance_margin(GuidanceConfig().with_guidance(margin_m=7.5)) == 7.5
+    assert guidance_margin(GuidanceConfig().with_guidance(margin_m=0.0)) == 0.0
 
 
 def test_summary_json_is_strict_json_without_obstacles(tmp_path: Path) -> None:
@@ -472,3 +473,21 @@ def test_a_moving_zone_is_drawn_at_the_encounter(tmp_path: Path) -> None:
     sc = short_scenario(10.0)
     plot_trajectories(tmp_path / "t.png", sc, [parked], "moving")
     assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("fallback", ["{reposition: false}", "{loiter_radius_m: 90}"])
+def test_a_field_configs_fallback_section_reaches_the_campaigns_step(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fallback: str
+) -> None:
+    """``sim-autopilot campaign --config`` flies the file's ``fallback:`` as the service
+    does: no loiter point without ``reposition``, else the file's loiter radius."""
+    from companion.config import load_config
+    from sim_autopilot.inprocess import SimVehicle
+
+    path = tmp_path / "field.yaml"
+    path.write_text(f"fallback: {fallback}\n")
+    sent: list[float] = []
+    monkeypatch.setattr(SimVehicle, "reposition",
+                        lambda self, *_: sent.append(self.loiter_radius_m))
+    run_one(short_scenario(10.0), "hierarchical", 0, load_config(str(path)).guidance_config())
+    assert sent == [] if "false" in fallback else sent and set(sent) == {90.0}

@@ -88,14 +88,15 @@ guidance: {policy: constrained, decision_period_s: 0.5, horizon: 4, sensor_range
 tracker: {accel_noise: 0.8, stale_after_s: 3}
 """)
     g = load_config(path, {}).guidance_config()
-    assert (g.policy, g.decision_period, g.horizon, g.sensor_range) == ("constrained", 0.5, 4,
-                                                                        800.0)
+    gs = g.guidance
+    assert (gs.policy, gs.decision_period_s, gs.horizon, gs.sensor_range_m) == (
+        "constrained", 0.5, 4, 800.0)
     assert g.limits.speed_min == 15 and g.limits.bank_max == pytest.approx(0.5235987756)
     assert (g.radar.sigma_r, g.radar.sigma_phi, g.tracker.accel_noise) == (0.02, 0.0002, 0.8)
     assert g.tracker.stale_after_s == 3
-    assert g.params["penalty"] == PenaltyParams(alpha=2.0)
-    assert g.margin == 25.0
-    assert g.params["constrained"] == ConstrainedParams(subpoints=2)
+    assert g.params("penalty") == PenaltyParams(alpha=2.0)
+    assert gs.margin_m == 25.0
+    assert g.params("constrained") == ConstrainedParams(subpoints=2)
 
 
 def test_doc_settings_tables_are_generated_from_the_models() -> None:
@@ -119,8 +120,9 @@ def test_field_config_sections_are_the_runtime_objects() -> None:
     with, and the runtime defaults are the file's defaults."""
     cfg = FieldConfig()
     g = cfg.guidance_config()
-    assert g.radar is cfg.radar and g.tracker is cfg.tracker
-    assert g.params["penalty"] is cfg.guidance.penalty  # type: ignore[attr-defined]
+    assert g.radar is cfg.radar and g.tracker is cfg.tracker and g.guidance is cfg.guidance
+    assert g.fallback is cfg.fallback
+    assert g.params("penalty") is cfg.guidance.penalty  # type: ignore[attr-defined]
     assert g.limits == cfg.vehicle.limits()
 
 

@@ -27,8 +27,9 @@ UAV = UAVState(0.0, 0.0, 20.0, math.pi / 2)
 
 
 def make_loop(sinks: tuple[Any, ...] = ()) -> tuple[RecordingPort, DecisionLoop]:
-    config = GuidanceConfig(limits=PAPER_LIMITS, policy="hierarchical",
-                            tracker=TrackerConfig(stale_after_s=1.0, lost_after_s=15.0))
+    config = GuidanceConfig(limits=PAPER_LIMITS,
+                            tracker=TrackerConfig(stale_after_s=1.0, lost_after_s=15.0)
+                            ).with_guidance(policy="hierarchical")
     port = RecordingPort()
     return port, DecisionLoop(DecisionStep(config), port, sinks=sinks)
 

@@ -132,7 +132,7 @@ def test_reconfigure_keeps_the_track_and_notes_the_next_decision() -> None:
     change = t.take_change()
     assert change is not None
     step.reconfigure(change.config.guidance_config(), change.notes)
-    assert step.policy_name == "constrained" and step.config.horizon == 7
+    assert step.policy_name == "constrained" and step.config.guidance.horizon == 7
     assert step.core.tracker is tracker and tracker.initialised  # the track is kept
     second = step.decide(_snapshot(1000, uav))
     assert second.notes == ("nothing changed", *change.notes)

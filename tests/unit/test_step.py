@@ -32,8 +32,9 @@ GRANTED = Authority(True)
 
 
 def make_step(policy: str = "hierarchical", lost_after_s: float = 15.0) -> DecisionStep:
-    config = GuidanceConfig(limits=LIMITS, policy=policy,
-                            tracker=TrackerConfig(stale_after_s=1.0, lost_after_s=lost_after_s))
+    config = GuidanceConfig(limits=LIMITS,
+                            tracker=TrackerConfig(stale_after_s=1.0, lost_after_s=lost_after_s)
+                            ).with_guidance(policy=policy)
     return DecisionStep(config)
 
 

@@ -27,9 +27,9 @@ UAV = UAVState(0.0, 0.0, 20.0, math.pi / 2)  # flying east at 20 m/s
 
 
 def make_loop(lost_after_s: float = 15.0) -> tuple[RecordingPort, DecisionLoop]:
-    config = GuidanceConfig(limits=PAPER_LIMITS, policy="hierarchical",
-                            tracker=TrackerConfig(stale_after_s=1.0,
-                                                  lost_after_s=lost_after_s))
+    config = GuidanceConfig(limits=PAPER_LIMITS,
+                            tracker=TrackerConfig(stale_after_s=1.0, lost_after_s=lost_after_s)
+                            ).with_guidance(policy="hierarchical")
     port = RecordingPort()
     return port, DecisionLoop(DecisionStep(config), port)
 

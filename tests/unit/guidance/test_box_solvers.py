@@ -105,7 +105,7 @@ def test_setting_switches_the_solver(monkeypatch: pytest.MonkeyPatch) -> None:
         monkeypatch.setitem(base.BOX_SOLVERS, name, spy)
     problem = tracking_problem()
     for name in SOLVERS:
-        policy = make_policy(GuidanceConfig(policy="none", solver=name))
+        policy = make_policy(GuidanceConfig().with_guidance(policy="none", solver=name))
         assert isinstance(policy, TrackingPolicy) and policy.solver == name
         used.clear()
         policy.decide(problem)
@@ -117,7 +117,7 @@ def test_setting_switches_the_solver(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_unknown_solver_is_refused() -> None:
     with pytest.raises(ConfigError, match="solver"):
-        GuidanceConfig(solver="newton")  # type: ignore[arg-type]
+        GuidanceConfig().with_guidance(solver="newton")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="unknown solver"):
         TrackingPolicy(solver="newton")  # type: ignore[arg-type]
 

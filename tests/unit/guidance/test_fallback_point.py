@@ -68,10 +68,12 @@ def fix(t_ms: int, target: tuple[float, float]) -> RadarFix:
 
 
 def loop_for(settings: FallbackSettings | None = None) -> tuple[RecordingPort, DecisionLoop]:
-    cfg = GuidanceConfig(limits=PAPER_LIMITS, policy="hierarchical",
-                         tracker=TrackerConfig(stale_after_s=1.0, lost_after_s=3.0))
+    cfg = GuidanceConfig(limits=PAPER_LIMITS,
+                         tracker=TrackerConfig(stale_after_s=1.0, lost_after_s=3.0),
+                         fallback=settings or FallbackSettings()
+                         ).with_guidance(policy="hierarchical")
     port = RecordingPort()
-    return port, DecisionLoop(DecisionStep(cfg, fallback=settings), port)
+    return port, DecisionLoop(DecisionStep(cfg), port)
 
 
 def test_the_step_keeps_the_point_near_the_target_and_clear_of_the_zone() -> None:

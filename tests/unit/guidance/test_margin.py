@@ -59,7 +59,7 @@ def waypoints(uav: UAVState, plan: np.ndarray) -> np.ndarray:
 
 
 def test_one_margin_shared_by_every_policy_with_the_constrained_default() -> None:
-    assert GuidanceFields().margin_m == 15.0 == GuidanceConfig().margin
+    assert GuidanceFields().margin_m == 15.0 == GuidanceConfig().guidance.margin_m
     assert "margin_m" not in ConstrainedParams.__dataclass_fields__
     for cls in POLICIES.values():
         if cls.Params is not None:
@@ -140,7 +140,7 @@ def test_tracking_only_policy_is_blind_to_the_margin() -> None:
 
 @pytest.mark.parametrize("margin", [0.0, 15.0])
 def test_the_core_builds_its_problems_with_the_configured_margin(margin: float) -> None:
-    cfg = GuidanceConfig(policy="hierarchical", margin=margin)
+    cfg = GuidanceConfig().with_guidance(policy="hierarchical", margin_m=margin)
     core = GuidanceCore(cfg)
     core.on_radar(RadarMeasurement(0.0, 600.0, 0.0), NORTH)
     d = core.decide(0.0, NORTH, [GRAZED])

@@ -98,15 +98,15 @@ def test_the_core_decides_with_the_configured_objective() -> None:
     meas = RadarMeasurement(0.0, 400.0, 0.4)
     gains = {}
     for objective in OBJECTIVES:
-        core = GuidanceCore(GuidanceConfig(policy="none", objective=objective))  # type: ignore[arg-type]
+        core = GuidanceCore(GuidanceConfig().with_guidance(policy="none", objective=objective))  # type: ignore[arg-type]
         core.on_radar(meas, UAV)
         d = core.decide(0.0, UAV, [])
         est = core.estimate(0.0)
         assert est is not None
-        pb = build_problem(0.0, UAV, est, [], dt=1.0, horizon=core.config.horizon,
+        pb = build_problem(0.0, UAV, est, [], dt=1.0, horizon=core.config.guidance.horizon,
                            limits=core.config.limits, radar=core.config.radar,
                            objective=objective,  # type: ignore[arg-type]
-                           model=core.config.model)
+                           model=core.config.guidance.model)
         assert d.info_gain == pytest.approx(pb.tracking_value(np.concatenate(d.plan)))
         gains[objective] = d.info_gain
     assert len({round(v, 6) for v in gains.values()}) == 3
@@ -114,5 +114,5 @@ def test_the_core_decides_with_the_configured_objective() -> None:
 
 def test_an_unknown_objective_is_a_config_error() -> None:
     with pytest.raises(ConfigError) as err:
-        GuidanceConfig(objective="e-optimal")  # type: ignore[arg-type]
+        GuidanceConfig().with_guidance(objective="e-optimal")  # type: ignore[arg-type]
     assert err.value.key == "objective"

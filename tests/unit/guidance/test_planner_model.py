@@ -31,8 +31,8 @@ WIND = (3.0, -4.0)
 
 def test_the_default_planner_model_is_exact_and_paper_is_selectable() -> None:
     assert GuidanceFields().model == "exact"
-    assert GuidanceConfig().model == "exact"
-    assert GuidanceConfig(model="paper").model == "paper"
+    assert GuidanceConfig().guidance.model == "exact"
+    assert GuidanceConfig().with_guidance(model="paper").guidance.model == "paper"
     assert GuidanceFields(model="paper").model == "paper"
     with pytest.raises(ValueError):
         GuidanceFields(model="euler")  # type: ignore[arg-type]
@@ -41,7 +41,7 @@ def test_the_default_planner_model_is_exact_and_paper_is_selectable() -> None:
 @pytest.mark.parametrize(("model", "slant"), [("exact", True), ("paper", False),
                                               ("exact", False)])
 def test_the_core_plans_with_its_model_wind_and_radar_height(model, slant) -> None:
-    core = GuidanceCore(GuidanceConfig(policy="none", model=model))
+    core = GuidanceCore(GuidanceConfig().with_guidance(policy="none", model=model))
     rng = 400.0 if not slant else math.hypot(400.0, 120.0)
     assert core.on_radar(RadarMeasurement(0.0, rng, 0.4, slant=slant, height=120.0), UAV)
     core.on_vehicle(120.0, WIND)
@@ -49,12 +49,12 @@ def test_the_core_plans_with_its_model_wind_and_radar_height(model, slant) -> No
     est = core.estimate(0.0)
     assert est is not None
     cfg = core.config
-    expect = build_problem(0.0, UAV, est, [], dt=cfg.decision_period, horizon=cfg.horizon,
+    expect = build_problem(0.0, UAV, est, [], dt=cfg.guidance.decision_period_s, horizon=cfg.guidance.horizon,
                            limits=cfg.limits, radar=cfg.radar, model=model, wind=WIND,
                            height=120.0 if slant else 0.0)
     plan = np.concatenate(d.plan)
     assert d.info_gain == pytest.approx(expect.tracking_value(plan), rel=1e-12)
-    other = build_problem(0.0, UAV, est, [], dt=cfg.decision_period, horizon=cfg.horizon,
+    other = build_problem(0.0, UAV, est, [], dt=cfg.guidance.decision_period_s, horizon=cfg.guidance.horizon,
                           limits=cfg.limits, radar=cfg.radar, model=model, wind=WIND,
                           height=0.0 if slant else 120.0)
     assert d.info_gain != pytest.approx(other.tracking_value(plan), rel=1e-6)

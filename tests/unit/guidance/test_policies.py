@@ -487,16 +487,16 @@ def test_core_coasts_without_a_track():
 
 
 def test_core_tracks_then_marks_stale_decisions_coast():
-    cfg = GuidanceConfig(policy="hierarchical")
+    cfg = GuidanceConfig().with_guidance(policy="hierarchical")
     core = GuidanceCore(cfg)
     core.on_radar(RadarMeasurement(0.0, 500.0, 0.3), NORTH)
     d = core.decide(0.0, NORTH, [])
     assert d.mode == TRACK
-    assert_within_limits(d, cfg.horizon)
+    assert_within_limits(d, cfg.guidance.horizon)
     assert math.isfinite(d.info_gain)
     late = core.decide(cfg.tracker.stale_after_s + 1.0, NORTH, [])
     assert late.mode == COAST
-    assert_within_limits(late, cfg.horizon)
+    assert_within_limits(late, cfg.guidance.horizon)
     # avoidance still wins over a stale track
     avoid = core.decide(cfg.tracker.stale_after_s + 2.0, NORTH, [ZONE_AHEAD])
     assert avoid.mode == AVOID
@@ -588,20 +588,20 @@ def test_make_policy_passes_the_policys_own_params():
     from companion.guidance import make_policy
 
     prm = PenaltyParams(alpha=2.0, c1=1.0, c2=3.0, scale=120.0)
-    cfg = GuidanceConfig(policy="penalty").with_params(prm)
+    cfg = GuidanceConfig().with_guidance(policy="penalty").with_params(prm)
     pol = make_policy(cfg)
     assert isinstance(pol, PenaltyPolicy) and pol.params == prm
-    assert cfg.params["constrained"] == ConstrainedParams()  # the others untouched
-    assert make_policy(replace(cfg, policy="constrained", starts=3)).starts == 3
+    assert cfg.params("constrained") == ConstrainedParams()  # the others untouched
+    assert make_policy(cfg.with_guidance(policy="constrained", starts=3)).starts == 3
 
 
 def test_guidance_config_rejects_params_of_another_policy():
     from companion.errors import ConfigError
 
     with pytest.raises(ConfigError, match="penalty"):
-        GuidanceConfig(params={"penalty": ConstrainedParams()})
+        GuidanceConfig().with_guidance(penalty=ConstrainedParams())
     with pytest.raises(ConfigError) as err:
-        GuidanceConfig(horizon=0)
+        GuidanceConfig().with_guidance(horizon=0)
     assert err.value.key == "horizon"
 
 
@@ -609,8 +609,7 @@ def test_a_new_policy_brings_its_settings_section():
     """A registered policy with ``Params`` gets its ``guidance.<name>`` section."""
     from pydantic import Field, ValidationError
 
-    from companion.guidance.policies import registry
-    from companion.guidance.settings import guidance_section
+    from companion.guidance.policies import guidance_section, registry
     from companion.types import section
 
     @section
@@ -624,7 +623,7 @@ def test_a_new_policy_brings_its_settings_section():
         summary = "tracking with a wiggle"
         Params = WiggleParams
 
-    sect = guidance_section(registry(TrackingPolicy, WigglePolicy), __name__)
+    sect = guidance_section(registry(TrackingPolicy, WigglePolicy))
     cfg = sect(policy="wiggle", wiggle={"amplitude": 0.2})  # type: ignore[call-arg]
     assert cfg.wiggle == WiggleParams(0.2)  # type: ignore[attr-defined]
     with pytest.raises(ValidationError):

@@ -406,8 +406,9 @@ def test_compiled_policy_is_no_worse_than_slsqp(
     slow = make(model, wind, height=height, objective=objective, zones=zones, uav=uav,
                 target=target, compiled=False)
     params = {"penalty": PENALTY} if name == "penalty" else {}
-    compiled = make_policy(GuidanceConfig(policy=name, solver="compiled", params=params))
-    reference = make_policy(GuidanceConfig(policy=name, solver="slsqp", params=params))
+    base = GuidanceConfig().with_guidance(policy=name, **params)
+    compiled = make_policy(base.with_guidance(solver="compiled"))
+    reference = make_policy(base.with_guidance(solver="slsqp"))
     assert compiled.compiled and not reference.compiled
 
     def value(z: FloatArray) -> float:
@@ -489,7 +490,7 @@ def test_no_decision_compiles_after_warm_up() -> None:
     dispatchers = {name: f for name, f in vars(kernels).items() if hasattr(f, "signatures")}
     before = {name: set(f.signatures) for name, f in dispatchers.items()}
     for policy in ("none", "penalty", "hierarchical", "constrained"):
-        decider = make_policy(GuidanceConfig(policy=policy))
+        decider = make_policy(GuidanceConfig().with_guidance(policy=policy))
         for zones in ([], [CIRCLE], [ELLIPSE]):
             problem = make("exact", (4.0, -3.0), zones=zones)
             first = decider.decide(problem)
