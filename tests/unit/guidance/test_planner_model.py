@@ -48,13 +48,13 @@ def test_the_core_plans_with_its_model_wind_and_radar_height(model, slant) -> No
     d = core.decide(0.0, UAV, [])
     est = core.estimate(0.0)
     assert est is not None
-    cfg = core.config
-    expect = build_problem(0.0, UAV, est, [], dt=cfg.guidance.decision_period_s, horizon=cfg.guidance.horizon,
+    cfg, g = core.config, core.config.guidance
+    expect = build_problem(0.0, UAV, est, [], dt=g.decision_period_s, horizon=g.horizon,
                            limits=cfg.limits, radar=cfg.radar, model=model, wind=WIND,
                            height=120.0 if slant else 0.0)
     plan = np.concatenate(d.plan)
     assert d.info_gain == pytest.approx(expect.tracking_value(plan), rel=1e-12)
-    other = build_problem(0.0, UAV, est, [], dt=cfg.guidance.decision_period_s, horizon=cfg.guidance.horizon,
+    other = build_problem(0.0, UAV, est, [], dt=g.decision_period_s, horizon=g.horizon,
                           limits=cfg.limits, radar=cfg.radar, model=model, wind=WIND,
                           height=0.0 if slant else 120.0)
     assert d.info_gain != pytest.approx(other.tracking_value(plan), rel=1e-6)
