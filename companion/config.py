@@ -4,7 +4,8 @@ Every setting is declared once, in the :func:`~companion.types.section` class of
 code that uses it (default, bounds, description): the radar model and the tracker in
 :mod:`companion.estimation`, the vehicle limits in :mod:`companion.types`, the
 guidance settings in :mod:`companion.guidance.settings` and each policy's own
-parameters in its module; the service's own settings below. :class:`FieldConfig`
+parameters in its module, the fallback in :mod:`companion.guidance.fallback`; the
+service's own settings below. :class:`FieldConfig`
 assembles them, and the settings table of ``docs/field-config.md`` is generated from
 them (``python -m companion.config --markdown``), so an empty file or no file at all
 is a valid configuration. Models are strict (unknown keys are errors) and frozen.

@@ -1,10 +1,10 @@
 """The field config's ``guidance`` section, declared once.
 
 :class:`GuidanceFields` holds the settings every policy shares; the section the field
-config reads, :func:`guidance_section`, adds one sub-section per registered policy
-that has parameters (``guidance.penalty``, ``guidance.hierarchical``,
-``guidance.constrained``), each the policy's own parameter class, so a new policy
-brings its settings with it.
+config reads (``GuidanceSection``, built beside the policy registry in
+:mod:`companion.guidance.policies`) adds one sub-section per registered policy that has
+parameters (``guidance.penalty``, ``guidance.hierarchical``, ``guidance.constrained``),
+each the policy's own parameter class, so a new policy brings its settings with it.
 """
 
 from __future__ import annotations
