@@ -4,7 +4,8 @@ Every setting is declared once, in the :func:`~companion.types.section` class of
 code that uses it (default, bounds, description): the radar model and the tracker in
 :mod:`companion.estimation`, the vehicle limits in :mod:`companion.types`, the
 guidance settings in :mod:`companion.guidance.settings` and each policy's own
-parameters in its module; the service's own settings below. :class:`FieldConfig`
+parameters in its module, the fallback in :mod:`companion.guidance.fallback`; the
+service's own settings below. :class:`FieldConfig`
 assembles them, and the settings table of ``docs/field-config.md`` is generated from
 them (``python -m companion.config --markdown``), so an empty file or no file at all
 is a valid configuration. Models are strict (unknown keys are errors) and frozen.
@@ -33,7 +34,7 @@ from companion.frames import LocalFrame
 from companion.guidance import GuidanceConfig, GuidanceSection
 from companion.guidance.fallback import FallbackSettings
 from companion.mavlink.streams import MAX_ASKS, WINDOW_S
-from companion.types import VehicleSection, section
+from companion.types import VehicleSection, not_below, one_of, section
 from companion.vehicle.beacon import TargetSection
 
 __all__ = [
@@ -170,13 +171,7 @@ class ObstaclesSection:
                                   "not refreshed for this long (autopilot clock) is forgotten; "
                                   "fence zones stay.")
 
-    @field_validator("adsb_danger_radius_m")
-    @classmethod
-    def _danger_outside(cls, v: float, info: ValidationInfo) -> float:
-        prot = info.data.get("adsb_protection_radius_m")
-        if prot is not None and v < prot:
-            raise ValueError("adsb_danger_radius_m must not be below adsb_protection_radius_m")
-        return v
+    _danger_outside = not_below("adsb_danger_radius_m", "adsb_protection_radius_m")
 
     @field_validator("adsb_receiver_sysids")
     @classmethod
@@ -197,22 +192,6 @@ class SetpointsSection:
                               "once it is older than T + this (decisions stopped, e.g. no "
                               "positions): ArduPlane's own 3 s timeout then hands it to its "
                               "own navigation, which circles the guided waypoint.")
-
-
-@section
-class FallbackSection:
-    """The companion's own fallback: where ArduPlane circles once no bank is forced (the
-    companion silent or dead, or the target lost)."""
-
-    reposition: bool = Field(default=True, description="While commanding, keep ArduPlane's "
-                             "guided waypoint (MAV_CMD_DO_REPOSITION) on a safe loiter point "
-                             "near the target estimate, outside every danger zone by the "
-                             "loiter radius plus `guidance.margin_m`; on target lost, release "
-                             "the bank and loiter there. `false`: ArduPlane circles where "
-                             "GUIDED was entered, and a lost target is flown wings level.")
-    loiter_radius_m: float = Field(default=60.0, gt=0, le=5000, description="m, the loiter "
-                                   "radius sent with the point (ArduPlane's WP_LOITER_RAD "
-                                   "default).")
 
 
 @section
@@ -245,13 +224,7 @@ class LoggingSection:
                                      "terminal, the status line is logged this often instead "
                                      "of refreshed in place.")
 
-    @field_validator("level")
-    @classmethod
-    def _level(cls, v: str) -> str:
-        up = v.upper()
-        if up not in _LOG_LEVELS:
-            raise ValueError(f"unknown level {v!r} (one of {', '.join(_LOG_LEVELS)})")
-        return up
+    _level = one_of("level", _LOG_LEVELS, "level", fold=str.upper)
 
 
 class FieldConfig(BaseModel):
@@ -265,7 +238,7 @@ class FieldConfig(BaseModel):
     tracker: TrackerConfig = Field(default_factory=TrackerConfig)
     obstacles: ObstaclesSection = Field(default_factory=ObstaclesSection)
     setpoints: SetpointsSection = Field(default_factory=SetpointsSection)
-    fallback: FallbackSection = Field(default_factory=FallbackSection)
+    fallback: FallbackSettings = Field(default_factory=FallbackSettings)
     origin: OriginSection | None = Field(default=None, description="Local NED origin `{lat_deg, "
                                          "lon_deg, alt_m}`. `null`: the autopilot's "
                                          "HOME_POSITION, else its first position. It never "
@@ -282,12 +255,10 @@ class FieldConfig(BaseModel):
         return v
 
     def guidance_config(self) -> GuidanceConfig:
-        """The :class:`GuidanceConfig` the service (and an equivalent campaign) runs with."""
-        return GuidanceConfig.from_settings(self.guidance, self.vehicle, self.radar, self.tracker)
-
-    def fallback_settings(self) -> FallbackSettings:
-        """The decision step's :class:`FallbackSettings`."""
-        return FallbackSettings(self.fallback.reposition, self.fallback.loiter_radius_m)
+        """The :class:`GuidanceConfig` the decision step of the service (and of an
+        equivalent campaign) runs with."""
+        return GuidanceConfig.from_settings(self.guidance, self.vehicle, self.radar,
+                                            self.tracker, self.fallback)
 
 
 def parse_yaml(text: str, source: str) -> Any:

@@ -27,6 +27,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from companion.cli_common import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILURE,
+    add_config_arguments,
+    add_verbosity_argument,
+    configure_logging,
+    fail,
+)
 from companion.config import FieldConfig, load_config
 from companion.decision_log import read_decisions
 from companion.errors import ConfigError, GuidanceError
@@ -320,9 +328,7 @@ def plot_trajectory(decisions: Sequence[Mapping[str, Any]], path: Path, *,
             last[int(z["id"])] = z
             tracks.setdefault(int(z["id"]), []).append((z["east"], z["north"]))
     for zid, z in last.items():
-        add_zone(ax, float(z["north"]), float(z["east"]), float(z["r_danger"]),
-                 float(z["r_nofly"]), minor_ratio=float(z.get("minor_ratio") or 1.0),
-                 orientation=math.radians(float(z.get("orientation_deg") or 0.0)))
+        add_zone(ax, z)
         pts = tracks[zid]
         if len(set(pts)) > 1:
             ax.plot([p[0] for p in pts], [p[1] for p in pts], ":", color="tab:red", lw=1)
@@ -339,8 +345,6 @@ def plot_trajectory(decisions: Sequence[Mapping[str, Any]], path: Path, *,
 
 
 def demo_parser() -> argparse.ArgumentParser:
-    from companion.cli import add_config_arguments, add_verbosity_argument
-
     p = argparse.ArgumentParser(
         prog="companion demo",
         description="Run the bundled sim autopilot and the companion over loopback UDP; "
@@ -363,8 +367,6 @@ def demo_parser() -> argparse.ArgumentParser:
 
 def demo_main(argv: Sequence[str]) -> int:
     """``companion demo ...``; exit 0 ok, 2 bad input, 1 the run failed."""
-    from companion.cli import EXIT_BAD_INPUT, EXIT_FAILURE, _fail, configure_logging
-
     args = demo_parser().parse_args(argv)
     configure_logging(logging.INFO, args.verbose)
     options = DemoOptions(
@@ -374,8 +376,8 @@ def demo_main(argv: Sequence[str]) -> int:
     try:
         result = asyncio.run(run_demo(options))
     except ConfigError as exc:
-        _fail("companion demo", exc, EXIT_BAD_INPUT)
+        fail("companion demo", exc, EXIT_BAD_INPUT)
     except (GuidanceError, OSError) as exc:
-        _fail("companion demo", exc, EXIT_FAILURE)
+        fail("companion demo", exc, EXIT_FAILURE)
     log_summary(result)
     return result.exit_code

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.decision_log import DecisionRecord
+from companion.decision_log import DecisionRecord, zone_to_json
 from companion.guidance import GuidanceConfig
 from companion.guidance.fallback import FallbackSettings
 from companion.loop import DecisionLoop
@@ -65,8 +65,9 @@ def guidance_config_for(
     give it), the given policy, and — when no base is given — the scenario's obstacle
     sensor range."""
     if base is None:
-        base = GuidanceConfig(sensor_range=scenario.obstacle_detection_range_m)
-    return replace(base, policy=policy, limits=scenario.uav.limits.to_limits(),
+        base = GuidanceConfig().with_guidance(
+            sensor_range_m=scenario.obstacle_detection_range_m)
+    return replace(base.with_guidance(policy=policy), limits=scenario.uav.limits.to_limits(),
                    radar=radar_model_for(scenario))
 
 
@@ -77,12 +78,13 @@ class SimVehicle(VehiclePort):
     decision loop reads it and commands the world's GUIDED mode machine.
     """
 
-    def __init__(self, world: World, modes: GuidedModeMachine) -> None:
+    def __init__(self, world: World, modes: GuidedModeMachine, *,
+                 loiter_radius_m: float = FallbackSettings().loiter_radius_m) -> None:
         self.world = world
         self.modes = modes
         self.frame = world.scenario.origin.frame
         self.altitude = world.scenario.uav.altitude_m
-        self.loiter_radius_m = FallbackSettings().loiter_radius_m
+        self.loiter_radius_m = loiter_radius_m  # sent with each loiter point, as the wire
         self._fixes: list[RadarFix] = []
         self._zones: tuple[Zone, ...] = ()
         self._sample: StateSample | None = None
@@ -254,11 +256,11 @@ def run_one(
     world = World(scenario, seed, physics_rate_hz)
     modes = mode_machine_for(world, scenario.uav.speed)
     airframe = GuidedAirframe(world, modes)
-    vehicle = SimVehicle(world, modes)
+    vehicle = SimVehicle(world, modes, loiter_radius_m=cfg.fallback.loiter_radius_m)
     records: list[DecisionRecord] = []
     step = DecisionStep(cfg)
     loop = DecisionLoop(step, vehicle, sinks=(records.append,))
-    schedule = DecisionSchedule(world, cfg.decision_period)
+    schedule = DecisionSchedule(world, cfg.guidance.decision_period_s)
     vehicle.report_policy(step.policy_name)
     nees: list[float] = []
     for t in schedule.instants():
@@ -287,12 +289,7 @@ def run_one(
         estimates=[(n, e) for _, n, e in vehicle.estimates],
         modes=[r.policy_mode for r in records],
         banks=banks,
-        zones=[{"north": z.north, "east": z.east, "r_nofly": z.r_nofly,
-                "r_danger": z.r_danger, "vel_north": z.vel_north, "vel_east": z.vel_east,
-                "minor_ratio": z.minor_ratio, "orientation": z.orientation,
-                "vertices": None if z.vertices is None else [list(v) for v in z.vertices],
-                "inclusion": z.inclusion}
-               for z in world.zones],
+        zones=[zone_to_json(z) for z in world.zones],
     )
 
 
