@@ -41,12 +41,13 @@ import companion.service; rows.append(("companion modules", rss()))
 if kernels.AVAILABLE:
     import numpy as np
     h, n = 2, 4
-    st = np.zeros(kernels.STATE_SIZE)
-    st[[kernels.V0, kernels.DT, kernels.LO, kernels.HI, kernels.SCALE]] = (
+    ix = kernels.layout
+    st = np.zeros(ix.STATE_SIZE)
+    st[[ix.V0, ix.DT, ix.LO, ix.HI, ix.SCALE]] = (
         20.0, 1.0, 12.0, 30.0, 100.0)
     targets = np.zeros((h + 2, 2))
-    centres, maps = kernels.empty_zones(h)
-    kernels.objective(np.zeros(n), st, targets, centres, maps, np.empty(n), True)
+    centres, maps = ix.empty_zones(h)
+    kernels.objective.objective(np.zeros(n), st, targets, centres, maps, np.empty(n), True)
     rows.append(("first kernel (JIT runtime)", rss()))
     kernels.warm_up()
     rows.append(("every kernel (warm_up)", rss()))

@@ -38,7 +38,8 @@ from collections.abc import Sequence
 
 from companion.frames import LocalFrame
 from companion.maths.angles import wrap_pi
-from companion.maths.models import G, clamp
+from companion.maths.exact_step import G
+from companion.maths.models import clamp
 from companion.mavlink import constants as mav
 from companion.mavlink.messages import f32
 from sim_autopilot.fence import SimFence

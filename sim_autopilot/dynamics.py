@@ -35,7 +35,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from companion.maths.angles import wrap_pi
-from companion.maths.models import G, clamp
+from companion.maths.exact_step import G
+from companion.maths.models import clamp
 from companion.types import UAVState, VehicleLimits
 from sim_autopilot.params import autopilot_params
 from sim_autopilot.scenario import Scenario

@@ -31,7 +31,8 @@ from pathlib import Path
 from companion.errors import ConfigError
 from companion.frames import LocalFrame
 from companion.maths.angles import wrap_pi
-from companion.maths.models import G, clamp
+from companion.maths.exact_step import G
+from companion.maths.models import clamp
 from companion.types import UAVState, VehicleLimits
 from sim_autopilot.dynamics import ArduPlaneTuning
 

@@ -25,7 +25,8 @@ import math
 from dataclasses import dataclass
 
 from companion.maths.angles import wrap_pi
-from companion.maths.models import G, clamp
+from companion.maths.exact_step import G
+from companion.maths.models import clamp
 
 #: ArduPlane runs ``navigate()`` (and so ``update_loiter()``) at 10 Hz.
 NAV_PERIOD_S = 0.1

@@ -31,6 +31,8 @@ from companion.estimation import RadarModel
 from companion.guidance.settings import Objective
 from companion.maths import kernels
 from companion.maths.adjoint import Path, backward, forward, information
+from companion.maths.kernels import layout
+from companion.maths.kernels.objective import objective as compiled_objective
 from companion.maths.models import air_relative
 from companion.maths.trajectory import NO_WIND, Model, Rollout, Wind, rollout
 from companion.types import FloatArray, TargetEstimate, UAVState, VehicleLimits, Zone
@@ -144,18 +146,18 @@ class DecisionProblem(AvoidanceProblem):
 
     def _kernel_state(self, penalty: tuple[float, float, float, float]) -> FloatArray:
         air, r = self.air, self.radar
-        st = np.zeros(kernels.STATE_SIZE)
-        st[[kernels.N0, kernels.E0, kernels.V0, kernels.TH0]] = (air.north, air.east,
+        st = np.zeros(layout.STATE_SIZE)
+        st[[layout.N0, layout.E0, layout.V0, layout.TH0]] = (air.north, air.east,
                                                                  air.speed, air.course)
-        st[[kernels.DT, kernels.LO, kernels.HI]] = (self.dt, self.limits.speed_min,
+        st[[layout.DT, layout.LO, layout.HI]] = (self.dt, self.limits.speed_min,
                                                     self.limits.speed_max)
-        st[[kernels.WN, kernels.WE]] = self.wind
-        st[[kernels.SR, kernels.SP, kernels.RF]] = (r.sigma_r, r.sigma_phi, r.r_floor)
-        st[[kernels.G11, kernels.G12, kernels.G22]] = self.prior
-        st[kernels.HEIGHT] = self.height
-        st[[kernels.ALPHA, kernels.C1, kernels.C2, kernels.SCALE]] = penalty
-        st[kernels.EXACT] = 1.0 if self.model == "exact" else 0.0
-        st[kernels.AOPT] = 1.0 if self.objective == "a-optimal" else 0.0
+        st[[layout.WN, layout.WE]] = self.wind
+        st[[layout.SR, layout.SP, layout.RF]] = (r.sigma_r, r.sigma_phi, r.r_floor)
+        st[[layout.G11, layout.G12, layout.G22]] = self.prior
+        st[layout.HEIGHT] = self.height
+        st[[layout.ALPHA, layout.C1, layout.C2, layout.SCALE]] = penalty
+        st[layout.EXACT] = 1.0 if self.model == "exact" else 0.0
+        st[layout.AOPT] = 1.0 if self.objective == "a-optimal" else 0.0
         return st
 
     def path(self, z: FloatArray) -> Path:
@@ -178,8 +180,8 @@ class DecisionProblem(AvoidanceProblem):
         """The tracking objective at controls ``z`` and its gradient wrt ``z`` (adjoint)."""
         if self.compiled:
             grad = np.empty(z.shape[0])
-            val = kernels.objective(_writable(z), self.kernel_state(),
-                                    self.target_positions, *kernels.empty_zones(self.horizon), grad,
+            val = compiled_objective(_writable(z), self.kernel_state(),
+                                    self.target_positions, *layout.empty_zones(self.horizon), grad,
                                     True)
             return val, grad
         path = self.path(z)
@@ -188,9 +190,9 @@ class DecisionProblem(AvoidanceProblem):
 
     def tracking_value(self, z: FloatArray) -> float:
         if self.compiled:
-            return float(kernels.objective(_writable(z), self.kernel_state(),
+            return float(compiled_objective(_writable(z), self.kernel_state(),
                                            self.target_positions,
-                                           *kernels.empty_zones(self.horizon), _NO_GRAD,
+                                           *layout.empty_zones(self.horizon), _NO_GRAD,
                                            False))
         return self.information(self.path(z), want_grad=False)[0]
 

@@ -17,8 +17,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from companion.maths.arcs import Step, exact_step
-from companion.maths.models import G, air_relative
+from companion.maths.exact_step import G, Step, exact_step
+from companion.maths.models import air_relative
 from companion.types import UAVState
 
 

@@ -22,34 +22,30 @@ A step that reaches the speed limit is a ramp then a constant-speed arc.
 
 :func:`exact_steps` evaluates steps for arrays of ``(v0, a, b, tau)`` with the partial
 derivatives wrt ``(v0, a, b)`` that the rollout's forward-mode Jacobian and the
-adjoint pass chain together; :func:`exact_step` is the same for one step in plain
-floats (the scalar passes); :func:`exact_rollout` chains steps over a horizon and
+adjoint pass chain together; :func:`companion.maths.exact_step.exact_step` is the same
+for one step in plain floats (the scalar passes, and the compiled kernels);
+:func:`exact_rollout` chains steps over a horizon and
 :func:`exact_arcs` samples points inside them (the steps cut short).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from companion.maths import kernels
-from companion.maths.models import G
+from companion.maths.exact_step import LOG_SERIES, PHI_SERIES, G, exact_step
 from companion.types import FloatArray
 
 ComplexArray = NDArray[np.complex128]
-
-_PHI_SERIES = kernels.PHI_SERIES  # |w| below which phi1, phi1' are summed as series
-_LOG_SERIES = kernels.LOG_SERIES  # |x| below which ln(1 + x)/x and its derivative too
 
 
 def phi1(w: ComplexArray) -> tuple[ComplexArray, ComplexArray]:
     """``(e^w - 1) / w`` and its derivative ``(e^w - phi1(w)) / w``, series near 0."""
     x, y = w.real, w.imag
     em1 = np.expm1(x) * np.cos(y) - 2.0 * np.sin(0.5 * y) ** 2 + 1j * np.exp(x) * np.sin(y)
-    small = np.abs(w) < _PHI_SERIES
+    small = np.abs(w) < PHI_SERIES
     ws = np.where(small, 1.0, w)
     f = np.where(small, 1.0 + w * (1 / 2 + w * (1 / 6 + w * (1 / 24 + w * (1 / 120
                                                                         + w / 720)))), em1 / ws)
@@ -60,7 +56,7 @@ def phi1(w: ComplexArray) -> tuple[ComplexArray, ComplexArray]:
 
 def log_ratio(x: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``ln(1 + x) / x`` and its derivative, series near 0 (``x > -1``)."""
-    small = np.abs(x) < _LOG_SERIES
+    small = np.abs(x) < LOG_SERIES
     xs = np.where(small, 1.0, x)
     lp = np.log1p(np.where(small, 0.0, x))
     f = np.where(small, 1.0 - x * (1 / 2 - x * (1 / 3 - x / 4)), lp / xs)
@@ -239,14 +235,3 @@ def exact_arcs(
     dmove[idx, :, idx] += st.d_move[:h, :, 1]
     dmove[idx, :, h + idx] += st.d_move[:h, :, 2] * (G * (1.0 + tb[:h] * tb[:h]))[:, None]
     return pts, dpos[:h + 1, None, :] + rot[..., None] * dmove
-
-
-#: One exact step, scalar: (move, turn, end speed, d move, d turn, d speed), the
-#: derivatives wrt (v0, a, b).
-Step = tuple[complex, float, float, tuple[complex, complex, complex],
-             tuple[float, float, float], tuple[float, float, float]]
-
-
-#: One exact step in plain floats (the optimisers' scalar passes: numpy costs more than
-#: the arithmetic on a handful of numbers): :func:`companion.maths.kernels.exact_step`.
-exact_step: Callable[[float, float, float, float, float, float], Step] = kernels.exact_step

@@ -32,12 +32,13 @@ import numpy as np
 from companion.types import FloatArray
 
 
-def fim_increment(
-    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0,
-    height: float = 0.0,
-) -> FloatArray:
-    """dG of (9) for relative positions ``rel`` (shape (N, 2)) -> (N, 3) as (g11, g12, g22);
-    slant geometry from a radar ``height`` m above the target's ground (0: planar)."""
+def _coefficients(
+    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float, height: float,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """What dG (9)-(11) and its gradient are built of: ``x, y`` (north, east of
+    ``rel``), ``s = x^2 + y^2 + r_floor^2``, ``q = s + height^2`` and the weights
+    ``a2 = (4 + 1/sigma_r^2) / q^2`` of dG_r and ``a3 = 1 / (sigma_phi^2 q s^2)`` of
+    dG_phi."""
     x = rel[..., 0]
     y = rel[..., 1]
     s = x * x + y * y + r_floor * r_floor
@@ -46,6 +47,16 @@ def fim_increment(
     kp = 1.0 / (sigma_phi * sigma_phi)
     a2 = kr / (q * q)
     a3 = kp / (q * s * s)
+    return x, y, s, q, a2, a3
+
+
+def fim_increment(
+    rel: FloatArray, sigma_r: float, sigma_phi: float, r_floor: float = 0.0,
+    height: float = 0.0,
+) -> FloatArray:
+    """dG of (9) for relative positions ``rel`` (shape (N, 2)) -> (N, 3) as (g11, g12, g22);
+    slant geometry from a radar ``height`` m above the target's ground (0: planar)."""
+    x, y, _, _, a2, a3 = _coefficients(rel, sigma_r, sigma_phi, r_floor, height)
     g11 = a2 * x * x + a3 * y * y
     g12 = (a2 - a3) * x * y
     g22 = a2 * y * y + a3 * x * x
@@ -57,14 +68,7 @@ def fim_increment_grad(
     height: float = 0.0,
 ) -> FloatArray:
     """d(dG)/d(rel): shape (N, 3, 2), components (g11, g12, g22) by (x, y)."""
-    x = rel[..., 0]
-    y = rel[..., 1]
-    s = x * x + y * y + r_floor * r_floor
-    q = s + height * height
-    kr = 4.0 + 1.0 / (sigma_r * sigma_r)
-    kp = 1.0 / (sigma_phi * sigma_phi)
-    a2 = kr / (q * q)
-    a3 = kp / (q * s * s)
+    x, y, s, q, a2, a3 = _coefficients(rel, sigma_r, sigma_phi, r_floor, height)
     # d a2 / dx = -b2 x and d a3 / dx = -b3 x (the same with y)
     b2 = 4.0 * a2 / q
     b3 = 2.0 * a3 * (1.0 / q + 2.0 / s)

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from companion.maths.jit import shared
 from companion.types import FloatArray
 
 
@@ -26,6 +27,7 @@ def ellipse_map(a: float, b: float, orientation: float) -> FloatArray:
     return np.diag([1.0 / a, 1.0 / b]) @ rot
 
 
+@shared
 def cone_holds(closing: float, speed: float, d: float) -> bool:
     """The collision cone of the unit circle seen from distance ``d > 1``: the relative
     velocity (of norm ``speed``, with ``closing`` its component towards the centre times
@@ -36,6 +38,36 @@ def cone_holds(closing: float, speed: float, d: float) -> bool:
     # angle < asin(1/d)  <=>  cos(angle) > cos(asin(1/d)) = sqrt(1 - 1/d^2)
     return cos_angle > math.sqrt(1.0 - 1.0 / (d * d))
 
+
+
+@shared
+def ellipse_first_order(a00: float, a01: float, a10: float, a11: float, rx: float,
+                        ry: float) -> tuple[float, float, float, float, float, float, float]:
+    """The first-order (Sampson) distance from the offset ``(rx, ry)`` to the ellipse of
+    unit map ``A = [[a00, a01], [a10, a11]]``: ``(d, gx, gy, gn, qx, qy, rho)`` with
+    ``q = A r``, ``rho = |q|``, ``g = grad rho = A^T q / rho``, ``gn = |g|`` and
+    ``d = (rho - 1) / gn`` (exact for a circle). The penalty (16) of both the Python
+    zones and the compiled kernels."""
+    qx = a00 * rx + a01 * ry
+    qy = a10 * rx + a11 * ry
+    rho = max(math.hypot(qx, qy), 1e-9)
+    gx = (a00 * qx + a10 * qy) / rho
+    gy = (a01 * qx + a11 * qy) / rho
+    gn = max(math.hypot(gx, gy), 1e-12)
+    return (rho - 1.0) / gn, gx, gy, gn, qx, qy, rho
+
+
+@shared
+def ellipse_first_order_gradient(a00: float, a01: float, a10: float, a11: float, gx: float,
+                                 gy: float, gn: float, rho: float) -> tuple[float, float]:
+    """The exact gradient of :func:`ellipse_first_order`'s ``d = (rho - 1) / |g|``:
+    ``g / |g| - (rho - 1) / |g|^2 grad |g|``, where ``grad |g| = (M g - |g|^2 g) /
+    (rho |g|)`` with ``M = A^T A`` (0 for a circle)."""
+    m00, m01, m11 = a00 * a00 + a10 * a10, a00 * a01 + a10 * a11, a01 * a01 + a11 * a11
+    g2 = gn * gn
+    k = (rho - 1.0) / (g2 * rho * gn)
+    return (gx / gn - k * (m00 * gx + m01 * gy - g2 * gx),
+            gy / gn - k * (m01 * gx + m11 * gy - g2 * gy))
 
 def ellipse_distance(a: float, b: float, u: float, w: float) -> float:
     """Unsigned distance from (u, w) to the ellipse u^2/a^2 + w^2/b^2 = 1 (a >= b > 0).

@@ -17,9 +17,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from companion.maths.angles import wrap_pi
+from companion.maths.arcs import exact_steps
+from companion.maths.exact_step import G
 from companion.types import Control, FloatArray, UAVState, VehicleLimits
-
-G = 9.80665  # m/s^2, standard gravity
 
 
 def clamp(x: float, lo: float, hi: float) -> float:
@@ -65,8 +65,6 @@ def kinematics(
     step (:func:`companion.maths.arcs.exact_steps`); with a ``wind``, speed and course are
     air-relative and the position drifts by ``wind * dt``."""
     if model == "exact":
-        from companion.maths.arcs import exact_steps  # arcs imports G from here
-
         st = exact_steps(np.maximum(speed, 1e-3), accel, np.multiply(G, np.tan(bank)), dt,
                          limits.speed_min, limits.speed_max, grad=False)
         d = np.exp(1j * np.asarray(course, dtype=float)) * st.move

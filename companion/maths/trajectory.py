@@ -26,7 +26,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from companion.maths.arcs import exact_arcs, exact_rollout
-from companion.maths.models import G, air_relative, kinematics
+from companion.maths.exact_step import G
+from companion.maths.models import air_relative, kinematics
 from companion.types import FloatArray, UAVState, VehicleLimits
 
 #: The planner's step (``guidance.model``): (1) as printed, or bank and acceleration

@@ -25,7 +25,7 @@ import numpy as np
 
 from companion.frames import LocalFrame
 from companion.maths.angles import wrap_pi
-from companion.maths.models import G
+from companion.maths.exact_step import G
 from companion.mavlink import constants as mc
 from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
 

@@ -9,7 +9,7 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from companion.maths.models import G
+from companion.maths.exact_step import G
 from companion.types import FloatArray, UAVState, VehicleLimits
 
 

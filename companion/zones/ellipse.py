@@ -13,7 +13,13 @@ import math
 
 import numpy as np
 
-from companion.maths.geometry import cone_holds, ellipse_map, ellipse_signed_distance
+from companion.maths.geometry import (
+    cone_holds,
+    ellipse_first_order,
+    ellipse_first_order_gradient,
+    ellipse_map,
+    ellipse_signed_distance,
+)
 from companion.types import FloatArray, Zone
 from companion.zones.base import ZoneShape
 
@@ -89,26 +95,15 @@ class Ellipse(ZoneShape):
 
     def approx_distance(self, rx: float, ry: float) -> tuple[float, float, float, float]:
         a00, a01, a10, a11 = self._m
-        qx = a00 * rx + a01 * ry
-        qy = a10 * rx + a11 * ry
-        rho = max(math.hypot(qx, qy), 1e-9)
-        gx = (a00 * qx + a10 * qy) / rho
-        gy = (a01 * qx + a11 * qy) / rho
-        gn = max(math.hypot(gx, gy), 1e-12)
-        return (rho - 1.0) / gn, gx, gy, gn
+        d, gx, gy, gn, _, _, _ = ellipse_first_order(a00, a01, a10, a11, rx, ry)
+        return d, gx, gy, gn
 
     def distance_and_gradient(self, rx: float, ry: float) -> tuple[float, float, float]:
         """The Sampson distance ``d = (rho - 1) / |g|`` (``g = grad rho``) and its exact
-        gradient ``g / |g| - (rho - 1) / |g|^2 grad |g|``, where ``grad |g| = (M g -
-        |g|^2 g) / (rho |g|)`` with ``M = A^T A`` (0 for a circle)."""
+        gradient (:func:`~companion.maths.geometry.ellipse_first_order_gradient`)."""
         a00, a01, a10, a11 = self._m
-        d, gx, gy, gn = self.approx_distance(rx, ry)
-        rho = max(math.hypot(a00 * rx + a01 * ry, a10 * rx + a11 * ry), 1e-9)
-        m00, m01, m11 = a00 * a00 + a10 * a10, a00 * a01 + a10 * a11, a01 * a01 + a11 * a11
-        g2 = gn * gn
-        k = (rho - 1.0) / (g2 * rho * gn)
-        return (d, gx / gn - k * (m00 * gx + m01 * gy - g2 * gx),
-                gy / gn - k * (m01 * gx + m11 * gy - g2 * gy))
+        d, gx, gy, gn, _, _, rho = ellipse_first_order(a00, a01, a10, a11, rx, ry)
+        return (d, *ellipse_first_order_gradient(a00, a01, a10, a11, gx, gy, gn, rho))
 
     def closing_in_cone(self, rx: float, ry: float, vx: float, vy: float) -> bool:
         a00, a01, a10, a11 = self._m

@@ -19,6 +19,7 @@ from companion.guidance.problem import AvoidanceProblem, DecisionProblem, ZoneTr
 from companion.guidance.settings import GuidanceFields
 from companion.guidance.solvers import BOX_SOLVERS, SolverName
 from companion.maths import kernels
+from companion.maths.kernels.box_sqp import maximise
 from companion.types import Control, Decision, FloatArray, Mode
 
 #: A problem's objective as the compiled kernels take it: ``state``, zone ``centres``
@@ -105,8 +106,8 @@ class Policy(ABC):
 
         With ``kernel`` (the objective as the kernels' ``state``, zone ``centres`` and
         ``maps``, from a ``compiled`` policy), the whole search runs in one compiled call
-        (:func:`companion.maths.kernels.maximise`: the same starts, box-SQP), with half as
-        many iterations again, which cost a tenth as much there: at SLSQP's cap box-SQP
+        (:func:`~companion.maths.kernels.box_sqp.maximise`: the same starts, box-SQP), with
+        half as many iterations again, which cost a tenth as much there: at SLSQP's cap box-SQP
         stops short of SLSQP's mean objective, with 1.5x it passes it
         (benchmarks/decision_time.py, H = 5).
         """
@@ -117,10 +118,10 @@ class Policy(ABC):
             # a writable copy: numba types a read-only array apart (another compile)
             starts = (prims.copy() if warm is None
                       else np.vstack([np.clip(warm, lower, scale), prims]))
-            z, v = kernels.maximise(starts, warm is not None, self.starts,
-                                    self.compiled_skip_margin, scale, kernel[0],
-                                    problem.target_positions, kernel[1], kernel[2],
-                                    3 * self.iterations(problem) // 2, FTOL, GTOL)
+            z, v = maximise(starts, warm is not None, self.starts,
+                            self.compiled_skip_margin, scale, kernel[0],
+                            problem.target_positions, kernel[1], kernel[2],
+                            3 * self.iterations(problem) // 2, FTOL, GTOL)
             return np.asarray(z, dtype=float), float(v)
         scored = scored_starts(problem, warm, value, self.starts)
         best_z, best_v = scored[0]

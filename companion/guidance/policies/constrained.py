@@ -20,7 +20,8 @@ from companion.guidance.policies.base import (
 from companion.guidance.policies.escape import EscapeName, clearances, nearest_zone
 from companion.guidance.policies.tracking import TrackingPolicy
 from companion.guidance.problem import DecisionProblem, ZoneTrack, ellipse_maps
-from companion.maths import kernels
+from companion.maths.kernels.constrained_sqp import constrained_sqp
+from companion.maths.kernels.constraints import exact_constraints, start_clearances
 from companion.maths.trajectory import arc_points
 from companion.types import Decision, FloatArray, Mode, section
 
@@ -87,8 +88,8 @@ class ConstrainedPolicy(Policy):
             npts = problem.horizon + (problem.horizon + 1) * self.params.subpoints
             vals_out = np.empty(len(zones) * npts)
             jac_out = np.empty((len(zones) * npts, z.size))
-            kernels.exact_constraints(np.array(z, dtype=np.float64), problem.kernel_state(), c0,
-                                      maps, self.params.subpoints, vals_out, jac_out)
+            exact_constraints(np.array(z, dtype=np.float64), problem.kernel_state(), c0,
+                              maps, self.params.subpoints, vals_out, jac_out)
             self._memo = (key, vals_out, jac_out)
             return vals_out, jac_out
         ro = problem.rollout(z)
@@ -137,8 +138,8 @@ class ConstrainedPolicy(Policy):
         # Prefer feasible starts (clearance of all points, in one batch), then objective.
         packed = self._kernel_zones(problem, zones)
         if packed is not None:
-            worst = kernels.start_clearances(np.array(starts), problem.kernel_state(), *packed,
-                                             self.params.subpoints)
+            worst = start_clearances(np.array(starts), problem.kernel_state(), *packed,
+                                     self.params.subpoints)
         else:
             worst = clearances(problem, np.array(starts), self.params.subpoints,
                                zones).min(axis=1)
@@ -158,10 +159,11 @@ class ConstrainedPolicy(Policy):
                 ) -> tuple[float, FloatArray] | None:
         """The best feasible plan (value, z) refined from the ``ranked`` starts, None if
         none is, on the controls scaled to [-1, 1] by their limits as the other
-        policies: by the compiled SQP (:func:`companion.maths.kernels.constrained_sqp`)
-        where it serves (compiled, the exact model, ellipse zones), and by scipy's
-        SLSQP from a start where it does not or found no feasible plan (its QP has no
-        relaxation for contradicting linearised constraints; SLSQP's has). ``packed``:
+        policies: by the compiled SQP
+        (:func:`~companion.maths.kernels.constrained_sqp.constrained_sqp`) where it serves
+        (compiled, the exact model, ellipse zones), and by scipy's SLSQP from a start
+        where it does not or found no feasible plan (its QP has no relaxation for
+        contradicting linearised constraints; SLSQP's has). ``packed``:
         :meth:`_kernel_zones` of the zones."""
         lower, scale = bounds_arrays(problem)
         iters = 2 * self.iterations(problem)
@@ -186,7 +188,7 @@ class ConstrainedPolicy(Policy):
         for z0 in ranked:
             x = None
             if packed is not None:
-                x = feasible(kernels.constrained_sqp(
+                x = feasible(constrained_sqp(
                     np.ascontiguousarray(z0 / scale), scale, problem.kernel_state(),
                     problem.target_positions, *packed, self.params.subpoints, iters, 1e-6,
                     self.tolerance)[0])

@@ -12,7 +12,7 @@ from pydantic import Field
 from companion.guidance.policies.base import KernelArrays, Policy, as_decision, threat_ids
 from companion.guidance.problem import DecisionProblem, ellipse_maps
 from companion.maths.adjoint import Path, backward
-from companion.maths.kernels import empty_zones
+from companion.maths.kernels.layout import empty_zones
 from companion.types import Decision, FloatArray, Mode, section
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from companion.guidance.policies.base import Policy, as_decision, threat_ids
 from companion.guidance.problem import DecisionProblem
-from companion.maths.kernels import empty_zones
+from companion.maths.kernels.layout import empty_zones
 from companion.types import Decision, FloatArray, Mode
 
 

@@ -14,7 +14,7 @@ import pytest
 from companion.estimation import RadarModel
 from companion.guidance.policies import ConstrainedParams, ConstrainedPolicy
 from companion.guidance.problem import build_problem
-from companion.maths.models import G
+from companion.maths.exact_step import G
 from companion.maths.trajectory import arc_batch, arc_points, rollout, rollout_batch
 from companion.types import TargetEstimate, UAVState, VehicleLimits, Zone
 

@@ -17,8 +17,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.maths import adjoint
-from companion.maths.arcs import exact_step, exact_steps, next_speed
-from companion.maths.models import G, kinematics
+from companion.maths.arcs import exact_steps, next_speed
+from companion.maths.exact_step import G, exact_step
+from companion.maths.models import kinematics
 from companion.maths.trajectory import arc_batch, arc_points, rollout, rollout_batch
 from companion.types import UAVState, VehicleLimits
 from sim_autopilot.dynamics import VehicleDynamics

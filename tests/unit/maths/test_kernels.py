@@ -1,6 +1,7 @@
-"""The compiled kernels of the decision (companion/maths/kernels.py) against their Python
+"""The compiled kernels of the decision (companion/maths/kernels/) against their Python
 originals: the objective and its gradient (adjoint.py, PenaltyPolicy), the exact model's
-constraints (ConstrainedPolicy), the box-QP/SQP search, and the fallback without numba.
+constraints (ConstrainedPolicy), the box-QP/SQP search, and the fallback without numba
+(the QPs inside the searches: test_kernel_qps.py).
 
 Every comparison first asserts the compiled path really ran (``problem.compiled``,
 ``policy.compiled``), so a silent fallback cannot pass as agreement.
@@ -32,7 +33,7 @@ from companion.guidance.problem import DecisionProblem, build_problem
 from companion.guidance.settings import Objective
 from companion.maths import kernels
 from companion.maths.trajectory import Model, Wind
-from companion.testing.numeric import assert_box_qp_kkt, central_gradient, random_box_qps
+from companion.testing.numeric import central_gradient
 from companion.testing.processes import child_env
 from companion.types import Decision, FloatArray, TargetEstimate, UAVState, VehicleLimits, Zone
 
@@ -90,7 +91,7 @@ def assert_close(got: float | FloatArray, want: float | FloatArray, rel: float =
 
 def compiled_penalised(policy: PenaltyPolicy, problem: DecisionProblem
                        ) -> Callable[[FloatArray, bool], tuple[float, FloatArray]]:
-    """f_H by :func:`kernels.objective` on the arrays ``policy.kernel`` packs."""
+    """f_H by :func:`kernels.objective.objective` on the arrays ``policy.kernel`` packs."""
     packed = policy.kernel(problem)
     assert packed is not None
     state, centres, maps = packed
@@ -98,8 +99,8 @@ def compiled_penalised(policy: PenaltyPolicy, problem: DecisionProblem
 
     def fun(z: FloatArray, want_grad: bool = True) -> tuple[float, FloatArray]:
         grad = np.full(z.size, np.nan)
-        val = kernels.objective(z, state, problem.target_positions, centres, maps, grad,
-                                want_grad)
+        val = kernels.objective.objective(z, state, problem.target_positions, centres, maps,
+                                          grad, want_grad)
         return float(val), grad
     return fun
 
@@ -237,35 +238,10 @@ def test_start_clearances_equal_the_escape_clearances() -> None:
         packed = policy._kernel_zones(fast, list(fast.zones))
         assert packed is not None
         starts = np.array(list(controls(seed=29, count=8)))
-        got = kernels.start_clearances(starts, fast.kernel_state(), *packed, 4)
+        got = kernels.constraints.start_clearances(starts, fast.kernel_state(), *packed, 4)
         want = clearances(fast, starts, 4, list(fast.zones)).min(axis=1)
         assert_close(got, want)
         assert got.min() < 0.0 < got.max()  # both feasible and infeasible starts seen
-
-
-def test_ineq_qp_kkt_on_random_problems() -> None:
-    """The Goldfarb-Idnani QP: primal feasibility, dual feasibility, stationarity and
-    complementarity on random strictly convex QPs with a feasible point."""
-    rng = np.random.default_rng(7)
-    for _ in range(200):
-        n, m = int(rng.integers(1, 12)), int(rng.integers(1, 60))
-        a = rng.normal(size=(n, n))
-        hess = a @ a.T + 0.1 * np.eye(n)
-        g = rng.normal(size=n) * 3.0
-        normals = rng.normal(size=(m, n))
-        rhs = normals @ rng.normal(size=n) - rng.uniform(0.0, 2.0, m)
-        d, lam, ok = kernels.ineq_qp(hess, g, normals, rhs)
-        assert ok
-        slack = normals @ d - rhs
-        assert slack.min() > -1e-8 and lam.min() >= 0.0
-        np.testing.assert_allclose(hess @ d + g, normals.T @ lam, atol=1e-7)
-        assert np.abs(lam * slack).max() < 1e-7
-
-
-def test_ineq_qp_reports_contradicting_constraints() -> None:
-    d, _, ok = kernels.ineq_qp(np.eye(2), np.zeros(2), np.array([[1.0, 0.0], [-1.0, 0.0]]),
-                               np.array([1.0, 0.0]))  # d0 >= 1 and d0 <= 0
-    assert not ok and np.all(np.isfinite(d))
 
 
 def test_constrained_sqp_reaches_slsqps_objective_feasibly() -> None:
@@ -280,9 +256,9 @@ def test_constrained_sqp_reaches_slsqps_objective_feasibly() -> None:
     lower, scale = policy_base.bounds_arrays(problem)
     ours, theirs = [], []
     for z0 in policy_base.candidate_starts(problem, None):
-        u, fmin, ok = kernels.constrained_sqp(z0 / scale, scale, problem.kernel_state(),
-                                              problem.target_positions, *packed, 4, 120,
-                                              1e-6, 1e-4)
+        u, fmin, ok = kernels.constrained_sqp.constrained_sqp(
+            z0 / scale, scale, problem.kernel_state(), problem.target_positions, *packed, 4,
+            120, 1e-6, 1e-4)
         policy._memo = None
         worst = float(policy.constraints(problem, list(problem.zones), u * scale)[0].min())
         assert ok == (worst >= -1e-4)
@@ -307,46 +283,6 @@ def test_constrained_sqp_reaches_slsqps_objective_feasibly() -> None:
 
 
 # ------------------------------------------------------------------ the box solvers
-def test_box_qp_kkt_on_random_problems() -> None:
-    """kernels.box_qp's step satisfies the box QP's KKT conditions and reports ok."""
-    for hess, g, lower, upper in random_box_qps(seed=3):
-        d, ok = kernels.box_qp(hess, g, lower, upper)
-        assert ok
-        assert_box_qp_kkt(hess, g, lower, upper, d)
-
-
-def test_box_qp_refuses_an_indefinite_hessian() -> None:
-    """An indefinite model is reported (ok False, a finite step), not divided by."""
-    hess = np.array([[1.0, 0.0, 0.0], [0.0, -2.0, 0.5], [0.0, 0.5, 1.0]])
-    d, ok = kernels.box_qp(hess, np.array([0.3, -0.2, 0.1]), -np.ones(3), np.ones(3))
-    assert not ok
-    assert np.all(np.isfinite(d))
-
-
-def test_cholesky_solve_on_free_sets_shifts_and_indefinite_matrices() -> None:
-    """_cholesky_solve solves the free block (zeros elsewhere), survives a singular
-    positive semi-definite block by its shift, and refuses an indefinite one."""
-    rng = np.random.default_rng(8)
-    m = rng.normal(size=(6, 6))
-    a = m @ m.T + np.eye(6)
-    b = rng.normal(size=6)
-    free = np.array([True, False, True, True, False, True])
-    x, ok = kernels._cholesky_solve(a, b, free)
-    assert ok
-    assert np.all(x[~free] == 0.0)
-    np.testing.assert_allclose(x[free], np.linalg.solve(a[np.ix_(free, free)], b[free]),
-                               rtol=1e-12)
-    x, ok = kernels._cholesky_solve(a, b, np.zeros(6, dtype=np.bool_))
-    assert ok and np.all(x == 0.0)
-    singular = np.ones((2, 2))  # rank one: the second pivot is 0 by rounding
-    x, ok = kernels._cholesky_solve(singular, np.array([1.0, 1.0]), np.ones(2, np.bool_))
-    assert ok and np.all(np.isfinite(x))
-    np.testing.assert_allclose(singular @ x, [1.0, 1.0], atol=1e-6)
-    indefinite = np.array([[1.0, 2.0], [2.0, 1.0]])
-    x, ok = kernels._cholesky_solve(indefinite, np.array([1.0, 1.0]), np.ones(2, np.bool_))
-    assert not ok and np.all(np.isfinite(x))
-
-
 def test_box_sqp_and_maximise_stay_finite_on_a_degenerate_problem() -> None:
     """With the target on the UAV's own path (r -> r_floor: the r^-6 objective's
     curvature spans many decades) the SQP and the whole search return finite plans
@@ -355,18 +291,19 @@ def test_box_sqp_and_maximise_stay_finite_on_a_degenerate_problem() -> None:
     for model in MODELS:
         problem = make(model, target=on_path)
         state = problem.kernel_state()
-        centres, maps = kernels.empty_zones(H)
+        centres, maps = kernels.layout.empty_zones(H)
         scale = policy_base.bounds_arrays(problem)[1]
         for z0 in policy_base.candidate_starts(problem, None):
-            u, fmin, _ = kernels.box_sqp(z0 / scale, scale, state, problem.target_positions,
-                                         centres, maps, 60, 1e-9, policy_base.GTOL)
+            u, fmin, _ = kernels.box_sqp.box_sqp(z0 / scale, scale, state,
+                                                 problem.target_positions, centres, maps, 60,
+                                                 1e-9, policy_base.GTOL)
             assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 1.0)
             assert math.isfinite(fmin)
             assert -fmin == pytest.approx(problem.tracking_value(u * scale), rel=1e-9)
         starts = np.array(policy_base.candidate_starts(problem, None))
-        z, v = kernels.maximise(starts, False, 4, 2.0, scale, state,
-                                problem.target_positions, centres, maps, 60, 1e-9,
-                                policy_base.GTOL)
+        z, v = kernels.box_sqp.maximise(starts, False, 4, 2.0, scale, state,
+                                        problem.target_positions, centres, maps, 60, 1e-9,
+                                        policy_base.GTOL)
         assert np.all(np.isfinite(z)) and np.all(np.abs(z) <= scale + 1e-12)
         assert v == pytest.approx(problem.tracking_value(z), rel=1e-9)
 
@@ -394,7 +331,7 @@ DECISIONS: list[tuple[str, str, Model, Wind, Objective, Sequence[Zone]]] = [
 def test_compiled_policy_is_no_worse_than_slsqp(
         monkeypatch: pytest.MonkeyPatch, case: str, name: str, model: Model, wind: Wind,
         objective: Objective, zones: Sequence[Zone]) -> None:
-    """On real decisions the compiled search (one kernels.maximise call, no scipy)
+    """On real decisions the compiled search (one kernels.box_sqp.maximise call, no scipy)
     reaches SLSQP's objective (less 1e-6), within the limits, and reports its plan's
     true objective."""
     height = 120.0 if "slant" in case else 0.0
@@ -486,7 +423,8 @@ def test_no_decision_compiles_after_warm_up() -> None:
     none, so no decision ever waits for the compiler (a read-only or non-contiguous
     array would be a new signature)."""
     kernels.warm_up()
-    dispatchers = {name: f for name, f in vars(kernels).items() if hasattr(f, "signatures")}
+    dispatchers = {(mod.__name__, name): f for mod in kernels.MODULES
+                   for name, f in vars(mod).items() if hasattr(f, "signatures")}
     before = {name: set(f.signatures) for name, f in dispatchers.items()}
     for policy in ("none", "penalty", "hierarchical", "constrained"):
         decider = make_policy(GuidanceConfig(policy=policy))

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from companion.maths.models import G
+from companion.maths.exact_step import G
 from companion.types import UAVState, VehicleLimits
 from sim_autopilot.dynamics import ArduPlaneTuning, VehicleDynamics, response_tuning
 from sim_autopilot.params import autopilot_params

@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from companion.frames import LocalFrame
-from companion.maths.models import G
+from companion.maths.exact_step import G
 from companion.mavlink import constants as mav
 from companion.mavlink.messages import do_reposition_fields, quaternion_bank
 from companion.types import UAVState, VehicleLimits
