@@ -80,8 +80,8 @@ def _zone_json(z: Zone) -> dict[str, Any]:
         "orientation_deg": _num(math.degrees(z.orientation)),
         "time": _num(z.time),
     }
-    if z.vertices is not None:
-        out["vertices"] = [[_num(z.north + dn), _num(z.east + de)] for dn, de in z.vertices]
+    if z.kind == "polygon":
+        out["vertices"] = [[_num(n), _num(e)] for n, e in z.outline()]
         out["inclusion"] = z.inclusion
     return out
 

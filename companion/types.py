@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import TypeVar, cast
+from typing import Literal, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -143,6 +143,10 @@ class RadarMeasurement:
     height: float = math.nan  # m, UAV above the target's ground (slant ranges)
 
 
+#: The shapes a :class:`Zone` can have (:attr:`Zone.kind`).
+ZoneKind = Literal["circle", "ellipse", "polygon"]
+
+
 @dataclass(frozen=True, slots=True)
 class Zone:
     """A danger zone around a no-fly zone: circle, ellipse or polygon, static or moving.
@@ -181,14 +185,22 @@ class Zone:
         return np.array([self.vel_north, self.vel_east])
 
     @property
-    def is_circle(self) -> bool:
-        """A minor ratio of 0 or 1 means a circle (design section 4)."""
-        return self.minor_ratio >= 1.0 - 1e-12 or self.minor_ratio <= 0.0
+    def kind(self) -> ZoneKind:
+        """The zone's shape, named here once from its fields: ``vertices`` make a polygon,
+        a minor ratio of 0 or 1 a circle, any other an ellipse.
+        :data:`companion.zones.SHAPES` maps it to the class that owns that geometry."""
+        if self.vertices is not None:
+            return "polygon"
+        if self.minor_ratio >= 1.0 - 1e-12 or self.minor_ratio <= 0.0:
+            return "circle"
+        return "ellipse"
 
-    @property
-    def axis_ratio(self) -> float:
-        """Semi-minor / semi-major of the boundaries: the minor ratio, 1 for a circle's 0 or 1."""
-        return self.minor_ratio if 0.0 < self.minor_ratio < 1.0 else 1.0
+    def outline(self) -> tuple[tuple[float, float], ...]:
+        """A polygon's vertices, absolute (north, east) at the observation time; () for a
+        circle or an ellipse."""
+        if self.vertices is None:
+            return ()
+        return tuple((self.north + n, self.east + e) for n, e in self.vertices)
 
 
 @dataclass(frozen=True, slots=True)

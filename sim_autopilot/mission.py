@@ -35,16 +35,11 @@ def static_zones(zones: list[Zone]) -> list[Zone]:
     return [z for z in zones if z.vel_north == 0.0 and z.vel_east == 0.0]
 
 
-def _absolute(zone: Zone) -> tuple[tuple[float, float], ...]:
-    assert zone.vertices is not None
-    return tuple((zone.north + n, zone.east + e) for n, e in zone.vertices)
-
-
 def fence_shapes(zones: list[Zone]) -> list[FenceShape]:
     """The fence the vehicle loads, as served: the static circles' and ellipses' no-fly
     circles, and the polygons (exclusion and inclusion)."""
-    return [ExclusionCircle(z.north, z.east, f32(z.r_nofly)) if z.vertices is None
-            else FencePolygon(_absolute(z), z.inclusion) for z in static_zones(zones)]
+    return [ExclusionCircle(z.north, z.east, f32(z.r_nofly)) if z.kind != "polygon"
+            else FencePolygon(z.outline(), z.inclusion) for z in static_zones(zones)]
 
 
 #: The fence shapes under the name :mod:`sim_autopilot.endpoint` loads them by.
@@ -71,16 +66,17 @@ def fence_items(zones: list[Zone], frame: LocalFrame) -> list[dict[str, Any]]:
     """MISSION_ITEM_INT fields (less targets and seq) of the fence."""
     items: list[dict[str, Any]] = []
     for zone in static_zones(zones):
-        if zone.vertices is None:
+        if zone.kind != "polygon":
             lat, lon, _ = frame.to_geodetic(zone.north, zone.east)
             items.append(_item(mav.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, lat, lon,
                                f32(zone.r_nofly)))
             continue
         command = (POLYGON_VERTEX_INCLUSION if zone.inclusion
                    else POLYGON_VERTEX_EXCLUSION)
-        for n, e in _absolute(zone):
+        outline = zone.outline()
+        for n, e in outline:
             lat, lon, _ = frame.to_geodetic(n, e)
-            items.append(_item(command, lat, lon, float(len(zone.vertices))))
+            items.append(_item(command, lat, lon, float(len(outline))))
     return items
 
 

@@ -414,12 +414,12 @@ class World:
         """Zones the obstacle sensor reports: once within range, tracked from then on.
         Polygons are fence knowledge, not sensor reports (:meth:`fence_polygons`)."""
         return [self.zone_now(z) for z in self.zones
-                if z.zone_id in self._detected and z.vertices is None]
+                if z.zone_id in self._detected and z.kind != "polygon"]
 
     def fence_polygons(self) -> list[Zone]:
         """The polygon zones (exclusion polygons and inclusion fences): static, known
         from the start as a loaded fence is."""
-        return [z for z in self.zones if z.vertices is not None]
+        return [z for z in self.zones if z.kind == "polygon"]
 
     # -- metrics ----------------------------------------------------------------
     def record_waypoint(self) -> None:

@@ -196,7 +196,7 @@ def boundary_summary(zones: Sequence[Zone]) -> str:
     kinds = {"exclusion circle": 0, "exclusion polygon": 0, "inclusion fence": 0}
     for z in zones:
         kind = ("inclusion fence" if z.inclusion else
-                "exclusion circle" if z.vertices is None else "exclusion polygon")
+                "exclusion polygon" if z.kind == "polygon" else "exclusion circle")
         kinds[kind] += 1
     return ", ".join(f"{n} {k}{'s' if n != 1 else ''}" for k, n in kinds.items() if n) \
         or "no zones"

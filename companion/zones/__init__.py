@@ -1,22 +1,26 @@
 """Zone shapes behind one protocol (:class:`ZoneShape`): what the policies, the threat
 test and the simulator's metrics ask of a danger or no-fly boundary.
 
-:func:`shape_of` picks the class for a :class:`~companion.types.Zone`; a new kind of
-zone is one more :class:`ZoneShape` subclass and its branch there. A zone with
-``vertices`` is a :class:`Polygon` (an exclusion polygon, or with ``inclusion`` a fence
-to stay inside).
+:func:`shape_of` picks the class for a :class:`~companion.types.Zone` by its
+:attr:`~companion.types.Zone.kind` from :data:`SHAPES`: a circle, an ellipse or a
+polygon (an exclusion polygon, or with ``inclusion`` a fence to stay inside), each in
+its own module, whose :meth:`ZoneShape.of` reads the zone's fields it owns. A new
+kind of zone is one more :class:`ZoneShape` module, its entry here and its name in
+:data:`companion.types.ZoneKind`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from companion.types import FloatArray, Zone
+from companion.types import FloatArray, Zone, ZoneKind
 from companion.zones.base import ZoneShape
-from companion.zones.ellipse import Circle, Ellipse
+from companion.zones.circle import Circle
+from companion.zones.ellipse import Ellipse
 from companion.zones.polygon import Polygon, circle_boundary, polygon_problem, polygon_zone
 
 __all__ = [
+    "SHAPES",
     "Circle",
     "Ellipse",
     "Polygon",
@@ -32,14 +36,15 @@ __all__ = [
 ]
 
 
+#: The zone shapes by :attr:`~companion.types.Zone.kind`.
+SHAPES: dict[ZoneKind, type[ZoneShape]] = {cls.kind: cls for cls in (Circle, Ellipse, Polygon)}
+
+
 def shape_of(zone: Zone, radius: float) -> ZoneShape:
-    """The zone's boundary of (semi-major) ``radius``: a circle or an ellipse of the
-    zone's axis ratio and orientation; for a polygon, the polygon grown by ``radius -
-    r_nofly`` (so ``r_nofly`` gives the polygon and ``r_danger`` its danger band)."""
-    if zone.vertices is not None:
-        return Polygon(zone, radius - zone.r_nofly)
-    cls = Circle if zone.is_circle else Ellipse
-    return cls(zone, radius, zone.axis_ratio)
+    """The zone's boundary of (semi-major) ``radius`` (:meth:`ZoneShape.of` of its
+    shape): a circle or an ellipse of the zone's axis ratio and orientation; for a
+    polygon, the polygon grown by ``radius - r_nofly``."""
+    return SHAPES[zone.kind].of(zone, radius)
 
 
 def danger_shape(zone: Zone) -> ZoneShape:

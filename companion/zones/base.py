@@ -14,12 +14,12 @@ inclusion fences through their exact signed distance (:mod:`companion.zones.poly
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.types import FloatArray, Zone
+from companion.types import FloatArray, Zone, ZoneKind
 
 
 class ZoneShape(ABC):
@@ -28,8 +28,18 @@ class ZoneShape(ABC):
 
     __slots__ = ("zone",)
 
+    #: The :attr:`~companion.types.Zone.kind` this class draws
+    #: (:data:`companion.zones.SHAPES`).
+    kind: ClassVar[ZoneKind]
+
     def __init__(self, zone: Zone) -> None:
         self.zone = zone
+
+    @classmethod
+    @abstractmethod
+    def of(cls, zone: Zone, radius: float) -> ZoneShape:
+        """The zone's boundary of (semi-major) ``radius`` (its ``r_danger`` or
+        ``r_nofly``), from the fields of the zone this shape owns."""
 
     # -- motion: the zone's constant-velocity model
     def centre_at(self, t: float) -> FloatArray:

@@ -1,5 +1,6 @@
-"""Circles and ellipses: every test of :class:`~companion.zones.base.ZoneShape` through
-the affine map ``A`` to the unit circle (:func:`companion.maths.geometry.ellipse_map`).
+"""Ellipses (and so circles, :mod:`companion.zones.circle`): every test of
+:class:`~companion.zones.base.ZoneShape` through the affine map ``A`` to the unit
+circle (:func:`companion.maths.geometry.ellipse_map`).
 
 Containment, ray intersection and tangency survive the map, so the collision cone is
 the circle test in the mapped frame; distances do not, so the exact distance comes
@@ -10,6 +11,7 @@ the first-order (Sampson) distance ``(rho - 1) / |grad rho|``, exact for a circl
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 
@@ -20,15 +22,24 @@ from companion.maths.geometry import (
     ellipse_map,
     ellipse_signed_distance,
 )
-from companion.types import FloatArray, Zone
+from companion.types import FloatArray, Zone, ZoneKind
 from companion.zones.base import ZoneShape
+
+
+def axis_ratio(zone: Zone) -> float:
+    """Semi-minor / semi-major of the zone's boundaries: the minor ratio, 1 for a
+    circle's 0 or 1."""
+    return zone.minor_ratio if 0.0 < zone.minor_ratio < 1.0 else 1.0
 
 
 class Ellipse(ZoneShape):
     """The boundary of semi-major axis ``a`` (along the zone's orientation) and
-    semi-minor ``a * ratio``, centred on the zone."""
+    semi-minor ``a * ratio``, centred on the zone. Owns the zone's ``minor_ratio`` and
+    ``orientation``."""
 
     __slots__ = ("_bound_ratio", "_grown", "_m", "a", "b", "ratio", "unit_map")
+
+    kind: ClassVar[ZoneKind] = "ellipse"
 
     def __init__(
         self, zone: Zone, a: float, ratio: float, bound_ratio: float | None = None
@@ -43,6 +54,11 @@ class Ellipse(ZoneShape):
         (a00, a01), (a10, a11) = self.unit_map.tolist()
         self._m = (a00, a01, a10, a11)  # python floats for the scalar forms
         self._grown: dict[float, Ellipse] = {}
+
+    @classmethod
+    def of(cls, zone: Zone, radius: float) -> Ellipse:
+        """Semi-major axis ``radius``, the zone's axis ratio and orientation."""
+        return cls(zone, radius, axis_ratio(zone))
 
     def grown(self, margin: float) -> Ellipse:
         """Both semi-axes grown by ``margin`` (the ellipse stays an ellipse; the true
@@ -115,17 +131,3 @@ class Ellipse(ZoneShape):
         closing = -(qx * wx + qy * wy)  # (centre - UAV) . v_rel, circle frame
         return cone_holds(closing, math.hypot(wx, wy), rho)
 
-
-class Circle(Ellipse):
-    """The ellipse of equal axes, with the exact Euclidean distance and separation."""
-
-    __slots__ = ()
-
-    def signed_distance(self, rel: FloatArray) -> float:
-        return float(math.hypot(rel[0], rel[1]) - self.a)
-
-    def signed_distance_xy(self, rx: float, ry: float) -> float:
-        return math.hypot(rx, ry) - self.a
-
-    def separation(self, rel: FloatArray) -> FloatArray:
-        return np.hypot(rel[..., 0], rel[..., 1])

@@ -25,10 +25,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import ClassVar
 
 import numpy as np
 
-from companion.types import FloatArray, Zone
+from companion.types import FloatArray, Zone, ZoneKind
 from companion.zones.base import ZoneShape
 
 __all__ = ["BOUNDARY_LOOKAHEAD_S", "CIRCLE_SIDES", "Polygon", "circle_boundary",
@@ -139,6 +140,8 @@ class Polygon(ZoneShape):
 
     __slots__ = ("_edges", "_grown", "_sign", "grow", "scale", "vertices")
 
+    kind: ClassVar[ZoneKind] = "polygon"
+
     def __init__(self, zone: Zone, grow: float) -> None:
         super().__init__(zone)
         if zone.vertices is None:
@@ -152,6 +155,13 @@ class Polygon(ZoneShape):
                         max(float(e @ e), 1e-300)) for a, e in zip(self.vertices, nxt,
                                                                     strict=True)]
         self._grown: dict[float, Polygon] = {}
+
+    @classmethod
+    def of(cls, zone: Zone, radius: float) -> Polygon:
+        """The polygon grown by ``radius - r_nofly`` (so ``r_nofly`` gives the polygon
+        and ``r_danger`` its danger band). Owns the zone's ``vertices`` and
+        ``inclusion``."""
+        return cls(zone, radius - zone.r_nofly)
 
     def grown(self, margin: float) -> Polygon:
         if margin == 0.0:
