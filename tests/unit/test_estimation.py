@@ -9,7 +9,8 @@ import pytest
 from scipy.stats import chi2
 
 from companion.errors import EstimationError
-from companion.estimation import RadarModel, RadarTargetTracker, TrackerConfig, _cv_model
+from companion.estimation import RadarModel, RadarTargetTracker, TrackerConfig
+from companion.estimation.tracker import _cv_model
 from companion.maths.models import cv_process_noise, cv_transition
 from companion.types import RadarMeasurement
 

@@ -11,13 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.stats import chi2
 
-from companion.estimation import (
-    DEGE7_STEP_M,
-    RadarModel,
-    RadarTargetTracker,
-    TrackerConfig,
-    slant_to_ground,
-)
+from companion.estimation import RadarModel, RadarTargetTracker, TrackerConfig
+from companion.estimation.conversion import DEGE7_STEP_M, slant_to_ground
 from companion.types import RadarMeasurement
 
 #: A degE7 step of latitude in metres, written out independently (WGS-84 equator).
