@@ -1,5 +1,6 @@
-"""Circles and ellipses: every test of :class:`~companion.zones.base.ZoneShape` through
-the affine map ``A`` to the unit circle (:func:`companion.maths.geometry.ellipse_map`).
+"""Ellipses (and so circles, :mod:`companion.zones.circle`): every test of
+:class:`~companion.zones.base.ZoneShape` through the affine map ``A`` to the unit
+circle (:func:`companion.maths.geometry.ellipse_map`).
 
 Containment, ray intersection and tangency survive the map, so the collision cone is
 the circle test in the mapped frame; distances do not, so the exact distance comes
@@ -10,19 +11,35 @@ the first-order (Sampson) distance ``(rho - 1) / |grad rho|``, exact for a circl
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 
-from companion.maths.geometry import cone_holds, ellipse_map, ellipse_signed_distance
-from companion.types import FloatArray, Zone
+from companion.maths.geometry import (
+    cone_holds,
+    ellipse_first_order,
+    ellipse_first_order_gradient,
+    ellipse_map,
+    ellipse_signed_distance,
+)
+from companion.types import FloatArray, Zone, ZoneKind
 from companion.zones.base import ZoneShape
+
+
+def axis_ratio(zone: Zone) -> float:
+    """Semi-minor / semi-major of the zone's boundaries: the minor ratio, 1 for a
+    circle's 0 or 1."""
+    return zone.minor_ratio if 0.0 < zone.minor_ratio < 1.0 else 1.0
 
 
 class Ellipse(ZoneShape):
     """The boundary of semi-major axis ``a`` (along the zone's orientation) and
-    semi-minor ``a * ratio``, centred on the zone."""
+    semi-minor ``a * ratio``, centred on the zone. Owns the zone's ``minor_ratio`` and
+    ``orientation``."""
 
     __slots__ = ("_bound_ratio", "_grown", "_m", "a", "b", "ratio", "unit_map")
+
+    kind: ClassVar[ZoneKind] = "ellipse"
 
     def __init__(
         self, zone: Zone, a: float, ratio: float, bound_ratio: float | None = None
@@ -37,6 +54,11 @@ class Ellipse(ZoneShape):
         (a00, a01), (a10, a11) = self.unit_map.tolist()
         self._m = (a00, a01, a10, a11)  # python floats for the scalar forms
         self._grown: dict[float, Ellipse] = {}
+
+    @classmethod
+    def of(cls, zone: Zone, radius: float) -> Ellipse:
+        """Semi-major axis ``radius``, the zone's axis ratio and orientation."""
+        return cls(zone, radius, axis_ratio(zone))
 
     def grown(self, margin: float) -> Ellipse:
         """Both semi-axes grown by ``margin`` (the ellipse stays an ellipse; the true
@@ -89,26 +111,15 @@ class Ellipse(ZoneShape):
 
     def approx_distance(self, rx: float, ry: float) -> tuple[float, float, float, float]:
         a00, a01, a10, a11 = self._m
-        qx = a00 * rx + a01 * ry
-        qy = a10 * rx + a11 * ry
-        rho = max(math.hypot(qx, qy), 1e-9)
-        gx = (a00 * qx + a10 * qy) / rho
-        gy = (a01 * qx + a11 * qy) / rho
-        gn = max(math.hypot(gx, gy), 1e-12)
-        return (rho - 1.0) / gn, gx, gy, gn
+        d, gx, gy, gn, _, _, _ = ellipse_first_order(a00, a01, a10, a11, rx, ry)
+        return d, gx, gy, gn
 
     def distance_and_gradient(self, rx: float, ry: float) -> tuple[float, float, float]:
         """The Sampson distance ``d = (rho - 1) / |g|`` (``g = grad rho``) and its exact
-        gradient ``g / |g| - (rho - 1) / |g|^2 grad |g|``, where ``grad |g| = (M g -
-        |g|^2 g) / (rho |g|)`` with ``M = A^T A`` (0 for a circle)."""
+        gradient (:func:`~companion.maths.geometry.ellipse_first_order_gradient`)."""
         a00, a01, a10, a11 = self._m
-        d, gx, gy, gn = self.approx_distance(rx, ry)
-        rho = max(math.hypot(a00 * rx + a01 * ry, a10 * rx + a11 * ry), 1e-9)
-        m00, m01, m11 = a00 * a00 + a10 * a10, a00 * a01 + a10 * a11, a01 * a01 + a11 * a11
-        g2 = gn * gn
-        k = (rho - 1.0) / (g2 * rho * gn)
-        return (d, gx / gn - k * (m00 * gx + m01 * gy - g2 * gx),
-                gy / gn - k * (m01 * gx + m11 * gy - g2 * gy))
+        d, gx, gy, gn, _, _, rho = ellipse_first_order(a00, a01, a10, a11, rx, ry)
+        return (d, *ellipse_first_order_gradient(a00, a01, a10, a11, gx, gy, gn, rho))
 
     def closing_in_cone(self, rx: float, ry: float, vx: float, vy: float) -> bool:
         a00, a01, a10, a11 = self._m
@@ -120,17 +131,3 @@ class Ellipse(ZoneShape):
         closing = -(qx * wx + qy * wy)  # (centre - UAV) . v_rel, circle frame
         return cone_holds(closing, math.hypot(wx, wy), rho)
 
-
-class Circle(Ellipse):
-    """The ellipse of equal axes, with the exact Euclidean distance and separation."""
-
-    __slots__ = ()
-
-    def signed_distance(self, rel: FloatArray) -> float:
-        return float(math.hypot(rel[0], rel[1]) - self.a)
-
-    def signed_distance_xy(self, rx: float, ry: float) -> float:
-        return math.hypot(rx, ry) - self.a
-
-    def separation(self, rel: FloatArray) -> FloatArray:
-        return np.hypot(rel[..., 0], rel[..., 1])

@@ -15,11 +15,11 @@ The table is parsed as written (see ``parse_layers``); edit the markdown, not th
 from __future__ import annotations
 
 import ast
-import importlib.util
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cache
+from importlib.metadata import packages_distributions
 from pathlib import Path
 
 import pytest
@@ -272,9 +272,9 @@ def parse_layers(text: str) -> list[Row]:
                 pass
             elif (resolved := _resolve(bare, root)) is not None:
                 row.allowed.append(resolved)
-            elif not re.fullmatch(r"[\w.]+", bare) or importlib.util.find_spec(
-                bare.split(".")[0]
-            ) is None:
+            elif not re.fullmatch(r"[\w.]+", bare) or bare.split(".")[0] not in (
+                packages_distributions()
+            ):
                 raise ValueError(f"{where}: cannot read {item!r} in the 'may import' column "
                                  "(a package of ours, an installed distribution, or a phrase "
                                  "tests/unit/test_architecture.py knows)")
