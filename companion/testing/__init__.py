@@ -6,9 +6,11 @@ imports this package.
 
 * :mod:`~companion.testing.site`: the test site (origin, ids), a short scenario, a config
 * :mod:`~companion.testing.fake_autopilot`: :class:`FakeAutopilot`, the vehicle's end
-  of a link (a :class:`~companion.mavlink.transports.VirtualBus` or a :class:`FrameLink`)
+  of a link (a :class:`~companion.mavlink.transports.VirtualBus` or a :class:`MemoryLink`)
+* :mod:`~companion.testing.memory_link`: :class:`MemoryLink`, one in-memory link (with a
+  codec, frames; without, the messages as given), the test at its far end
 * :mod:`~companion.testing.frames`: frame builders and mutators, the fuzz corpus, floods
-* :mod:`~companion.testing.harness`: the companion over a capturing link, its commands
+* :mod:`~companion.testing.harness`: the companion over a :class:`MemoryLink`, its commands
   checked as they are sent, and the fuzz soak
 * :mod:`~companion.testing.faultproxy`: the UDP fault proxy
 * :mod:`~companion.testing.rig`: the sim and the companion as processes behind the

@@ -6,7 +6,8 @@ GLOBAL_POSITION_INT, RADAR_TARGET_MEASUREMENT, NO_FLY_ZONE, the fence over the m
 protocol and, with ``acks=True``, a COMMAND_ACK for every command it receives. Any
 message can be sent from any identity (``comp=``, ``sysid=``) with any field
 overridden. Over a :class:`~companion.mavlink.transports.VirtualBus` the fields pass as
-given; over a :class:`FrameLink` the real codec encodes them (float32, int ranges, CRC,
+given; over a :class:`~companion.testing.memory_link.MemoryLink` with a codec
+(:meth:`FakeAutopilot.on_wire`) the real codec encodes them (float32, int ranges, CRC,
 signing) and the frames go, as bytes, wherever the test says.
 """
 
@@ -23,12 +24,13 @@ from companion.mavlink import constants as mc
 from companion.mavlink import messages as wire
 from companion.mavlink.codec import Codec
 from companion.mavlink.signing import SigningConfig
-from companion.mavlink.transports import Link, MavlinkLink, Message
+from companion.mavlink.transports import Link, Message
+from companion.testing.memory_link import MemoryLink
 from companion.testing.site import ALT, COMPANION_COMP, FRAME, SYS
 from companion.types import RadarMeasurement, UAVState, Zone
 
-__all__ = ["WAIT", "FakeAutopilot", "FrameLink", "attitude", "circling", "fly",
-           "heartbeat_fields", "named", "statustext"]
+__all__ = ["WAIT", "FakeAutopilot", "attitude", "circling", "fly", "heartbeat_fields", "named",
+           "statustext"]
 
 #: Seconds any one expected message may take.
 WAIT = 5.0
@@ -58,29 +60,6 @@ def fly(uav: UAVState, dt: float) -> UAVState:
                     uav.east + uav.speed * dt * math.sin(uav.course), uav.speed, uav.course)
 
 
-class FrameLink(MavlinkLink):
-    """A send-only link of the vehicle: the real codec encodes, each frame goes to ``to``
-    (a companion link's ``feed``, say) and is kept in ``sent`` until :meth:`take`."""
-
-    def __init__(self, signing: SigningConfig | None = None, *,
-                 to: Callable[[bytes], object] | None = None, system_id: int = SYS,
-                 component_id: int = 1) -> None:
-        super().__init__(Codec(system_id, component_id, signing), None)
-        self.to = to
-        self.sent: list[bytes] = []
-
-    def _write(self, frame: bytes) -> bool:
-        self.sent.append(frame)
-        if self.to is not None:
-            self.to(frame)
-        return True
-
-    def take(self) -> list[bytes]:
-        """The frames sent since the last call."""
-        out, self.sent = self.sent, []
-        return out
-
-
 class FakeAutopilot:
     """The vehicle's end of ``link``; ``path`` gives the UAV state at ``t_ms`` when a call
     does not, and radar measures ``target`` (north, east) from it."""
@@ -97,12 +76,13 @@ class FakeAutopilot:
     @classmethod
     def on_wire(cls, to: Callable[[bytes], object] | None = None, *,
                 signing: SigningConfig | None = None, **kwargs: Any) -> FakeAutopilot:
-        """A fake over a :class:`FrameLink` (frames to ``to``, signed when ``signing``)."""
-        return cls(FrameLink(signing, to=to), **kwargs)
+        """A fake over a :class:`MemoryLink` that encodes as the autopilot (frames to
+        ``to``, signed when ``signing``)."""
+        return cls(MemoryLink(Codec(SYS, 1, signing), on_send=to), **kwargs)
 
     def take(self) -> list[bytes]:
-        """The frames sent since the last call (over a :class:`FrameLink`)."""
-        assert isinstance(self.link, FrameLink), "only a FrameLink keeps frames"
+        """The frames sent since the last call (over a :class:`MemoryLink`)."""
+        assert isinstance(self.link, MemoryLink), "only a MemoryLink keeps frames"
         return self.link.take()
 
     # -- sending ------------------------------------------------------------------------

@@ -1,8 +1,8 @@
 """The companion in-process with wire fidelity, every command it sends checked; the soak.
 
 :class:`Harness` runs a :class:`~companion.service.CompanionService` over a
-:class:`CaptureLink`, whose wire side is the real codec: datagrams go in through
-:meth:`CaptureLink.feed` as a UDP link takes them, and every frame the companion sends
+:class:`~companion.testing.memory_link.MemoryLink` with the real codec: datagrams go in
+through its ``feed`` as a UDP link takes them, and every frame the companion sends
 is decoded again by :class:`CommandChecker` at the instant it is sent: the bank of the
 quaternion and the airspeed of the speed command within the limits the autopilot
 reported (:mod:`~companion.testing.wire_limits`; the field config's until it has),
@@ -20,7 +20,7 @@ import random
 import struct
 import time
 from collections import Counter
-from collections.abc import AsyncIterator, Callable, Iterable, Sequence
+from collections.abc import AsyncIterator, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,10 +30,11 @@ from companion.mavlink.codec import Codec
 from companion.mavlink.messages import quaternion_bank
 from companion.mavlink.params import param_id
 from companion.mavlink.signing import SigningConfig
-from companion.mavlink.transports import MavlinkLink, Message, VirtualBus
+from companion.mavlink.transports import Message, VirtualBus
 from companion.service import CompanionService
-from companion.testing.fake_autopilot import WAIT, FakeAutopilot, FrameLink
+from companion.testing.fake_autopilot import WAIT, FakeAutopilot
 from companion.testing.frames import corpus, random_frames
+from companion.testing.memory_link import MemoryLink
 from companion.testing.site import COMPANION_COMP, SYS, field_config
 from companion.testing.wire_limits import (
     PARAMS,
@@ -44,7 +45,7 @@ from companion.testing.wire_limits import (
 )
 from companion.types import UAVState, Zone
 
-__all__ = ["CaptureLink", "CommandChecker", "Harness", "SoakResult", "check_record",
+__all__ = ["CommandChecker", "Harness", "SoakResult", "check_record",
            "make_config", "on_bus", "soak", "watch_decisions"]
 
 
@@ -65,34 +66,6 @@ async def on_bus(config: FieldConfig, *, sinks: tuple[Any, ...] = (), acks: bool
     finally:
         service.stop()
         await asyncio.wait_for(task, WAIT)
-
-
-class CaptureLink(MavlinkLink):
-    """A :class:`MavlinkLink` with an in-process transport: :meth:`feed` takes datagrams
-    (decoded by the real Codec, queued as a UDP link queues them) and every frame the
-    companion sends is kept in ``frames``."""
-
-    def __init__(self, codec: Codec, *, keep: int = 10_000,
-                 on_frame: Callable[[bytes], None] | None = None) -> None:
-        super().__init__(codec, None)
-        self.frames: list[bytes] = []
-        self.on_frame = on_frame
-        self._keep = keep
-
-    def _write(self, frame: bytes) -> bool:
-        if self.on_frame is not None:
-            self.on_frame(frame)  # checked at the instant it is sent
-        self.frames.append(frame)
-        if len(self.frames) > self._keep:
-            del self.frames[: len(self.frames) - self._keep]
-        return True
-
-    def feed(self, datagram: bytes) -> int:
-        return self._accept(datagram, stream=False)
-
-    def take(self) -> list[bytes]:
-        out, self.frames = self.frames, []
-        return out
 
 
 def make_config(**overrides: Any) -> FieldConfig:
@@ -250,7 +223,7 @@ def check_record(service: CompanionService, violations: list[str]) -> None:
 
 
 class Harness:
-    """A companion over a :class:`CaptureLink`, with its commands checked as they are sent.
+    """A companion over a :class:`MemoryLink`, with its commands checked as they are sent.
 
     ``stamps`` holds the ``time_boot_ms`` of every attitude target sent;
     :meth:`autopilot` gives a :class:`FakeAutopilot` whose frames reach the companion.
@@ -261,7 +234,8 @@ class Harness:
         self.config = config or make_config()
         self.signing = signing
         self.checker = CommandChecker(self.config, signing)
-        self.link = CaptureLink(Codec(SYS, COMPANION_COMP, signing), on_frame=self._sent)
+        self.link = MemoryLink(Codec(SYS, COMPANION_COMP, signing), on_send=self._sent,
+                               keep=10_000)
         self.service = CompanionService(self.config, self.link)
         self.stamps: set[int] = set()
         dispatch = self.service.vehicle.dispatch
@@ -359,7 +333,7 @@ async def soak(seconds: float, seed: int, *, signing: bool = False,
     key = SigningConfig(bytes(range(32)), require=True) if signing else None
     h = Harness(signing=key)
     link, service, checker = h.link, h.service, h.checker
-    wire = FrameLink(key, to=link.feed)
+    wire = MemoryLink(Codec(SYS, 1, key), on_send=link.feed)
     vehicle, codec = FakeAutopilot(wire), wire.codec
     base = corpus(codec)
     # Another signer of the vehicle's system (its own link id: its own replay stream).

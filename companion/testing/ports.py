@@ -1,5 +1,4 @@
-"""Recording ends for unit tests: a vehicle port (the decision step's and loop's tests)
-and a MAVLink link (the outbox's tests).
+"""A recording vehicle port for unit tests (the decision step's and loop's).
 
 :class:`RecordingPort` stands where the MAVLink vehicle port stands in the service: the
 decision loop reads the authority, the zones and the radar from it and sends every
@@ -9,37 +8,14 @@ asserts what the vehicle would have been told, and when.
 
 from __future__ import annotations
 
-import asyncio
 import math
 from typing import Any
 
-from companion.errors import LinkError
-from companion.mavlink.transports.base import Link, Message
 from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
 from companion.vehicle import Authority, RadarFix, Snapshot, StateSample, VehiclePort
 from companion.vehicle.port import Severity
 
-__all__ = ["RecordingLink", "RecordingPort", "radar_fix"]
-
-
-class RecordingLink(Link):
-    """A :class:`~companion.mavlink.transports.base.Link` keeping every message sent as
-    ``(name, fields)`` in ``sent``; with ``fail``, every send raises a LinkError."""
-
-    def __init__(self, fail: bool = False, system_id: int = 255,
-                 component_id: int = 191) -> None:
-        super().__init__(system_id, component_id)
-        self.sent: list[tuple[str, dict[str, Any]]] = []
-        self.fail = fail
-
-    async def recv(self) -> Message:  # pragma: no cover - a send-only link
-        await asyncio.Event().wait()  # nothing ever arrives
-        raise AssertionError("unreachable")
-
-    def send(self, name: str, /, **fields: Any) -> None:
-        if self.fail:
-            raise LinkError("link down")
-        self.sent.append((name, fields))
+__all__ = ["RecordingPort", "radar_fix"]
 
 
 def radar_fix(t_ms: int, uav: UAVState, target: tuple[float, float]) -> RadarFix:

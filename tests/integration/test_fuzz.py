@@ -25,15 +25,16 @@ from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
 from companion.mavlink.signing import SigningConfig
 from companion.testing import frames
-from companion.testing.fake_autopilot import FakeAutopilot, FrameLink
-from companion.testing.harness import CaptureLink, Harness, check_record, make_config, soak
+from companion.testing.fake_autopilot import FakeAutopilot
+from companion.testing.harness import Harness, check_record, make_config, soak
+from companion.testing.memory_link import MemoryLink
 from companion.testing.site import SYS
 from companion.vehicle import StateSample
 
 pytestmark = pytest.mark.timeout(120)
 
-VEHICLE = FakeAutopilot(FrameLink())
-BASE: list[bytes] = frames.corpus(FrameLink().codec)
+VEHICLE = FakeAutopilot.on_wire()
+BASE: list[bytes] = frames.corpus(Codec(SYS, 1))
 
 
 def _valid(*steps: int, heartbeat: bool = True) -> list[bytes]:
@@ -203,7 +204,7 @@ def test_sim_autopilot_survives_fuzzed_commands(seed: int, n: int) -> None:
 
     rng = random.Random(seed)
     scenario = load_scenario("reference").model_copy(update={"duration_s": 5.0})
-    link = CaptureLink(Codec(1, 1))
+    link = MemoryLink(Codec(1, 1))
     runner = SimRunner(scenario, 0, link, RunOptions(fence=True))
     codec = Codec(1, 191)
     t = 0.0

@@ -16,7 +16,7 @@ from companion.mavlink.messages import ADSB_ZONE_BASE, global_position_int
 from companion.mavlink.transports.base import Message
 from companion.mavlink.vehicle import MavlinkVehicle
 from companion.stats import ServiceStats
-from companion.testing.ports import RecordingLink
+from companion.testing.memory_link import MemoryLink
 from companion.types import UAVState
 
 ORIGIN = {"lat_deg": 47.397742, "lon_deg": 8.545594, "alt_m": 488.0}
@@ -27,7 +27,7 @@ RECEIVER = 77
 
 def vehicle(**obstacles: Any) -> MavlinkVehicle:
     cfg = FieldConfig.model_validate({"origin": ORIGIN, "obstacles": obstacles})
-    v = MavlinkVehicle(cfg, RecordingLink(), ServiceStats(), clock=lambda: 100.0)
+    v = MavlinkVehicle(cfg, MemoryLink(), ServiceStats(), clock=lambda: 100.0)
     v.dispatch(Message("HEARTBEAT", {"type": mc.MAV_TYPE_FIXED_WING,
                                      "autopilot": mc.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                      "base_mode": 0x81, "custom_mode": mc.PLANE_MODE_GUIDED,

@@ -18,7 +18,7 @@ from companion.mavlink.messages import follow_target_fields, global_position_int
 from companion.mavlink.transports.base import Message
 from companion.mavlink.vehicle import MavlinkVehicle
 from companion.stats import ServiceStats
-from companion.testing.ports import RecordingLink
+from companion.testing.memory_link import MemoryLink
 from companion.types import TargetEstimate, UAVState
 from companion.vehicle.beacon import PositionFix
 from companion.vehicle.radar import RadarFix
@@ -48,7 +48,7 @@ class Rig:
     def __init__(self, **target: Any) -> None:
         self.now = 100.0
         cfg = FieldConfig.model_validate({"origin": ORIGIN, "target": target})
-        self.v = MavlinkVehicle(cfg, RecordingLink(), ServiceStats(), clock=lambda: self.now)
+        self.v = MavlinkVehicle(cfg, MemoryLink(), ServiceStats(), clock=lambda: self.now)
         self.v.dispatch(heartbeat())
 
     def autopilot(self, t_ms: int) -> None:

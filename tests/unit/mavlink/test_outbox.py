@@ -14,11 +14,11 @@ from companion.mavlink.outbox import (
     BankHold,
     Outbox,
 )
-from companion.testing.ports import RecordingLink
+from companion.testing.memory_link import MemoryLink
 
 
-def outbox(fail: bool = False) -> tuple[Outbox, RecordingLink]:
-    link = RecordingLink(fail)
+def outbox(fail: bool = False) -> tuple[Outbox, MemoryLink]:
+    link = MemoryLink(fail=fail)
     return Outbox(link, lambda: (1, 1)), link
 
 
@@ -88,7 +88,7 @@ def test_a_send_failure_is_counted_never_raised() -> None:
 
 
 def test_commands_are_addressed_to_the_autopilot() -> None:
-    link = RecordingLink()
+    link = MemoryLink()
     box = Outbox(link, lambda: (7, 9))
     box.attitude({"type_mask": 0xC6})
     assert link.sent == [("SET_ATTITUDE_TARGET",

@@ -12,7 +12,7 @@ import pytest
 from companion.frames import LocalFrame
 from companion.mavlink import constants as mc
 from companion.mavlink.outbox import Outbox, reposition_params
-from companion.testing.ports import RecordingLink
+from companion.testing.memory_link import MemoryLink
 from companion.types import TargetEstimate
 
 FRAME = LocalFrame(47.397742, 8.545594, 488.0)
@@ -29,7 +29,7 @@ def test_the_loiter_point_goes_as_degE7_with_no_mode_change_and_the_radius() -> 
 
 
 def test_the_reposition_is_a_command_int_in_global_int_to_the_autopilot() -> None:
-    link = RecordingLink()
+    link = MemoryLink()
     params = reposition_params(300.0, -150.0, 608.0, FRAME, 60.0)
     Outbox(link, lambda: (3, 1)).reposition(params)
     assert link.sent == [("COMMAND_INT", {
@@ -42,7 +42,7 @@ def test_the_reposition_is_a_command_int_in_global_int_to_the_autopilot() -> Non
 
 
 def test_the_target_estimate_goes_as_follow_target_at_the_origins_altitude() -> None:
-    link = RecordingLink()
+    link = MemoryLink()
     est = TargetEstimate(12.0, np.array([200.0, 100.0, 3.0, 15.0]), np.diag([4.0, 9.0, 1, 1]))
     Outbox(link, lambda: (3, 1)).follow_target(est, FRAME, 12_000)
     (name, f), = link.sent
@@ -54,7 +54,7 @@ def test_the_target_estimate_goes_as_follow_target_at_the_origins_altitude() -> 
 
 
 def test_command_long_keeps_every_parameter_in_its_place() -> None:
-    link = RecordingLink()
+    link = MemoryLink()
     box = Outbox(link, lambda: (1, 1))
     box.command_long(511, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0)
     box.command_long(512)
@@ -66,14 +66,14 @@ def test_command_long_keeps_every_parameter_in_its_place() -> None:
 def test_a_failed_send_is_logged_with_the_message_and_the_error(
         caplog: pytest.LogCaptureFixture) -> None:
     caplog.set_level(logging.DEBUG, "companion.mavlink.outbox")
-    box = Outbox(RecordingLink(fail=True), lambda: (1, 1))
+    box = Outbox(MemoryLink(fail=True), lambda: (1, 1))
     assert not box.send("HEARTBEAT")
     assert [r.getMessage() for r in caplog.records] == ["could not send HEARTBEAT: link down"]
 
 
 def test_every_status_text_is_in_the_info_log(caplog: pytest.LogCaptureFixture) -> None:
     caplog.set_level(logging.INFO, "companion.mavlink.outbox")
-    Outbox(RecordingLink(), lambda: (1, 1)).statustext("AVOID: target lost")
+    Outbox(MemoryLink(), lambda: (1, 1)).statustext("AVOID: target lost")
     assert [(r.levelno, r.getMessage()) for r in caplog.records] == [
         (logging.INFO, "STATUSTEXT AVOID: target lost")]
 

@@ -6,36 +6,22 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import time
-from typing import Any
 
 from companion.config import FieldConfig
 from companion.mavlink import constants as mc
 from companion.mavlink.outbox import SPEED_RETRIES
-from companion.mavlink.transports.base import Link, Message
 from companion.mavlink.vehicle import MavlinkVehicle
 from companion.stats import ServiceStats
+from companion.testing.memory_link import MemoryLink
 from companion.vehicle import Authority
 
 
-class ListLink(Link):
-    def __init__(self) -> None:
-        super().__init__(255, 191)
-        self.sent: list[tuple[str, dict[str, Any]]] = []
-
-    async def recv(self) -> Message:  # pragma: no cover - unused
-        await asyncio.Event().wait()
-        raise AssertionError
-
-    def send(self, name: str, /, **fields: Any) -> None:
-        self.sent.append((name, fields))
-
-
-def speed_commands(link: ListLink) -> int:
+def speed_commands(link: MemoryLink) -> int:
     return sum(1 for name, f in link.sent
                if name == "COMMAND_INT" and f["command"] == mc.MAV_CMD_GUIDED_CHANGE_SPEED)
 
 
-def attitudes(link: ListLink) -> int:
+def attitudes(link: MemoryLink) -> int:
     return sum(1 for name, _ in link.sent if name == "SET_ATTITUDE_TARGET")
 
 
@@ -47,8 +33,8 @@ async def resend_for(vehicle: MavlinkVehicle, seconds: float) -> None:
         await task
 
 
-def commanding_vehicle() -> tuple[MavlinkVehicle, ListLink]:
-    link = ListLink()
+def commanding_vehicle() -> tuple[MavlinkVehicle, MemoryLink]:
+    link = MemoryLink()
     vehicle = MavlinkVehicle(FieldConfig(), link, ServiceStats(), clock=time.monotonic)
     vehicle.authority = lambda: Authority(True)  # type: ignore[method-assign]
     return vehicle, link

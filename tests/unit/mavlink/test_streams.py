@@ -19,7 +19,7 @@ from companion.mavlink.transports.base import Message
 from companion.mavlink.vehicle import MavlinkVehicle
 from companion.stats import ServiceStats
 from companion.testing.fake_autopilot import heartbeat_fields
-from companion.testing.ports import RecordingLink
+from companion.testing.memory_link import MemoryLink
 from companion.testing.site import ALT, FRAME
 from companion.types import UAVState
 
@@ -211,7 +211,7 @@ class Vehicle:
 
     def __init__(self) -> None:
         self.now = 100.0
-        self.link = RecordingLink()
+        self.link = MemoryLink()
         self.v = MavlinkVehicle(FieldConfig(), self.link, ServiceStats(), clock=lambda: self.now)
         self.v.dispatch(autopilot("HEARTBEAT", heartbeat_fields()))
 

@@ -1,4 +1,4 @@
-"""The fake autopilot: identities, wire fidelity over a FrameLink, the fence, the acks."""
+"""The fake autopilot: identities, wire fidelity over a MemoryLink, the fence, the acks."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
 from companion.mavlink.transports import VirtualBus
-from companion.testing.fake_autopilot import FakeAutopilot, FrameLink, circling, named
+from companion.testing.fake_autopilot import FakeAutopilot, circling, named
 from companion.testing.site import COMPANION_COMP, SYS
 from companion.types import Zone
 
@@ -31,7 +31,7 @@ def test_frames_carry_each_sender_identity_and_the_link_keeps_its_own() -> None:
 
 def test_frames_go_where_the_test_says() -> None:
     got: list[bytes] = []
-    ap = FakeAutopilot(FrameLink(to=got.append))
+    ap = FakeAutopilot.on_wire(got.append)
     ap.position(0)
     assert len(got) == 1 and ap.take() == got
 
