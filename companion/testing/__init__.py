@@ -9,7 +9,7 @@ imports this package.
   of a link (a :class:`~companion.mavlink.transports.VirtualBus` or a :class:`MemoryLink`)
 * :mod:`~companion.testing.memory_link`: :class:`MemoryLink`, one in-memory link (with a
   codec, frames; without, the messages as given), the test at its far end
-* :mod:`~companion.testing.frames`: frame builders and mutators, the fuzz corpus, floods
+* :mod:`~companion.testing.wire_frames`: frame builders and mutators, the fuzz corpus, floods
 * :mod:`~companion.testing.harness`: the companion over a :class:`MemoryLink`, its commands
   checked as they are sent, and the fuzz soak
 * :mod:`~companion.testing.faultproxy`: the UDP fault proxy

@@ -29,7 +29,7 @@ from typing import Any, ClassVar
 from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
 from companion.mavlink.transports import Message
-from companion.testing.frames import frame_msg_id, message_id
+from companion.testing.wire_frames import frame_msg_id, message_id
 
 __all__ = ["DIRECTIONS", "TO_CLIENT", "TO_SERVER", "Blackout", "ClockRestart", "Counters",
            "FaultProxy", "Faults", "Packet", "Wire", "radar_silence"]

@@ -33,9 +33,9 @@ from companion.mavlink.signing import SigningConfig
 from companion.mavlink.transports import Message, VirtualBus
 from companion.service import CompanionService
 from companion.testing.fake_autopilot import WAIT, FakeAutopilot
-from companion.testing.frames import corpus, random_frames
 from companion.testing.memory_link import MemoryLink
 from companion.testing.site import COMPANION_COMP, SYS, field_config
+from companion.testing.wire_frames import corpus, random_frames
 from companion.testing.wire_limits import (
     PARAMS,
     SOAK_PARAMS,

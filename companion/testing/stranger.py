@@ -23,7 +23,7 @@ from typing import IO, Any
 
 from companion.demo import free_udp_port, scenario_overrides
 from companion.mavlink.codec import Codec
-from companion.testing import frames
+from companion.testing import wire_frames
 from companion.testing.fake_autopilot import heartbeat_fields
 from companion.testing.processes import LOCALHOST, child_env, scenario_file, write_field_config
 from companion.testing.rig import Clock, Outcome
@@ -40,7 +40,7 @@ def stranger_datagrams(rng: random.Random, n: int) -> list[bytes]:
     in every 50: garbage, garbled (mutated) frames, and valid-CRC frames of the handled
     messages from random system ids and components."""
     hb = Codec(STRANGER_SYSTEM, 1).encode("HEARTBEAT", heartbeat_fields())
-    base = frames.corpus(Codec(STRANGER_SYSTEM, 1))
+    base = wire_frames.corpus(Codec(STRANGER_SYSTEM, 1))
     out = []
     for i in range(n):
         r = rng.random()
@@ -49,11 +49,12 @@ def stranger_datagrams(rng: random.Random, n: int) -> list[bytes]:
         elif r < 0.3:
             out.append(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 280))))
         elif r < 0.65:
-            out.append(frames.mutate(rng.choice(base), rng.choice(sorted(frames.MUTATIONS)), rng))
+            frame = rng.choice(base)  # drawn before the mutation kind
+            out.append(wire_frames.mutate(frame, rng.choice(sorted(wire_frames.MUTATIONS)), rng))
         else:
-            name = rng.choice(frames.HANDLED)
-            out.append(frames.build_frame(frames.message_id(name),
-                                          frames.structured_payload(name, rng),
+            name = rng.choice(wire_frames.HANDLED)
+            out.append(wire_frames.build_frame(wire_frames.message_id(name),
+                                          wire_frames.structured_payload(name, rng),
                                           sysid=rng.randrange(1, 255),
                                           compid=rng.choice((1, 1, 25, 26, 191))))
     return out

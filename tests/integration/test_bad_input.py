@@ -41,7 +41,7 @@ import pytest
 
 from companion.config import FieldConfig
 from companion.mavlink import constants as mc
-from companion.testing import fake_autopilot, frames, harness, site
+from companion.testing import fake_autopilot, harness, site, wire_frames
 from companion.testing.fake_autopilot import FakeAutopilot
 from companion.types import Zone
 from companion.vehicle import MAX_LIVE_ZONES
@@ -270,7 +270,7 @@ async def test_which_components_are_listened_to() -> None:
     cfg = harness.make_config(**{"origin": None, "mavlink.home_wait_s": 30.0})
     async with companion(cfg) as (h, v):
         v.heartbeat()
-        home = frames.templates()["HOME_POSITION"][1]
+        home = wire_frames.templates()["HOME_POSITION"][1]
         v.send("HOME_POSITION", {**home, "latitude": 0, "longitude": 0}, comp=ZONE_COMP)
         v.send("WIND", {"direction": 0.0, "speed": 30.0, "speed_z": 0.0}, comp=RADAR_COMP)
         await asyncio.sleep(0.05)
@@ -287,10 +287,10 @@ async def test_which_components_are_listened_to() -> None:
             v.position(k * 1000)
             assert await h.decided(k * 1000)
         assert h.service.stats.radar_fused == 4
-        ack = frames.templates()["COMMAND_ACK"][1]
+        ack = wire_frames.templates()["COMMAND_ACK"][1]
         v.send("COMMAND_ACK", {**ack, "command": 400, "result": 4})  # not a command of ours
         v.send("COMMAND_ACK", {**ack, "result": 4, "target_component": 190})  # not for us
-        v.send("MISSION_COUNT", {**frames.templates()["MISSION_COUNT"][1],
+        v.send("MISSION_COUNT", {**wire_frames.templates()["MISSION_COUNT"][1],
                                  "target_component": 190})
         await asyncio.sleep(0.05)
         rej = h.service.stats.rejected
@@ -307,7 +307,7 @@ async def test_which_components_are_listened_to() -> None:
 def _bad_datagrams(good: bytes) -> list[tuple[bytes, str]]:
     flipped = bytearray(good)
     flipped[12] ^= 0x10
-    unknown = frames.build_frame(60_000, b"\x01\x02\x03")
+    unknown = wire_frames.build_frame(60_000, b"\x01\x02\x03")
     lie = bytearray(good)
     lie[1] = 200
     return [
@@ -347,8 +347,8 @@ async def test_floods_are_survived(kind: str) -> None:
     async with companion() as (h, v):
         await _started(h, v)
         n = 6000  # more than the link's 4096-message queue
-        adsb = frames.templates()["ADSB_VEHICLE"][1]
-        ack = frames.templates()["COMMAND_ACK"][1]
+        adsb = wire_frames.templates()["ADSB_VEHICLE"][1]
+        ack = wire_frames.templates()["COMMAND_ACK"][1]
         for i in range(n):
             if kind == "radar":
                 v.radar(900 + i % 100)

@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
 from companion.mavlink.signing import SigningConfig
-from companion.testing import frames
+from companion.testing import wire_frames
 from companion.testing.fake_autopilot import FakeAutopilot
 from companion.testing.harness import Harness, check_record, make_config, soak
 from companion.testing.memory_link import MemoryLink
@@ -34,7 +34,7 @@ from companion.vehicle import StateSample
 pytestmark = pytest.mark.timeout(120)
 
 VEHICLE = FakeAutopilot.on_wire()
-BASE: list[bytes] = frames.corpus(Codec(SYS, 1))
+BASE: list[bytes] = wire_frames.corpus(Codec(SYS, 1))
 
 
 def _valid(*steps: int, heartbeat: bool = True) -> list[bytes]:
@@ -56,12 +56,13 @@ def fast(n: int) -> settings:
 
 
 mutated = st.builds(
-    lambda i, kind, seed: frames.mutate(BASE[i], kind, random.Random(seed)),
-    st.integers(0, len(BASE) - 1), st.sampled_from(sorted(frames.MUTATIONS)), st.integers(0, 2**32))
+    lambda i, kind, seed: wire_frames.mutate(BASE[i], kind, random.Random(seed)),
+    st.integers(0, len(BASE) - 1), st.sampled_from(sorted(wire_frames.MUTATIONS)),
+    st.integers(0, 2**32))
 events = st.one_of(
     st.binary(max_size=400),
     mutated,
-    st.builds(lambda seed, t: frames.random_frames(random.Random(seed), BASE, flood_max=300,
+    st.builds(lambda seed, t: wire_frames.random_frames(random.Random(seed), BASE, flood_max=300,
                                                t_ms=t),
               st.integers(0, 2**32), st.sampled_from((0, 1000, 2000, 60_000))),
 )
@@ -144,9 +145,10 @@ def test_edge_values_in_every_handled_message(seed: int, n: int) -> None:
     for datagram in _valid(0):
         h.dispatch_datagram(datagram)
     for _ in range(n):
-        name = rng.choice(frames.HANDLED)
-        comp, fields = frames.templates()[name]
-        edited = frames.edge_fields(name, frames.timed(name, fields, 1000), rng, rng.randint(1, 3))
+        name = rng.choice(wire_frames.HANDLED)
+        comp, fields = wire_frames.templates()[name]
+        edited = wire_frames.edge_fields(name, wire_frames.timed(name, fields, 1000), rng,
+                                         rng.randint(1, 3))
         try:
             frame = codec.encode(name, edited, component_id=comp)
         except Exception:  # a value the packer refuses (pymavlink's own checks)
@@ -210,17 +212,17 @@ def test_sim_autopilot_survives_fuzzed_commands(seed: int, n: int) -> None:
     t = 0.0
     for _ in range(n):
         name = rng.choice(SIM_INPUTS)
-        payload = frames.structured_payload(name, rng)
-        fields = frames.field_names(name)
+        payload = wire_frames.structured_payload(name, rng)
+        fields = wire_frames.field_names(name)
         if rng.random() < 0.7:  # aim it at the sim (target_system 1, component 1)
             for f in ("target_system", "target_component"):
                 if f in fields:
-                    payload = frames.set_field(name, payload, f, 1)
+                    payload = wire_frames.set_field(name, payload, f, 1)
         if "command" in fields and rng.random() < 0.8:  # one the sim knows
-            payload = frames.set_field(name, payload, "command", rng.choice(SIM_COMMANDS))
+            payload = wire_frames.set_field(name, payload, "command", rng.choice(SIM_COMMANDS))
         if name == "SET_ATTITUDE_TARGET" and rng.random() < 0.5:
-            payload = frames.set_field(name, payload, "type_mask", 0xC6)
-        frame = frames.build_frame(frames.message_id(name), payload, sysid=1, compid=191)
+            payload = wire_frames.set_field(name, payload, "type_mask", 0xC6)
+        frame = wire_frames.build_frame(wire_frames.message_id(name), payload, sysid=1, compid=191)
         for msg in codec.decode(frame):
             if msg.name == "SET_ATTITUDE_TARGET":
                 runner._on_attitude_target(msg)

@@ -43,7 +43,7 @@ from companion.mavlink.codec import Codec
 from companion.mavlink.messages import attitude_target_fields, quaternion_bank
 from companion.mavlink.signing import SigningConfig
 from companion.mavlink.tlog import read_tlog
-from companion.testing import fake_autopilot, frames, harness
+from companion.testing import fake_autopilot, harness, wire_frames
 from companion.testing.fake_autopilot import FakeAutopilot
 from sim_autopilot.scenario import load_scenario
 
@@ -97,7 +97,7 @@ async def test_companion_rejects_unsigned_wrong_replayed_and_tampered_input() ->
         h.link.feed(captured)
         tampered = bytearray(_heartbeat(vehicle, mode=mc.PLANE_MODE_LOITER))
         tampered[10] = mc.PLANE_MODE_GUIDED  # custom_mode (payload byte 0) LOITER -> GUIDED
-        h.link.feed(frames.fix_crc(bytes(tampered)))
+        h.link.feed(wire_frames.fix_crc(bytes(tampered)))
         rej = h.link.stats.rejected
         assert rej["unsigned"] == 3  # heartbeat, radar, position
         assert rej["bad_signature"] == 4  # the wrong key's three, and the tampered frame

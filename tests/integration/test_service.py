@@ -25,10 +25,10 @@ from companion.mavlink.transports import VirtualBus
 from companion.service import CompanionService
 from companion.status import StatusLine, format_status
 from companion.testing.fake_autopilot import attitude, fly, named, statustext
-from companion.testing.frames import templates
 from companion.testing.harness import on_bus as running
 from companion.testing.site import ALT, FRAME
 from companion.testing.site import field_config as make_config
+from companion.testing.wire_frames import templates
 from companion.types import Control, Decision, UAVState, Zone
 
 pytestmark = pytest.mark.timeout(60)
