@@ -4,7 +4,7 @@
                                       [--only NAME,...] [--duration S] [--markdown]
 
 Runs the sim autopilot and the companion as processes on 127.0.0.1 with the UDP fault
-proxy of ``companion/testing/faultproxy.py`` between them, once per fault, and prints
+proxy of ``sim_autopilot/testing/faultproxy.py`` between them, once per fault, and prints
 
     fault x outcome: completed, no-fly waypoints, mean distance error and its ratio
     to the clean run on the same clock, decisions missed, commands rejected, commands
@@ -14,7 +14,7 @@ Rows on the real-time clock run at ``--speedup`` (default 5) with every wall-clo
 time of the network and the companion divided by it, so they are 1x flights played
 faster; their reference is the clean real-time run. Lockstep rows (radar silence,
 clock restart: faults defined on the autopilot clock; the stranger's flood, run
-without the proxy, the companion on ``udpin``: companion/testing/stranger.py)
+without the proxy, the companion on ``udpin``: sim_autopilot/testing/stranger.py)
 compare with the clean lockstep run. "decisions missed" is the sim's count in
 lockstep and, in real time, the decision instants without a fresh setpoint applied.
 "commands rejected" is the sum of the sim's ``commands_rejected`` (mostly
@@ -43,13 +43,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from companion.mavlink import constants as mc
-from companion.testing import rig
-from companion.testing.faultproxy import TO_SERVER, Faults
-from companion.testing.kill_point import await_kill_point
-from companion.testing.network_median import NETWORK_TARGET, network_acceptance
-from companion.testing.stranger import run_stranger
 from companion.testing.wire_limits import PARAMS, AutopilotReport, judge_commands
 from sim_autopilot.params import autopilot_params
+from sim_autopilot.testing import rig
+from sim_autopilot.testing.faultproxy import TO_SERVER, Faults
+from sim_autopilot.testing.kill_point import await_kill_point
+from sim_autopilot.testing.network_median import network_acceptance
+from sim_autopilot.testing.stranger import run_stranger
+
+#: The network faults of the issue: 30 % loss, duplicates, reordering, 200 ms jitter
+#: (as tests/system/test_faults.py).
+NETWORK = Faults(loss=0.30, duplicate=0.10, reorder=0.10, jitter_s=0.200)
+#: The issue's target: the median error with network faults at most twice the clean one.
+NETWORK_TARGET = 2.0
 
 
 @dataclass(frozen=True)
@@ -111,7 +117,7 @@ async def _stranger(d: Path, a: argparse.Namespace) -> rig.Outcome:
 async def _kill_over_zone(d: Path, a: argparse.Namespace) -> rig.Outcome:
     """SIGKILL of a 260 s run once the UAV has passed the zone and the way back to the
     GUIDED entry point crosses the no-fly zone (the rule of tests/system/test_fallback.py,
-    companion/testing/kill_point.py); never restarted: the autopilot loiters on the
+    sim_autopilot/testing/kill_point.py); never restarted: the autopilot loiters on the
     companion's last fallback point (lockstep with a short timeout: the dead time passes
     quickly)."""
     clock = rig.Clock(lockstep=True, decision_timeout_s=0.25)
@@ -132,7 +138,7 @@ ROWS = [
     Row("clean-lockstep", "no fault (lockstep)", "clean-lockstep", _clean_lockstep),
     Row("clean", "no fault (real time)", "clean", _network(None)),
     Row("network", "30% loss + 10% dup + 10% reorder + 200 ms jitter", "clean",
-        _network(rig.NETWORK)),
+        _network(NETWORK)),
     Row("loss", "30% loss", "clean", _network(Faults(loss=0.3))),
     Row("radar-loss", "30% loss of radar reports only", "clean",
         _network(Faults(loss=0.3, msg_ids=RADAR_ONLY))),
@@ -251,13 +257,13 @@ async def _matrix(args: argparse.Namespace, rows: list[Row], root: Path) -> int:
 
 async def _network_median(args: argparse.Namespace, root: Path) -> list[str]:
     """The network acceptance in full: ``--network-seeds`` fault runs (proxy seeds 1..N)
-    and half as many clean runs, three at a time (companion/testing/network_median.py);
+    and half as many clean runs, three at a time (sim_autopilot/testing/network_median.py);
     the median fault error against 2x the median clean error."""
     run = {"duration_s": args.duration, "seed": args.seed, "scenario": args.scenario,
            "clock": _rt(args)}
-    acc = await network_acceptance(root / "median", range(1, args.network_seeds + 1),
+    acc = await network_acceptance(root / "median", NETWORK, range(1, args.network_seeds + 1),
                                    clean_runs=max(1, args.network_seeds // 2), **run)
-    print(f"\nnetwork faults: {acc.describe()}")
+    print(f"\nnetwork faults: {acc.describe()} (target {NETWORK_TARGET:g}x)")
     return ["network-median"] if acc.ratio > NETWORK_TARGET else []
 
 

@@ -18,7 +18,7 @@ import os
 import subprocess
 import sys
 
-from companion.testing.processes import child_env
+from sim_autopilot.testing.processes import child_env
 
 STAGES = r"""
 import sys, time

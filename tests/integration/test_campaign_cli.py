@@ -12,9 +12,9 @@ from typing import Any
 import pytest
 import yaml
 
-from companion.testing.processes import child_env
 from companion.testing.site import short_scenario
 from sim_autopilot.cli import main
+from sim_autopilot.testing.processes import child_env
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -21,7 +21,7 @@ from companion.config import (
 )
 from companion.errors import ConfigError
 from companion.guidance import ConstrainedParams, GuidanceConfig, PenaltyParams
-from companion.testing.processes import child_env
+from sim_autopilot.testing.processes import child_env
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "field-config.yaml"

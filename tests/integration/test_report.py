@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from companion.demo import DemoResult
-from companion.testing.processes import child_env, short_demo
+from sim_autopilot.testing.processes import child_env, short_demo
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 IMG = re.compile(r'<img src="data:image/png;base64,([A-Za-z0-9+/=]+)"')

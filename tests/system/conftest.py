@@ -6,7 +6,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from companion.testing.processes import ProcessLoop
+from sim_autopilot.testing.processes import ProcessLoop
 
 
 @pytest.fixture

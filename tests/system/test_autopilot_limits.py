@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from companion.testing.rig import Clock, Rig
+from sim_autopilot.testing.rig import Clock, Rig
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(120)]
 
@@ -43,7 +43,7 @@ async def test_without_guided_change_speed_airspeeds_go_as_do_change_speed(
     """An ArduPlane built without the GUIDED slew commands answers GUIDED_CHANGE_SPEED
     UNSUPPORTED; the companion then sends DO_CHANGE_SPEED, which the autopilot takes."""
     from companion.mavlink import constants as mc
-    from companion.testing.faultproxy import TO_SERVER
+    from sim_autopilot.testing.faultproxy import TO_SERVER
 
     text = (resources.files("sim_autopilot") / "scenarios" / "reference.yaml").read_text()
     data = yaml.safe_load(text)

@@ -12,7 +12,7 @@ import yaml
 
 from companion.decision_log import read_decisions
 from companion.demo import DemoOptions, plot_trajectory, run_demo, sim_command
-from companion.testing.processes import child_env
+from sim_autopilot.testing.processes import child_env
 
 ROOT = Path(__file__).resolve().parents[2]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -18,9 +18,9 @@ from typing import Any
 import pytest
 
 from companion.mavlink import constants as mc
-from companion.testing.faultproxy import TO_SERVER
-from companion.testing.kill_point import await_kill_point
-from companion.testing.rig import Clock, Rig
+from sim_autopilot.testing.faultproxy import TO_SERVER
+from sim_autopilot.testing.kill_point import await_kill_point
+from sim_autopilot.testing.rig import Clock, Rig
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(240)]
 

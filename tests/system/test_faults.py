@@ -4,8 +4,8 @@ companion SIGKILLed and restarted, autopilot clock restart, and the network faul
 the issue (30 % loss, duplicates, reordering, 200 ms jitter). Each is bounded in time.
 
 The pieces a fault exercises are tested on their own too: the proxy in
-``tests/unit/testing/test_faultproxy.py``, a udpin link re-locking onto a restarted peer
-in ``tests/unit/mavlink/test_udp_relock.py``, the service under bad autopilot
+``tests/unit/sim_autopilot/testing/test_faultproxy.py``, a udpin link re-locking onto a
+restarted peer in ``tests/unit/mavlink/test_udp_relock.py``, the service under bad autopilot
 timestamps and duplicated radar in ``tests/integration/test_service_faults.py``. What
 each fault does, and the figures, are in ``docs/reliability.md``;
 ``python benchmarks/fault_matrix.py`` prints the table.
@@ -20,16 +20,16 @@ from pathlib import Path
 import pytest
 
 from companion.mavlink import constants as mc
-from companion.testing.faultproxy import TO_CLIENT, TO_SERVER
-from companion.testing.network_median import NETWORK_TARGET, network_acceptance
-from companion.testing.rig import (
+from sim_autopilot.params import autopilot_params
+from sim_autopilot.testing.faultproxy import TO_CLIENT, TO_SERVER, Faults
+from sim_autopilot.testing.network_median import network_acceptance
+from sim_autopilot.testing.rig import (
     first,
     run_clock_restart,
     run_companion_kill,
     run_link_loss,
     run_radar_silence,
 )
-from sim_autopilot.params import autopilot_params
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(90)]
 T = 1.0  # the decision period of the scenarios and the companion, s
@@ -188,7 +188,7 @@ async def test_autopilot_clock_restart_resets_the_track_and_flies_on(tmp_path: P
     assert new["target"] is not None and new["mode"] in ("TRACK", "AVOID")
 
 
-#: The network faults' acceptance is a statistic (companion/testing/network_median.py):
+#: The network faults' acceptance is a statistic (sim_autopilot/testing/network_median.py):
 #: one fault run ranged 1.15-2.14x the median clean run's error, and the clean run's own
 #: error 0.50-0.66 m (docs/reliability.md: a radar report lost during acquisition, or a
 #: lost second near the obstacle, costs metres), so the median error of twelve seeded
@@ -196,12 +196,16 @@ async def test_autopilot_clock_restart_resets_the_track_and_flies_on(tmp_path: P
 #: a time (each batch mixing both, so every run sees the same load).
 NETWORK_SEEDS = tuple(range(1, 13))
 CLEAN_RUNS = 4
+#: The network faults of the issue: 30 % loss, duplicates, reordering, 200 ms jitter.
+NETWORK = Faults(loss=0.30, duplicate=0.10, reorder=0.10, jitter_s=0.200)
+#: The issue's target: the median error with network faults at most twice the clean one.
+NETWORK_TARGET = 2.0
 
 
 @pytest.mark.timeout(420)
 async def test_network_faults_no_nofly_and_median_error_at_most_twice_clean(
         tmp_path: Path) -> None:
-    acc = await network_acceptance(tmp_path, NETWORK_SEEDS, clean_runs=CLEAN_RUNS)
+    acc = await network_acceptance(tmp_path, NETWORK, NETWORK_SEEDS, clean_runs=CLEAN_RUNS)
     assert len(acc.clean) == CLEAN_RUNS and len(acc.faults) == len(NETWORK_SEEDS)
     for clean in acc.clean:
         c = clean.summary
@@ -218,4 +222,4 @@ async def test_network_faults_no_nofly_and_median_error_at_most_twice_clean(
         assert faulty.proxy[TO_SERVER]["duplicated"] > 0
         assert faulty.proxy[TO_SERVER]["reordered"] > 0
     print("network faults:", acc.describe())
-    assert acc.ratio <= NETWORK_TARGET, acc.describe()
+    assert acc.ratio <= NETWORK_TARGET, f"{acc.describe()} (target {NETWORK_TARGET:g}x)"

@@ -16,8 +16,8 @@ import pytest
 
 from companion.mavlink.fence import POLYGON_VERTEX_EXCLUSION, POLYGON_VERTEX_INCLUSION
 from companion.mavlink.messages import FENCE_ZONE_BASE
-from companion.testing.faultproxy import TO_CLIENT
-from companion.testing.rig import Clock, Rig
+from sim_autopilot.testing.faultproxy import TO_CLIENT
+from sim_autopilot.testing.rig import Clock, Rig
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(240)]
 

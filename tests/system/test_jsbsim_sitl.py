@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.testing.processes import ProcessLoop
+from sim_autopilot.testing.processes import ProcessLoop
 
 pytest.importorskip("jsbsim")  # the declared optional extra; the test extra installs it
 

@@ -31,7 +31,7 @@ import pytest
 from companion.config import load_config
 from companion.mavlink.codec import Codec
 from companion.mavlink.tlog import read_tlog
-from companion.testing.processes import ProcessLoop
+from sim_autopilot.testing.processes import ProcessLoop
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(120)]
 

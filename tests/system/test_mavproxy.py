@@ -18,8 +18,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from companion.testing.processes import Output, mavproxy_path, stop
 from sim_autopilot.scenario import load_scenario
+from sim_autopilot.testing.processes import Output, mavproxy_path, stop
 
 REPO = Path(__file__).resolve().parents[2]
 

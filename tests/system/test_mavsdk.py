@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from companion.demo import free_udp_port
-from companion.testing.processes import child_env, scenario_file
+from sim_autopilot.testing.processes import child_env, scenario_file
 
 mavsdk = pytest.importorskip("mavsdk")  # a declared test dependency; CI installs it
 

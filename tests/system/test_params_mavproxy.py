@@ -26,7 +26,7 @@ import yaml
 
 from companion.decision_log import read_decisions
 from companion.mavlink import constants as mc
-from companion.testing.processes import (
+from sim_autopilot.testing.processes import (
     LOCALHOST,
     Output,
     ProcessLoop,

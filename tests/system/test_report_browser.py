@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.testing.processes import short_demo
+from sim_autopilot.testing.processes import short_demo
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

@@ -20,9 +20,9 @@ from typing import Any
 import pytest
 
 from companion.config import load_config
-from companion.testing.processes import ProcessLoop
 from sim_autopilot.inprocess import run_one
 from sim_autopilot.scenario import load_scenario
+from sim_autopilot.testing.processes import ProcessLoop
 
 pytestmark = pytest.mark.sitl
 

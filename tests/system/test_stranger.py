@@ -3,7 +3,7 @@
 The companion listens on ``udpin``; a stranger floods its port for 12 s (garbage,
 garbled frames, valid-CRC frames of several system ids and, first of all, an ArduPilot
 fixed-wing GUIDED heartbeat of system 42); the sim starts half a second into the flood
-and flies the reference scenario in lockstep (``companion/testing/stranger.py``). The
+and flies the reference scenario in lockstep (``sim_autopilot/testing/stranger.py``). The
 companion must fly it as if nobody else were there; with ``mavlink.system_id`` pinned,
 the stranger's heartbeat is not even a candidate's.
 """
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from companion.testing.rig import Clock
-from companion.testing.stranger import STRANGER_SYSTEM, run_stranger
+from sim_autopilot.testing.rig import Clock
+from sim_autopilot.testing.stranger import STRANGER_SYSTEM, run_stranger
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(400)]
 BANK_LIMIT_DEG = 35.0

@@ -33,8 +33,8 @@ from companion.guidance.settings import Objective
 from companion.maths import kernels
 from companion.maths.trajectory import Model, Wind
 from companion.testing.numeric import assert_box_qp_kkt, central_gradient, random_box_qps
-from companion.testing.processes import child_env
 from companion.types import Decision, FloatArray, TargetEstimate, UAVState, VehicleLimits, Zone
+from sim_autopilot.testing.processes import child_env
 
 pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
 

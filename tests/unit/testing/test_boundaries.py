@@ -1,5 +1,5 @@
-"""``companion.testing`` is imported by tests and benchmarks only, and they import by name
-(no ``sys.path`` edits, no loading files by path)."""
+"""``companion.testing`` and ``sim_autopilot.testing`` are imported by tests and benchmarks
+only, and they import by name (no ``sys.path`` edits, no loading files by path)."""
 
 from __future__ import annotations
 
@@ -22,13 +22,26 @@ def _imports(path: Path) -> set[str]:
     return names
 
 
+SUPPORT = ("companion.testing", "sim_autopilot.testing")
+
+
+def _uses(names: set[str], module: str) -> bool:
+    return any(n == module or n.startswith(f"{module}.") for n in names)
+
+
 @pytest.mark.parametrize("package", ["companion", "sim_autopilot"])
-def test_the_product_never_imports_companion_testing(package: str) -> None:
-    testing = ROOT / "companion" / "testing"
-    offenders = [str(p.relative_to(ROOT)) for p in (ROOT / package).rglob("*.py")
-                 if testing not in p.parents
-                 and any(n == "companion.testing" or n.startswith("companion.testing.")
-                         for n in _imports(p))]
+def test_the_product_never_imports_the_test_support(package: str) -> None:
+    """Outside the two ``testing`` packages nothing imports them; and the companion's
+    own doubles (shipped with it) never import the sim (its rigs are the sim's)."""
+    support = [ROOT / m.replace(".", "/") for m in SUPPORT]
+    offenders = []
+    for p in (ROOT / package).rglob("*.py"):
+        names = _imports(p)
+        if not any(s in p.parents for s in support):
+            if any(_uses(names, m) for m in SUPPORT):
+                offenders.append(str(p.relative_to(ROOT)))
+        elif support[0] in p.parents and _uses(names, "sim_autopilot"):
+            offenders.append(str(p.relative_to(ROOT)))
     assert offenders == []
 
 

@@ -10,7 +10,7 @@ reaches the server from a new source port, exactly as it would without the proxy
 With ``record=True`` every datagram is kept (time, direction, session, message id,
 fate, bytes) for the tests to inspect. :class:`Wire`, :class:`ClockRestart` and
 :func:`radar_silence` read and rewrite frames for the filters and rewriters;
-:mod:`companion.testing.rig` runs the whole loop through the proxy.
+:mod:`sim_autopilot.testing.rig` runs the whole loop through the proxy.
 
 One MAVLink frame per datagram is assumed (both ends of this project send so). The
 record keeps each datagram as the proxy received it (before any rewrite).

@@ -16,8 +16,8 @@ import time
 from typing import Any
 
 from companion.mavlink import constants as mc
-from companion.testing.faultproxy import TO_CLIENT
-from companion.testing.rig import Rig
+from sim_autopilot.testing.faultproxy import TO_CLIENT
+from sim_autopilot.testing.rig import Rig
 
 __all__ = ["EARLIEST_KILL_S", "await_kill_point", "line_back_crosses_nofly", "sim_time"]
 

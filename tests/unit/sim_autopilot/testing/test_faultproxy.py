@@ -1,5 +1,5 @@
 """The fault proxy itself: rates, seeding, reordering, jitter, blackouts, one upstream
-socket per client (``companion/testing/faultproxy.py``, over loopback UDP)."""
+socket per client (``sim_autopilot/testing/faultproxy.py``, over loopback UDP)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from companion.testing.faultproxy import TO_CLIENT, TO_SERVER, FaultProxy, Faults
+from sim_autopilot.testing.faultproxy import TO_CLIENT, TO_SERVER, FaultProxy, Faults
 
 pytestmark = pytest.mark.timeout(30)
 

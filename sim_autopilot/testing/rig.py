@@ -1,7 +1,7 @@
 """The whole loop behind the fault proxy: the sim and the companion as processes.
 
 :class:`Rig` starts the sim autopilot and the companion as real processes with a
-:class:`~companion.testing.faultproxy.FaultProxy` between them; the fault cases built
+:class:`~sim_autopilot.testing.faultproxy.FaultProxy` between them; the fault cases built
 on it (:func:`run_network`, :func:`run_link_loss`, :func:`run_radar_silence`,
 :func:`run_companion_kill`, :func:`run_clock_restart`) each return an :class:`Outcome`
 (the sim's run summary, the proxy's counters and record, the companion's decision
@@ -25,7 +25,7 @@ from typing import IO, Any
 from companion.demo import free_udp_port, scenario_overrides
 from companion.mavlink import constants as mc
 from companion.mavlink.transports import Message
-from companion.testing.faultproxy import (
+from sim_autopilot.testing.faultproxy import (
     DIRECTIONS,
     TO_CLIENT,
     TO_SERVER,
@@ -35,9 +35,9 @@ from companion.testing.faultproxy import (
     Wire,
     radar_silence,
 )
-from companion.testing.processes import LOCALHOST, child_env, scenario_file, write_field_config
+from sim_autopilot.testing.processes import LOCALHOST, child_env, scenario_file, write_field_config
 
-__all__ = ["NETWORK", "NETWORK_CLOCK", "NETWORK_TIMEOUT_S", "Clock", "Outcome", "Rig", "both",
+__all__ = ["NETWORK_CLOCK", "Clock", "Outcome", "Rig", "both",
            "first", "run_clock_restart", "run_companion_kill", "run_link_loss", "run_network",
            "run_radar_silence"]
 
@@ -277,20 +277,12 @@ def both(faults: Faults) -> dict[str, Faults]:
     return {d: replace(faults, blackouts=list(faults.blackouts)) for d in DIRECTIONS}
 
 
-#: The network faults of the issue: 30 % loss, duplicates, reordering, 200 ms jitter.
-NETWORK = Faults(loss=0.30, duplicate=0.10, reorder=0.10, jitter_s=0.200)
 #: The clock the network faults are run on. Real time, because lockstep distorts
 #: them: simulated time is held while a decision is awaited, so a position lost costs
 #: a whole decision (a 10 Hz stream costs 0.1 s) and 200 ms of wall-clock jitter
 #: delays a radar report or a speed command by several decision periods. At speedup
 #: X the proxy's jitter and the companion's wall-clock timings are divided by X.
 NETWORK_CLOCK = Clock(lockstep=False, speedup=5.0)
-#: Lockstep decision timeout used when network faults are run in lockstep anyway: a
-#: healthy round trip is at most 0.2 s (downlink jitter) + the decision + 0.2 s
-#: (uplink), and the 10 Hz re-sends survive the loss of the first copies; 0.8 s leaves
-#: two re-sends of margin. It changes only the wall time of the ~30 % of steps whose
-#: position was lost (simulated time is held meanwhile).
-NETWORK_TIMEOUT_S = 0.8
 
 
 def _outcome(name: str, rig: Rig, summary: dict[str, Any] | None, t0: float) -> Outcome:

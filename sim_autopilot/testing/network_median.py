@@ -1,17 +1,15 @@
 """The network-fault acceptance as a statistic: the median distance error of seeded fault
 runs against the median of clean runs.
 
-One run is noisy: the error under the faults ranged 1.15-2.14x the median clean run's
-over twelve seeds (docs/reliability.md: a radar report lost during acquisition, while
-the velocity is not yet known, costs metres; a lost second near the obstacle can send
-the UAV the long way round), and the clean run's own error 0.50-0.66 m over six. So
-the target, an error at most twice the clean one, is judged on medians:
+One run is noisy (a radar report lost during acquisition, while the velocity is not
+yet known, costs metres; a lost second near the obstacle can send the UAV the long way
+round: docs/reliability.md has the spread), so the acceptance is judged on medians:
 :func:`network_acceptance` runs clean and fault runs several at a time (a rig is
 light: two processes mostly waiting on the wall clock), every batch mixing both so
-that every run sees the same load, and compares the median fault error with the
-median clean error. ``tests/system/test_faults.py`` runs it in CI (12 fault seeds, 4
-clean runs); ``python benchmarks/fault_matrix.py --only clean --network-seeds N``
-with N of your choice.
+that every run sees the same load, and :class:`Acceptance` gives the ratio of the
+median fault error to the median clean error. ``tests/system/test_faults.py`` holds
+it to its target in CI; ``python benchmarks/fault_matrix.py --only clean
+--network-seeds N`` runs it with N of your choice.
 """
 
 from __future__ import annotations
@@ -23,12 +21,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from companion.testing.rig import NETWORK, Outcome, run_network
+from sim_autopilot.testing.faultproxy import Faults
+from sim_autopilot.testing.rig import Outcome, run_network
 
-__all__ = ["AT_ONCE", "NETWORK_TARGET", "Acceptance", "network_acceptance"]
+__all__ = ["AT_ONCE", "Acceptance", "network_acceptance"]
 
-#: The issue's target: the median error with network faults at most twice the clean one.
-NETWORK_TARGET = 2.0
 #: Rigs run at once by :func:`network_acceptance` (each: the sim, the companion, and
 #: the proxy in this process). The proxies share this process's event loop, whose lag
 #: adds to the faults' jitter, more so in a busy test process than from a script
@@ -67,29 +64,30 @@ class Acceptance:
                 f"{len(self.faults)} seeds ({', '.join(f'{e:.3f}' for e in self.fault_errors)})"
                 f", median clean {statistics.median(self.clean_errors):.3f} m over "
                 f"{len(self.clean)} ({', '.join(f'{e:.3f}' for e in self.clean_errors)}): "
-                f"ratio {self.ratio:.2f} (target {NETWORK_TARGET:g}x)")
+                f"ratio {self.ratio:.2f}")
 
 
-async def network_acceptance(workdir: Path, proxy_seeds: Sequence[int], *, clean_runs: int = 4,
-                             at_once: int = AT_ONCE, **run: Any) -> Acceptance:
-    """``clean_runs`` clean runs and one fault run (``NETWORK``) per proxy seed, ``at_once``
+async def network_acceptance(workdir: Path, faults: Faults, proxy_seeds: Sequence[int], *,
+                             clean_runs: int = 4, at_once: int = AT_ONCE,
+                             **run: Any) -> Acceptance:
+    """``clean_runs`` clean runs and one run with ``faults`` per proxy seed, ``at_once``
     at a time, the clean ones spread over the batches (``run`` is passed on to
-    :func:`~companion.testing.rig.run_network`)."""
+    :func:`~sim_autopilot.testing.rig.run_network`)."""
     jobs: list[tuple[str, int]] = [("clean", k) for k in range(clean_runs)]
-    faults = [("seed", s) for s in proxy_seeds]
+    seeded = [("seed", s) for s in proxy_seeds]
     # Interleave: each batch gets its share of clean runs, so load is alike for both.
     order: list[tuple[str, int]] = []
-    per_batch = max(1, len(faults) // max(1, clean_runs))
-    while jobs or faults:
+    per_batch = max(1, len(seeded) // max(1, clean_runs))
+    while jobs or seeded:
         if jobs:
             order.append(jobs.pop(0))
-        order.extend(faults[:per_batch])
-        del faults[:per_batch]
+        order.extend(seeded[:per_batch])
+        del seeded[:per_batch]
 
     async def one(kind: str, k: int) -> tuple[str, Outcome]:
         if kind == "clean":
             return kind, await run_network(workdir / f"clean-{k}", None, **run)
-        return kind, await run_network(workdir / f"seed-{k}", NETWORK, proxy_seed=k, **run)
+        return kind, await run_network(workdir / f"seed-{k}", faults, proxy_seed=k, **run)
 
     done: list[tuple[str, Outcome]] = []
     for i in range(0, len(order), at_once):

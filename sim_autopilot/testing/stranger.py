@@ -5,7 +5,7 @@ a stranger on the same network floods that port for ``flood_s`` with garbage, ga
 frames, valid-CRC frames of several system ids, and among them (first of all) an
 ArduPilot fixed-wing HEARTBEAT of system 42 in GUIDED, armed; the sim autopilot starts
 ``sim_after_s`` into the flood and flies the scenario to the companion (``udpout``).
-:func:`run_stranger` returns the sim's summary as an :class:`~companion.testing.rig.Outcome`;
+:func:`run_stranger` returns the sim's summary as an :class:`~sim_autopilot.testing.rig.Outcome`;
 ``tests/system/test_stranger.py`` and ``benchmarks/fault_matrix.py`` run it.
 """
 
@@ -25,8 +25,8 @@ from companion.demo import free_udp_port, scenario_overrides
 from companion.mavlink.codec import Codec
 from companion.testing import wire_frames
 from companion.testing.fake_autopilot import heartbeat_fields
-from companion.testing.processes import LOCALHOST, child_env, scenario_file, write_field_config
-from companion.testing.rig import Clock, Outcome
+from sim_autopilot.testing.processes import LOCALHOST, child_env, scenario_file, write_field_config
+from sim_autopilot.testing.rig import Clock, Outcome
 
 __all__ = ["STRANGER_SYSTEM", "run_stranger", "stranger_datagrams"]
 
