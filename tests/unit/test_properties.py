@@ -21,7 +21,8 @@ from companion.maths.fisher import (
     log_tracking_objective_and_grad,
     tracking_objective,
 )
-from companion.types import Mode, TargetEstimate, UAVState, VehicleLimits, Zone
+from companion.testing.site import PAPER_LIMITS as LIM
+from companion.types import Mode, TargetEstimate, UAVState, Zone
 from companion.zones import in_collision_cone, signed_distance
 
 # Deterministic by default (no example database written into the repo); set
@@ -33,7 +34,6 @@ SLOW = settings(max_examples=int(os.environ.get("PROP_POLICY_EXAMPLES", 30)), de
                 database=None, derandomize=_DERANDOMIZE,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 
 coord = st.floats(-1e4, 1e4, allow_nan=False, allow_infinity=False)
 small_coord = st.floats(-600.0, 600.0, allow_nan=False, allow_infinity=False)

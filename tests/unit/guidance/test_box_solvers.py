@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import get_args
 
 import numpy as np
@@ -15,7 +14,8 @@ from companion.guidance.policies import TrackingPolicy
 from companion.guidance.problem import DecisionProblem, build_problem
 from companion.guidance.solvers import BOX_SOLVERS, SolverName, box_qp, box_sqp, slsqp_box
 from companion.testing.numeric import assert_box_qp_kkt, random_box_qps
-from companion.types import FloatArray, TargetEstimate, UAVState, VehicleLimits
+from companion.testing.site import PAPER_LIMITS
+from companion.types import FloatArray, TargetEstimate, UAVState
 
 #: Every solver ``guidance.solver`` may name (each must be in BOX_SOLVERS).
 SOLVERS: list[SolverName] = list(get_args(SolverName))
@@ -26,7 +26,7 @@ def tracking_problem() -> DecisionProblem:
     uav = UAVState(0.0, 0.0, 20.0, 0.0)
     est = TargetEstimate(0.0, np.array([100.0, 300.0, 3.0, -2.0]), np.eye(4) * 25.0)
     return build_problem(0.0, uav, est, [], dt=1.0, horizon=5,
-                         limits=VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0)),
+                         limits=PAPER_LIMITS,
                          radar=RadarModel())
 
 

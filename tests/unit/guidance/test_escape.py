@@ -24,9 +24,9 @@ from companion.guidance.policies import (
 from companion.guidance.policies.escape import Escape, plan_grid
 from companion.guidance.problem import AvoidanceProblem, build_avoidance, build_problem
 from companion.testing.numeric import fly_period
-from companion.types import TargetEstimate, UAVState, VehicleLimits, Zone
+from companion.testing.site import PAPER_LIMITS as LIM
+from companion.types import TargetEstimate, UAVState, Zone
 
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 H = 5
 DT = 1.0
 EAST = UAVState(0.0, 0.0, 20.0, math.pi / 2)

@@ -14,10 +14,10 @@ from companion.guidance.policies import HierarchicalParams, HierarchicalPolicy, 
 from companion.guidance.problem import DecisionProblem, build_problem
 from companion.maths.models import kinematics
 from companion.testing.numeric import fly_period
-from companion.types import Mode, TargetEstimate, UAVState, VehicleLimits, Zone
+from companion.testing.site import PAPER_LIMITS as LIM
+from companion.types import Mode, TargetEstimate, UAVState, Zone
 from companion.zones import in_collision_cone
 
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 H = 5
 DT = 1.0
 NORTH = UAVState(0.0, 0.0, 20.0, 0.0)

@@ -23,18 +23,17 @@ from companion.guidance.policies import (
 )
 from companion.guidance.problem import DecisionProblem, build_problem
 from companion.maths.models import uav_step
+from companion.testing.site import PAPER_LIMITS as LIM
 from companion.types import (
     Control,
     Mode,
     RadarMeasurement,
     TargetEstimate,
     UAVState,
-    VehicleLimits,
     Zone,
 )
 from companion.zones import Ellipse
 
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 H = 5
 DT = 1.0
 NORTH = UAVState(0.0, 0.0, 20.0, 0.0)

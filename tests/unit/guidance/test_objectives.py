@@ -15,9 +15,9 @@ from companion.guidance import GuidanceConfig, GuidanceCore
 from companion.guidance.problem import DecisionProblem, belief_information, build_problem
 from companion.maths.models import uav_step
 from companion.testing.numeric import central_gradient
-from companion.types import Control, RadarMeasurement, TargetEstimate, UAVState, VehicleLimits
+from companion.testing.site import PAPER_LIMITS as LIM
+from companion.types import Control, RadarMeasurement, TargetEstimate, UAVState
 
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 H = 5
 DT = 1.0
 RADAR = RadarModel(sigma_r=0.02, sigma_phi=3e-4, r_floor=0.0)

@@ -21,10 +21,10 @@ from companion.guidance.settings import GuidanceFields
 from companion.maths.airspeed import airspeed_setpoint
 from companion.maths.models import kinematics
 from companion.maths.trajectory import arc_points, rollout
-from companion.types import RadarMeasurement, TargetEstimate, UAVState, VehicleLimits, Zone
+from companion.testing.site import PAPER_LIMITS as LIM
+from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
 from sim_autopilot.dynamics import VehicleDynamics
 
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 UAV = UAVState(0.0, 0.0, 20.0, 0.4)
 WIND = (3.0, -4.0)
 

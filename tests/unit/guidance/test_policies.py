@@ -26,19 +26,18 @@ from companion.guidance.policies import (
 from companion.guidance.problem import DecisionProblem, build_avoidance, build_problem
 from companion.maths.models import uav_step
 from companion.testing.numeric import central_gradient
+from companion.testing.site import PAPER_LIMITS as LIM
 from companion.types import (
     Control,
     Mode,
     RadarMeasurement,
     TargetEstimate,
     UAVState,
-    VehicleLimits,
     Zone,
 )
 
 TRACK, AVOID, COAST = Mode.TRACK, Mode.AVOID, Mode.COAST
 
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 H = 5
 DT = 1.0
 

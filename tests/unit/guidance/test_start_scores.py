@@ -2,17 +2,14 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from companion.estimation import RadarModel
 from companion.guidance.policies import PenaltyPolicy, candidate_starts, pick_starts
 from companion.guidance.policies.base import scored_starts
 from companion.guidance.problem import DecisionProblem, build_problem
-from companion.types import FloatArray, TargetEstimate, UAVState, VehicleLimits, Zone
-
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
+from companion.testing.site import PAPER_LIMITS as LIM
+from companion.types import FloatArray, TargetEstimate, UAVState, Zone
 
 
 def problem_with_zone() -> DecisionProblem:

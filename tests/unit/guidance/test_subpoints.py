@@ -16,9 +16,9 @@ from companion.guidance.policies import ConstrainedParams, ConstrainedPolicy
 from companion.guidance.problem import build_problem
 from companion.maths.models import G
 from companion.maths.trajectory import arc_batch, arc_points, rollout, rollout_batch
-from companion.types import TargetEstimate, UAVState, VehicleLimits, Zone
+from companion.testing.site import PAPER_LIMITS as LIM
+from companion.types import TargetEstimate, UAVState, Zone
 
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 H = 5
 DT = 1.0
 

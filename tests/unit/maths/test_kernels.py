@@ -33,12 +33,12 @@ from companion.guidance.settings import Objective
 from companion.maths import kernels
 from companion.maths.trajectory import Model, Wind
 from companion.testing.numeric import assert_box_qp_kkt, central_gradient, random_box_qps
-from companion.types import Decision, FloatArray, TargetEstimate, UAVState, VehicleLimits, Zone
+from companion.testing.site import PAPER_LIMITS as LIM
+from companion.types import Decision, FloatArray, TargetEstimate, UAVState, Zone
 from sim_autopilot.testing.processes import child_env
 
 pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
 
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 H = 5
 NORTH = UAVState(0.0, 0.0, 20.0, 0.0)
 #: A belief whose position block is correlated (a non-zero g12 in the ``belief`` prior).

@@ -22,9 +22,8 @@ from companion.maths.models import (
     polar_measurement,
     uav_step,
 )
+from companion.testing.site import PAPER_LIMITS as LIM
 from companion.types import Control, UAVState, VehicleLimits
-
-LIM = VehicleLimits(speed_min=12.0, speed_max=30.0, accel_max=3.0, bank_max=math.radians(35.0))
 
 
 # --------------------------------------------------------------------------- (1)

@@ -17,10 +17,10 @@ from companion.maths import adjoint
 from companion.maths.airspeed import airspeed_setpoint
 from companion.maths.models import air_relative, kinematics
 from companion.maths.trajectory import arc_batch, arc_points, rollout, rollout_batch
-from companion.types import TargetEstimate, UAVState, VehicleLimits
+from companion.testing.site import PAPER_LIMITS as LIM
+from companion.types import TargetEstimate, UAVState
 from sim_autopilot.dynamics import VehicleDynamics
 
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 WIND = (-4.0, 6.0)  # blowing south-east
 MODELS = ("paper", "exact")
 Z = np.array([1.0, -2.0, 0.5, 0.0, 2.0, 0.61, 0.3, -0.61, 0.0, 0.2])

@@ -10,9 +10,8 @@ import pytest
 from companion.maths.angles import wrap_pi
 from companion.maths.models import uav_step
 from companion.maths.trajectory import rollout
-from companion.types import Control, UAVState, VehicleLimits
-
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
+from companion.testing.site import PAPER_LIMITS as LIM
+from companion.types import Control, UAVState
 
 
 def _pack(accel, bank):

@@ -14,8 +14,7 @@ from companion.mavlink.autopilot_limits import (
     AutopilotLimits,
     load_factor_bank_cap,
 )
-
-FIELD = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
+from companion.testing.site import PAPER_LIMITS as FIELD
 
 
 def known(**values: float) -> AutopilotLimits:

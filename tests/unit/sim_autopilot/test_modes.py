@@ -13,6 +13,7 @@ from companion.frames import LocalFrame
 from companion.maths.models import G
 from companion.mavlink import constants as mav
 from companion.mavlink.messages import do_reposition_fields, quaternion_bank
+from companion.testing.site import PAPER_LIMITS
 from companion.types import UAVState, VehicleLimits
 from sim_autopilot.commands import MAV_CMD_GUIDED_CHANGE_ALTITUDE
 from sim_autopilot.dynamics import VehicleDynamics
@@ -261,7 +262,7 @@ def test_firmware_without_guided_slew_answers_unsupported() -> None:
 def test_airspeed_ramp_through_dynamics() -> None:
     """The demand, applied by the vehicle dynamics, ramps at the commanded rate."""
     m = machine()
-    veh = VehicleDynamics(UAVState(0, 0, 20, 0), VehicleLimits(12, 30, 3, math.radians(35)))
+    veh = VehicleDynamics(UAVState(0, 0, 20, 0), PAPER_LIMITS)
     m.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 24.0, 2.0], 0.0)
     for i in range(100):  # 1 s at 100 Hz
         sp = m.update(i * 0.01, at(veh.north, veh.east, veh.course, veh.speed))

@@ -12,7 +12,8 @@ import pytest
 from companion.errors import ConfigError
 from companion.mavlink import constants as mav
 from companion.mavlink.messages import wind_vector as decode_wind
-from companion.types import UAVState, VehicleLimits
+from companion.testing.site import PAPER_LIMITS as LIMITS
+from companion.types import UAVState
 from sim_autopilot import autopilot_reports as report
 from sim_autopilot import noise
 from sim_autopilot.airframe import GuidedAirframe, mode_machine_for, nav_state
@@ -25,8 +26,6 @@ from sim_autopilot.params import autopilot_params
 from sim_autopilot.scenario import Scenario, Wind, load_scenario, parse_scenario
 from sim_autopilot.wind import WindField, dryden_scale_length, wind_rng, wind_vector
 from sim_autopilot.world import World
-
-LIMITS = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 
 
 def with_wind(name: str = "reference", **wind: Any) -> Scenario:

@@ -14,10 +14,10 @@ from companion.estimation import RadarModel
 from companion.guidance.policies import POLICIES
 from companion.guidance.problem import build_problem
 from companion.maths.models import kinematics
-from companion.types import TargetEstimate, UAVState, VehicleLimits, Zone
+from companion.testing.site import PAPER_LIMITS as LIM
+from companion.types import TargetEstimate, UAVState, Zone
 from companion.zones import danger_shape, polygon_zone
 
-LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 FENCE = polygon_zone(1, [(-300.0, -400.0), (600.0, -400.0), (600.0, 400.0),
                          (-300.0, 400.0)], 50.0, inclusion=True)
 BLOCK = polygon_zone(2, [(150.0, -60.0), (150.0, 60.0), (260.0, 80.0), (260.0, -50.0)], 40.0)
