@@ -1,5 +1,6 @@
-"""Numerical references for tests: a central-difference gradient, random box QPs with
-their KKT check, and one decision period of the continuous kinematics flown by the
+"""Numerical references for tests: a central-difference gradient, the Fisher information of a
+Gaussian measurement by central differences, random box QPs with their KKT check, and one
+decision period of the continuous kinematics flown by the
 midpoint rule (what the planner's model (1) approximates, and what the sim integrates)."""
 
 from __future__ import annotations
@@ -23,6 +24,27 @@ def central_gradient(f: Callable[[FloatArray], float], z: FloatArray,
         zm[k] -= step
         grad[k] = (f(zp) - f(zm)) / (2.0 * step)
     return grad
+
+
+def numerical_fisher(measure: Callable[[FloatArray], FloatArray],
+                     cov: Callable[[FloatArray], FloatArray], x: FloatArray,
+                     step: float) -> FloatArray:
+    """The Fisher information of z ~ N(measure(x), cov(x)) in the 2-D ``x``:
+    J^T C^-1 J + 1/2 tr(C^-1 dC_i C^-1 dC_j), with J and dC_i by central differences of
+    ``step`` (the reference the closed forms (9)-(12) are checked against)."""
+    jac = np.zeros((2, 2))
+    dcs = []
+    for k in range(2):
+        e = np.zeros(2)
+        e[k] = step
+        jac[:, k] = (measure(x + e) - measure(x - e)) / (2 * step)
+        dcs.append((cov(x + e) - cov(x - e)) / (2 * step))
+    cinv = np.linalg.inv(cov(x))
+    out: FloatArray = jac.T @ cinv @ jac
+    for i in range(2):
+        for j in range(2):
+            out[i, j] += 0.5 * np.trace(cinv @ dcs[i] @ cinv @ dcs[j])
+    return out
 
 
 def random_box_qps(seed: int, count: int = 200, max_n: int = 11

@@ -21,6 +21,7 @@ from companion.maths.fisher import (
     log_tracking_objective_and_grad,
     tracking_objective,
 )
+from companion.testing.numeric import numerical_fisher
 
 SIG_R = 0.01
 SIG_P = 1e-4
@@ -40,20 +41,7 @@ def numerical_fim(x: np.ndarray, sr: float, sp: float, step: float = 1e-4) -> np
     """Gaussian Fisher information H^T C^-1 H + 1/2 tr(C^-1 dC_i C^-1 dC_j), with H and
     dC_i by central finite differences."""
     x = np.asarray(x, dtype=float)
-    hstep = step * math.hypot(*x)
-    jac = np.zeros((2, 2))
-    dcs = []
-    for k in range(2):
-        e = np.zeros(2)
-        e[k] = hstep
-        jac[:, k] = (_h(x + e) - _h(x - e)) / (2 * hstep)
-        dcs.append((_cov(x + e, sr, sp) - _cov(x - e, sr, sp)) / (2 * hstep))
-    cinv = np.linalg.inv(_cov(x, sr, sp))
-    out = jac.T @ cinv @ jac
-    for i in range(2):
-        for j in range(2):
-            out[i, j] += 0.5 * np.trace(cinv @ dcs[i] @ cinv @ dcs[j])
-    return out
+    return numerical_fisher(_h, lambda y: _cov(y, sr, sp), x, step * math.hypot(*x))
 
 
 def _as_matrix(c: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from companion.maths.fisher import (
     fim_increment_grad,
     log_tracking_objective_and_grad,
 )
+from companion.testing.numeric import numerical_fisher
 
 SR, SP = 0.02, 1e-3
 
@@ -36,20 +37,8 @@ def _cov(x: np.ndarray, h: float, sr: float, sp: float) -> np.ndarray:
 
 def numerical_fim(x: np.ndarray, h: float, sr: float, sp: float) -> np.ndarray:
     """J^T C^-1 J + 1/2 tr(C^-1 dC_i C^-1 dC_j), J and dC_i by central differences."""
-    step = 1e-5 * max(math.hypot(*x), 1.0)
-    jac = np.zeros((2, 2))
-    dcs = []
-    for k in range(2):
-        e = np.zeros(2)
-        e[k] = step
-        jac[:, k] = (_measure(x + e, h) - _measure(x - e, h)) / (2 * step)
-        dcs.append((_cov(x + e, h, sr, sp) - _cov(x - e, h, sr, sp)) / (2 * step))
-    cinv = np.linalg.inv(_cov(x, h, sr, sp))
-    out = jac.T @ cinv @ jac
-    for i in range(2):
-        for j in range(2):
-            out[i, j] += 0.5 * np.trace(cinv @ dcs[i] @ cinv @ dcs[j])
-    return out
+    return numerical_fisher(lambda y: _measure(y, h), lambda y: _cov(y, h, sr, sp), x,
+                            1e-5 * max(math.hypot(*x), 1.0))
 
 
 def _matrix(c: np.ndarray) -> np.ndarray:
