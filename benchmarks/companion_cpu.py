@@ -28,7 +28,7 @@ from loop_speed import cpu_seconds, peak_rss_mb
 from companion.config import nested_overrides
 from companion.demo import free_udp_port, scenario_overrides
 from companion.testing.processes import child_env, stop
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.world.scenario import load_scenario
 
 
 def first_decision(log_dir: Path, deadline: float) -> float | None:

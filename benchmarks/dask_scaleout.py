@@ -4,7 +4,7 @@ the overhead per task.
 The same tasks (``--runs`` runs of one policy on the scenario, shortened to
 ``--duration-s`` so the whole benchmark takes minutes) are run three ways: in this
 process one after another (the compute time), then through
-:func:`sim_autopilot.campaign.run_tasks` with ``executor="dask"`` on a LocalCluster of
+:func:`sim_autopilot.runs.campaign.run_tasks` with ``executor="dask"`` on a LocalCluster of
 1 and of 2 single-threaded worker processes. Overhead per task = (1-worker dask wall
 time - in-process time) / tasks: scheduling, pickling the task and its result, and
 the worker's first import. The cluster's start-up is timed apart.
@@ -21,8 +21,8 @@ import time
 from distributed import LocalCluster
 
 from companion import limit_blas_threads
-from sim_autopilot.campaign import Task, run_tasks, tasks_for
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.runs.campaign import Task, run_tasks, tasks_for
+from sim_autopilot.world.scenario import load_scenario
 
 
 def timed(tasks: list[Task], **kw: object) -> float:

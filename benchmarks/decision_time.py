@@ -39,8 +39,8 @@ from companion.guidance.problem import DecisionProblem
 from companion.maths.fisher import det_components, fim_increment
 from companion.maths.models import uav_step
 from companion.types import Control, FloatArray
-from sim_autopilot.inprocess import guidance_config_for, run_one
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.runs.inprocess import guidance_config_for, run_one
+from sim_autopilot.world.scenario import load_scenario
 
 
 def plain_tracking(problem: DecisionProblem, z: FloatArray) -> float:

@@ -49,7 +49,7 @@ from companion.testing.kill_point import await_kill_point
 from companion.testing.network_median import NETWORK_TARGET, network_acceptance
 from companion.testing.stranger import run_stranger
 from companion.testing.wire_limits import PARAMS, AutopilotReport, judge_commands
-from sim_autopilot.params import autopilot_params
+from sim_autopilot.autopilot.params import autopilot_params
 
 
 @dataclass(frozen=True)

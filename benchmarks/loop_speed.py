@@ -28,7 +28,7 @@ import yaml
 from companion.config import nested_overrides
 from companion.demo import free_udp_port, scenario_overrides
 from companion.testing.processes import child_env
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.world.scenario import load_scenario
 
 
 def cpu_seconds(pid: int) -> float:

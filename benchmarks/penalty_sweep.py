@@ -16,9 +16,9 @@ import numpy as np
 
 from companion import limit_blas_threads
 from companion.guidance import PenaltyParams
-from sim_autopilot.campaign import Task, run_tasks
-from sim_autopilot.inprocess import guidance_config_for
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.runs.campaign import Task, run_tasks
+from sim_autopilot.runs.inprocess import guidance_config_for
+from sim_autopilot.world.scenario import load_scenario
 
 
 def main() -> int:

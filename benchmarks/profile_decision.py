@@ -30,8 +30,8 @@ from decision_time import record
 
 from companion import limit_blas_threads
 from companion.guidance import make_policy
-from sim_autopilot.inprocess import guidance_config_for, run_one
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.runs.inprocess import guidance_config_for, run_one
+from sim_autopilot.world.scenario import load_scenario
 
 #: (category, substrings of a profiled function's file), first match wins.
 DECISION_GROUPS = (

@@ -86,15 +86,15 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
 
 def scenario_overrides(scenario: Any) -> dict[str, Any]:
     """Field-config overrides that describe the scenario's airframe, radar (as
-    :func:`sim_autopilot.nav_error.radar_model_for`), target beacon (as
-    :func:`sim_autopilot.beacon.target_settings`) and site.
+    :func:`sim_autopilot.world.nav_error.radar_model_for`), target beacon (as
+    :func:`sim_autopilot.world.beacon.target_settings`) and site.
 
     The fence is not used: the sim serves its static zones as fence circles at their
     true positions, which would tell the companion about obstacles its sensor has
     not yet detected (and break the agreement with the in-process campaign).
     """
-    from sim_autopilot.beacon import target_settings
-    from sim_autopilot.nav_error import radar_model_for
+    from sim_autopilot.world.beacon import target_settings
+    from sim_autopilot.world.nav_error import radar_model_for
 
     lim = scenario.uav.limits
     o = scenario.origin
@@ -169,7 +169,7 @@ async def run_demo(options: DemoOptions) -> DemoResult:
     """Run the demo to the scenario's end (raises ConfigError for bad input)."""
     from companion.service import run_companion
     from companion.status import StatusLine
-    from sim_autopilot.scenario import load_scenario
+    from sim_autopilot.world.scenario import load_scenario
 
     scenario = load_scenario(options.scenario)
     if not (options.lockstep or (options.speedup > 0 and math.isfinite(options.speedup))):

@@ -59,8 +59,8 @@ def run_campaign_cli(argv: Sequence[str]) -> int:
     _logging(args.verbose)
     from dataclasses import replace
 
-    from sim_autopilot.campaign import run_campaign
-    from sim_autopilot.scenario import load_scenario
+    from sim_autopilot.runs.campaign import run_campaign
+    from sim_autopilot.world.scenario import load_scenario
 
     if args.runs < 1 or args.workers < 1:
         raise ConfigError("--runs and --workers must be >= 1", key="arguments")
@@ -75,7 +75,7 @@ def run_campaign_cli(argv: Sequence[str]) -> int:
 
         config = load_config(args.config, {}).guidance_config()
     if args.horizon is not None:
-        from sim_autopilot.inprocess import guidance_config_for
+        from sim_autopilot.runs.inprocess import guidance_config_for
 
         base = config or guidance_config_for(scenario, args.policies[0])
         config = replace(base, horizon=args.horizon)
@@ -97,7 +97,7 @@ def run_parser() -> argparse.ArgumentParser:
         prog="sim-autopilot",
         description="ArduPlane-like software autopilot over MAVLink "
                     "(`sim-autopilot campaign --help` for the Monte Carlo campaign).")
-    from sim_autopilot.runner import add_run_arguments
+    from sim_autopilot.runs.runner import add_run_arguments
 
     add_run_arguments(p)
     _add_common(p)
@@ -116,7 +116,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return run_campaign_cli(argv[1:])
         args = run_parser().parse_args(argv)
         _logging(args.verbose)
-        from sim_autopilot.runner import run_from_args
+        from sim_autopilot.runs.runner import run_from_args
 
         return run_from_args(args)
     except ConfigError as exc:

@@ -56,7 +56,7 @@ def scenario_file(directory: Path, name: str = "reference", duration_s: float | 
                   ) -> tuple[Path, Any]:
     """Write scenario ``name`` (bundled or a file; optionally shortened) as YAML in
     ``directory``; (path, scenario model)."""
-    from sim_autopilot.scenario import load_scenario
+    from sim_autopilot.world.scenario import load_scenario
 
     scenario = load_scenario(name)
     if duration_s is not None:
@@ -86,7 +86,7 @@ class ProcessLoop:
                  duration_s: float | None = None, seed: int = 1, policy: str = "hierarchical",
                  lockstep: bool = True, speedup: float = 1.0, sim_args: Sequence[str] = (),
                  companion: bool = True, log_dir: Path | None = None) -> None:
-        from sim_autopilot.scenario import load_scenario
+        from sim_autopilot.world.scenario import load_scenario
 
         self.dir = workdir
         if duration_s is None:

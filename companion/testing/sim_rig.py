@@ -8,10 +8,10 @@ from typing import Any
 from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
 from companion.mavlink.transports import Link, Message, VirtualBus
-from sim_autopilot.airframe import mode_machine_for
-from sim_autopilot.endpoint import SimEndpoint
-from sim_autopilot.scenario import Scenario
-from sim_autopilot.world import World
+from sim_autopilot.mavlink.endpoint import SimEndpoint
+from sim_autopilot.world.airframe import mode_machine_for
+from sim_autopilot.world.scenario import Scenario
+from sim_autopilot.world.world import World
 
 __all__ = ["GCS", "SimRig"]
 

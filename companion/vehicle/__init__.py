@@ -1,7 +1,7 @@
 """The vehicle as the companion sees it: the port interface and the small state holders
 every implementation shares (state history, radar queue, zone book, autopilot watch,
 origin). Nothing here knows MAVLink; :mod:`companion.mavlink.vehicle` implements the
-port over MAVLink and :mod:`sim_autopilot.inprocess` over the simulated world."""
+port over MAVLink and :mod:`sim_autopilot.runs.inprocess` over the simulated world."""
 
 from companion.vehicle.history import StateHistory, StateSample
 from companion.vehicle.port import Authority, Snapshot, VehiclePort

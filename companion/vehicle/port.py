@@ -6,7 +6,7 @@ the autopilot hands over control), **commands** (bank and airspeed setpoints, th
 fallback loiter point) and **reports** (target estimate, decision values, status
 text). Nothing here knows a wire protocol:
 :class:`companion.mavlink.vehicle.MavlinkVehicle` implements it over MAVLink,
-:class:`sim_autopilot.inprocess.SimVehicle` over the simulated world with the wire's
+:class:`sim_autopilot.runs.inprocess.SimVehicle` over the simulated world with the wire's
 rounding. A new transport (MAVSDK, say) is one new implementation of this class.
 """
 

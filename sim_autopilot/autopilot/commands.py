@@ -1,6 +1,6 @@
 """The simulated ArduPlane's commands (COMMAND_LONG / COMMAND_INT) and speed demands.
 
-A mixin of :class:`sim_autopilot.modes.GuidedModeMachine`. ArduPilot turns every
+A mixin of :class:`sim_autopilot.autopilot.modes.GuidedModeMachine`. ArduPilot turns every
 COMMAND_LONG into a COMMAND_INT first (``GCS_MAVLINK::try_command_long_as_command_int()``:
 param5/6 scaled by 1e7 for the commands that store a location, frame GLOBAL), so
 :meth:`GuidedCommands.command` takes COMMAND_INT's params ``[p1, p2, p3, p4, x, y, z]``
@@ -41,9 +41,9 @@ from companion.maths.angles import wrap_pi
 from companion.maths.models import G, clamp
 from companion.mavlink import constants as mav
 from companion.mavlink.messages import f32
-from sim_autopilot.fence import SimFence
-from sim_autopilot.navigation import NavState, Waypoint
-from sim_autopilot.params import ParamTable
+from sim_autopilot.autopilot.fence import SimFence
+from sim_autopilot.autopilot.navigation import NavState, Waypoint
+from sim_autopilot.autopilot.params import ParamTable
 
 #: ArduPlane's acceleration for GUIDED_CHANGE_SPEED with param3 = 0 ("at once").
 INSTANT_ACCEL = 1000.0

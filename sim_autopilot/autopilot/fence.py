@@ -1,7 +1,7 @@
 """The simulated ArduPlane's geofence: ``AC_Fence`` checks, breaches and the return point.
 
 Follows ``libraries/AC_Fence/AC_Fence.cpp`` with the ``FENCE_*`` parameters of
-:mod:`sim_autopilot.params`:
+:mod:`sim_autopilot.autopilot.params`:
 
 * The fence types in play are ``FENCE_TYPE`` (Plane's default: the polygon fence only)
   while ``FENCE_ENABLE`` is set, and only those present (``AC_Fence::present()``): the
@@ -25,7 +25,7 @@ Follows ``libraries/AC_Fence/AC_Fence.cpp`` with the ``FENCE_*`` parameters of
   ``RTL_ALTITUDE`` when those are inconsistent.
 
 What the vehicle then does about a breach is the mode machine's
-(:meth:`sim_autopilot.modes.GuidedModeMachine.fence_check`). Altitudes are metres above
+(:meth:`sim_autopilot.autopilot.modes.GuidedModeMachine.fence_check`). Altitudes are metres above
 home; positions local NED metres with home at the origin.
 """
 
@@ -35,7 +35,7 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-from sim_autopilot.params import (
+from sim_autopilot.autopilot.params import (
     FENCE_TYPE_ALT_MAX,
     FENCE_TYPE_ALT_MIN,
     FENCE_TYPE_CIRCLE,

@@ -6,7 +6,7 @@ stop, as read from ArduPilot's source (file and function named at each behaviour
 * **Guided waypoint.** Entering GUIDED (and at start: the sim starts in GUIDED) sets
   the guided waypoint to the position and altitude of that moment, as
   ``ModeGuided::_enter()`` -> ``Plane::set_guided_WP(current_loc)``; DO_REPOSITION moves
-  it (:mod:`sim_autopilot.commands`), and so does the fence's GUIDED action.
+  it (:mod:`sim_autopilot.autopilot.commands`), and so does the fence's GUIDED action.
 * **Forced roll.** ``SET_ATTITUDE_TARGET`` is honoured only in GUIDED
   (``GCS_MAVLINK_Plane::handle_set_attitude_target``): type mask inverted, roll forced
   when the roll-rate or the attitude bit is set, so ``0xC6`` means "roll from q; pitch
@@ -18,7 +18,7 @@ stop, as read from ArduPilot's source (file and function named at each behaviour
   aircraft flies back to where GUIDED was entered.
 * **Stall prevention.** With STALL_PREVENTION set, every bank demand (forced or the
   autopilot's own) is capped by ``Plane::update_load_factor()``
-  (:func:`sim_autopilot.navigation.load_factor_roll_limit`).
+  (:func:`sim_autopilot.autopilot.navigation.load_factor_roll_limit`).
 * **QuadPlane.** With Q_ENABLE and Q_GUIDED_MODE, reaching the guided waypoint starts a
   VTOL loiter (``Plane::update_loiter_update_nav()`` sets ``vtol_loiter``), and
   ``ModeGuided::update()`` then returns into ``quadplane.guided_update()`` before the
@@ -26,7 +26,7 @@ stop, as read from ArduPilot's source (file and function named at each behaviour
   circles the point instead; ``_enter()``'s projection by the stopping distance is not
   modelled.
 * **Fence.** :meth:`GuidedModeMachine.fence_check` is ``Plane::fence_check()``, run at
-  10 Hz while the fence is enabled (:mod:`sim_autopilot.fence`).
+  10 Hz while the fence is enabled (:mod:`sim_autopilot.autopilot.fence`).
 * **Other modes.** LOITER circles where it was entered (``ModeLoiter::_enter()`` ->
   ``do_loiter_at_location()``), RTL circles home at RTL_ALTITUDE with RTL_RADIUS
   (``do_RTL()``), AUTO with no mission switches to RTL (``Plane::exit_mission_callback()``),
@@ -37,10 +37,10 @@ stop, as read from ArduPilot's source (file and function named at each behaviour
   the current mode a no-op; entering a mode clears the forced roll, the speed and
   altitude demands (back to AIRSPEED_CRUISE) and starts the fence's manual recovery.
 
-Commands are in :mod:`sim_autopilot.commands`. The machine is driven by the caller's
+Commands are in :mod:`sim_autopilot.autopilot.commands`. The machine is driven by the caller's
 clock (``now`` in seconds); :meth:`update` takes the vehicle's state and returns the
 bank and airspeed demands for the vehicle dynamics, which add the roll lag. The
-parameters (:mod:`sim_autopilot.params`) are read live, so PARAM_SET takes effect at once.
+parameters (:mod:`sim_autopilot.autopilot.params`) are read live, so PARAM_SET takes effect at once.
 """
 
 from __future__ import annotations
@@ -54,9 +54,9 @@ from companion.frames import LocalFrame
 from companion.maths.models import clamp
 from companion.mavlink import constants as mav
 from companion.mavlink.messages import quaternion_bank
-from sim_autopilot.commands import GuidedCommands
-from sim_autopilot.fence import SimFence, fence_names
-from sim_autopilot.navigation import (
+from sim_autopilot.autopilot.commands import GuidedCommands
+from sim_autopilot.autopilot.fence import SimFence, fence_names
+from sim_autopilot.autopilot.navigation import (
     NAV_PERIOD_S,
     LoiterPoint,
     NavState,
@@ -64,7 +64,7 @@ from sim_autopilot.navigation import (
     load_factor_roll_limit,
     loiter_bank,
 )
-from sim_autopilot.params import (
+from sim_autopilot.autopilot.params import (
     FENCE_ACTION_AUTOLAND_OR_RTL,
     FENCE_ACTION_GUIDED,
     FENCE_ACTION_GUIDED_THR_PASS,

@@ -15,7 +15,7 @@ The roll and speed tuning (``RLL2SRV_TCONST``, ``RLL2SRV_RMAX`` from
 ``libraries/APM_Control/AP_RollController.cpp``, group ``RLL2SRV_`` in Parameters.cpp;
 ``TECS_TIME_CONST``, ``TECS_CLMB_MAX``, ``TECS_SINK_MIN`` from
 ``libraries/AP_TECS/AP_TECS.cpp``) drives the airframe of a scenario with
-``uav.response: arduplane`` (:mod:`sim_autopilot.dynamics`); ArduPlane's default
+``uav.response: arduplane`` (:mod:`sim_autopilot.vehicle.kinematic`); ArduPlane's default
 RLL2SRV_RMAX is 0, no roll-rate limit.
 
 ``SIM_*`` parameters are the simulator's own (as ArduPilot SITL has ``SIM_`` parameters):

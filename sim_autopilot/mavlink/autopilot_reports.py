@@ -13,8 +13,8 @@ from typing import Any
 
 from companion.mavlink import constants as mav
 from companion.mavlink import messages as wire
-from sim_autopilot.modes import GuidedModeMachine
-from sim_autopilot.world import World
+from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.world.world import World
 
 #: Version reported in AUTOPILOT_VERSION: 4.5.0 "official" (FIRMWARE_VERSION_TYPE 255).
 FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | 255
@@ -36,7 +36,7 @@ _SENSORS = (
 
 def world_wind(world: World) -> tuple[float, float, float]:
     """The air's velocity (m/s, NED, where it blows to) at the vehicle: the scenario's
-    wind and gust (:class:`sim_autopilot.wind.WindField`; zero in calm air). WIND,
+    wind and gust (:class:`sim_autopilot.world.wind.WindField`; zero in calm air). WIND,
     VFR_HUD's airspeed and NAV_CONTROLLER_OUTPUT's airspeed error follow from it; the
     sim reports the true wind, where ArduPlane reports its EKF's estimate of it."""
     wn, we = world.wind.velocity

@@ -5,12 +5,12 @@ components of the same system: the radar (``RADAR_TARGET_MEASUREMENT``) and the
 obstacle sensor (``NO_FLY_ZONE``). It answers what real ground stations and the
 companion ask of ArduPlane: heartbeat (``system_status`` from
 ``GCS_MAVLINK_Plane::vehicle_system_status()``), telemetry streams honouring
-``SET_MESSAGE_INTERVAL`` and ``REQUEST_DATA_STREAM`` (:mod:`sim_autopilot.streams`),
+``SET_MESSAGE_INTERVAL`` and ``REQUEST_DATA_STREAM`` (:mod:`sim_autopilot.mavlink.streams`),
 ``COMMAND_ACK`` for every command addressed to it, ``AUTOPILOT_VERSION`` /
 ``HOME_POSITION`` on request, the parameter protocol over the vehicle's parameter table
-(:mod:`sim_autopilot.params`), the mission protocol (the fence:
-:mod:`sim_autopilot.mission`), ``STATUSTEXT`` for what the autopilot has to say, and
-mode changes. Flight behaviour lives in :mod:`sim_autopilot.modes`.
+(:mod:`sim_autopilot.autopilot.params`), the mission protocol (the fence:
+:mod:`sim_autopilot.mavlink.mission`), ``STATUSTEXT`` for what the autopilot has to say, and
+mode changes. Flight behaviour lives in :mod:`sim_autopilot.autopilot.modes`.
 
 ArduPilot handles a COMMAND_LONG as the COMMAND_INT it converts it into
 (``GCS_MAVLINK::try_command_long_as_command_int()``): frame GLOBAL, and for the commands
@@ -32,14 +32,12 @@ from companion.mavlink import constants as mav
 from companion.mavlink import messages as wire
 from companion.mavlink.transports.base import Link, Message
 from companion.types import RadarMeasurement, Zone
-from sim_autopilot import autopilot_reports as report
-from sim_autopilot.airframe import nav_state
-from sim_autopilot.beacon import BeaconPlayer
-from sim_autopilot.commands import LOCATION_COMMANDS
-from sim_autopilot.mission import MissionServer, exclusion_circles, fence_items
-from sim_autopilot.modes import GuidedModeMachine
-from sim_autopilot.params import Param, ParamTable
-from sim_autopilot.streams import (
+from sim_autopilot.autopilot.commands import LOCATION_COMMANDS
+from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.autopilot.params import Param, ParamTable
+from sim_autopilot.mavlink import autopilot_reports as report
+from sim_autopilot.mavlink.mission import MissionServer, exclusion_circles, fence_items
+from sim_autopilot.mavlink.streams import (
     ARDUPILOT_STREAMABLE,
     DATA_STREAM_GROUPS,
     MSG_ID_NAV_CONTROLLER_OUTPUT,
@@ -48,7 +46,9 @@ from sim_autopilot.streams import (
     StreamScheduler,
     no_ap_message_text,
 )
-from sim_autopilot.world import World
+from sim_autopilot.world.airframe import nav_state
+from sim_autopilot.world.beacon import BeaconPlayer
+from sim_autopilot.world.world import World
 
 log = logging.getLogger(__name__)
 
@@ -93,7 +93,7 @@ class SimEndpoint:
         self.mission = MissionServer(link, items)
         self._breaches_seen = 0
         self._last_breach_push = -math.inf
-        spec = world.scenario.target.beacon  # the target's beacon, relayed (sim_autopilot.beacon)
+        spec = world.scenario.target.beacon  # the target's beacon, relayed (world/beacon.py)
         self.beacon = BeaconPlayer(world, spec) if spec and spec.sysid != self.system_id else None
         self._radar_on = spec is None or spec.radar
 

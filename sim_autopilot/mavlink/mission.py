@@ -8,7 +8,7 @@ fence) items, one per vertex, each with param1 = the vertex count
 (``AC_PolyFence_loader::write_fence()``), downloadable with MISSION_REQUEST_LIST /
 MISSION_REQUEST(_INT) (mission_type FENCE) as ``MissionItemProtocol_Fence`` serves it,
 and the same shapes are what the vehicle's own fence checks
-(:class:`sim_autopilot.fence.SimFence`). Missions and rally points are empty; uploads are
+(:class:`sim_autopilot.autopilot.fence.SimFence`). Missions and rally points are empty; uploads are
 refused (MAV_MISSION_UNSUPPORTED).
 
 Without ``--fence`` the fence list is empty: a fenced zone is known to the companion from
@@ -28,7 +28,7 @@ from companion.mavlink.fence import POLYGON_VERTEX_EXCLUSION, POLYGON_VERTEX_INC
 from companion.mavlink.messages import f32
 from companion.mavlink.transports.base import Link, Message
 from companion.types import Zone
-from sim_autopilot.fence import ExclusionCircle, FencePolygon, FenceShape
+from sim_autopilot.autopilot.fence import ExclusionCircle, FencePolygon, FenceShape
 
 
 def static_zones(zones: list[Zone]) -> list[Zone]:
@@ -47,7 +47,7 @@ def fence_shapes(zones: list[Zone]) -> list[FenceShape]:
             else FencePolygon(_absolute(z), z.inclusion) for z in static_zones(zones)]
 
 
-#: The fence shapes under the name :mod:`sim_autopilot.endpoint` loads them by.
+#: The fence shapes under the name :mod:`sim_autopilot.mavlink.endpoint` loads them by.
 exclusion_circles = fence_shapes
 
 

@@ -14,7 +14,7 @@ from collections import deque
 from companion.mavlink import constants as mav
 from companion.mavlink.messages import follow_target_position
 from companion.mavlink.transports.base import Message
-from sim_autopilot.world import World
+from sim_autopilot.world.world import World
 
 __all__ = ["CompanionReports", "TruthHistory"]
 

@@ -1,7 +1,7 @@
 """The Monte Carlo campaign (design section 6): Table I and Figures 2-5, in-process.
 
 Run ``i`` uses seed ``S + i`` for every policy (common random numbers), so policies
-are compared run by run (:mod:`sim_autopilot.statistics`: paired differences, their
+are compared run by run (:mod:`sim_autopilot.runs.statistics`: paired differences, their
 bootstrap interval and a Wilcoxon signed-rank p-value). Runs are independent, so they
 spread over K local processes (``--workers``) or a dask.distributed cluster
 (``--executor dask --scheduler ADDRESS``); results are keyed by (policy, run) and do
@@ -25,9 +25,9 @@ import numpy as np
 
 from companion import limit_blas_threads
 from companion.guidance import GuidanceConfig
-from sim_autopilot.inprocess import RunResult, guidance_config_for, run_one
-from sim_autopilot.scenario import Scenario
-from sim_autopilot.statistics import compare_policies
+from sim_autopilot.runs.inprocess import RunResult, guidance_config_for, run_one
+from sim_autopilot.world.scenario import Scenario
+from sim_autopilot.runs.statistics import compare_policies
 
 log = logging.getLogger(__name__)
 
@@ -300,7 +300,7 @@ def run_campaign(
     (out / "table.md").write_text(table_markdown(summary))
     write_runs_csv(out / "runs.csv", results)
     if plots:
-        from sim_autopilot import plots as plotting
+        from sim_autopilot.runs import plots as plotting
 
         plotting.write_campaign_plots(out, scenario, results)
     log.info("campaign %s: %d runs x %d policies in %.1f s wall", scenario.name, runs,

@@ -4,7 +4,7 @@ rounds every value as the wire does (degE7, mm, cm/s, float32) by passing it thr
 the same MAVLink encoders and decoders, so an in-process run and a lockstep MAVLink
 run of the same seed agree.
 
-Per decision step the :class:`~sim_autopilot.schedule.DecisionSchedule` publishes the
+Per decision step the :class:`~sim_autopilot.runs.schedule.DecisionSchedule` publishes the
 radar, the zones and the position; :class:`~companion.loop.DecisionLoop` decides and
 commands; the setpoints are applied with ArduPlane GUIDED semantics (airspeed ramp,
 forced roll) while the world advances T.
@@ -44,14 +44,14 @@ from companion.vehicle.beacon import Fix, merge_fixes
 from companion.vehicle.history import StateSample
 from companion.vehicle.port import Authority, Severity, Snapshot, VehiclePort
 from companion.vehicle.radar import RadarFix
-from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
-from sim_autopilot.autopilot_reports import wind_fields
-from sim_autopilot.beacon import BeaconPlayer, target_settings
-from sim_autopilot.modes import GuidedModeMachine
-from sim_autopilot.nav_error import radar_model_for
-from sim_autopilot.scenario import Scenario
-from sim_autopilot.schedule import DecisionSchedule
-from sim_autopilot.world import NEES_AFTER_S, World, bank_reversals, position_nees
+from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
+from sim_autopilot.mavlink.autopilot_reports import wind_fields
+from sim_autopilot.world.beacon import BeaconPlayer, target_settings
+from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.world.nav_error import radar_model_for
+from sim_autopilot.world.scenario import Scenario
+from sim_autopilot.runs.schedule import DecisionSchedule
+from sim_autopilot.world.world import NEES_AFTER_S, World, bank_reversals, position_nees
 
 __all__ = ["RunResult", "SimVehicle", "guidance_config_for", "metrics_close", "run_one"]
 
@@ -73,7 +73,7 @@ def guidance_config_for(
 class SimVehicle(VehiclePort):
     """The vehicle port over the simulated world, quantised like the wire.
 
-    The sim side publishes into it (:class:`~sim_autopilot.schedule.Publisher`); the
+    The sim side publishes into it (:class:`~sim_autopilot.runs.schedule.Publisher`); the
     decision loop reads it and commands the world's GUIDED mode machine.
     """
 
@@ -215,13 +215,13 @@ class SimVehicle(VehiclePort):
 class RunResult:
     """Per-run metrics (design sections 7 and 10) and the traces the plots draw.
 
-    ``metrics`` holds the world's (:meth:`~sim_autopilot.world.RunMetrics.per_run`)
+    ``metrics`` holds the world's (:meth:`~sim_autopilot.world.world.RunMetrics.per_run`)
     and the decision loop's: ``mode_switches`` (the announcer's count of mode changes
     after the first announcement), ``bank_reversals``
-    (:func:`~sim_autopilot.world.bank_reversals` of the commanded banks) and
-    ``position_nees_mean`` (:func:`~sim_autopilot.world.position_nees` of the
+    (:func:`~sim_autopilot.world.world.bank_reversals` of the commanded banks) and
+    ``position_nees_mean`` (:func:`~sim_autopilot.world.world.position_nees` of the
     companion's estimate against the truth, averaged over the decisions from
-    :data:`~sim_autopilot.world.NEES_AFTER_S` on; NaN if there are none).
+    :data:`~sim_autopilot.world.world.NEES_AFTER_S` on; NaN if there are none).
     """
 
     run: int

@@ -14,8 +14,8 @@ import numpy as np
 from matplotlib.axes import Axes
 
 from companion.plotting import add_zone
-from sim_autopilot.inprocess import RunResult
-from sim_autopilot.scenario import Scenario
+from sim_autopilot.runs.inprocess import RunResult
+from sim_autopilot.world.scenario import Scenario
 
 COLOURS = {"none": "tab:gray", "penalty": "tab:orange", "hierarchical": "tab:blue",
            "constrained": "tab:green"}

@@ -12,7 +12,7 @@ Two clocks:
   It then holds simulated time until it receives a ``SET_ATTITUDE_TARGET``
   stamped with that ``time_boot_ms``, or a wall timeout (default 5 s, a missed
   decision), applies it and advances by T. The publishing order is the one
-  :class:`~sim_autopilot.schedule.DecisionSchedule` (shared with the in-process
+  :class:`~sim_autopilot.runs.schedule.DecisionSchedule` (shared with the in-process
   campaign), so both agree for one seed.
 
 What the companion reports feeds the run summary (design section 7): its policy from
@@ -41,13 +41,13 @@ from companion.errors import ConfigError, GuidanceError
 from companion.mavlink import constants as mav
 from companion.mavlink.transports.base import Link, Message
 from companion.types import RadarMeasurement, Zone
-from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
-from sim_autopilot.endpoint import SimEndpoint
-from sim_autopilot.modes import GuidedModeMachine
-from sim_autopilot.reports import CompanionReports, TruthHistory
-from sim_autopilot.scenario import Scenario, load_scenario
-from sim_autopilot.schedule import DecisionSchedule
-from sim_autopilot.world import World
+from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
+from sim_autopilot.mavlink.endpoint import SimEndpoint
+from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.mavlink.reports import CompanionReports, TruthHistory
+from sim_autopilot.world.scenario import Scenario, load_scenario
+from sim_autopilot.runs.schedule import DecisionSchedule
+from sim_autopilot.world.world import World
 
 log = logging.getLogger(__name__)
 

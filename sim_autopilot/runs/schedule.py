@@ -4,7 +4,7 @@ For decision step k at autopilot time t = k T: the radar measurements due by t (
 at their own instants), the zones in obstacle-sensor range, then the UAV position,
 which is what triggers the companion's decision; the position is counted as a
 waypoint. The lockstep runner publishes to its MAVLink endpoint, the in-process
-campaign to :class:`sim_autopilot.inprocess.SimVehicle`; both then advance the world
+campaign to :class:`sim_autopilot.runs.inprocess.SimVehicle`; both then advance the world
 by T, so a lockstep run and an in-process run of one seed see the same world.
 """
 
@@ -15,7 +15,7 @@ from collections.abc import Iterator, Sequence
 from typing import Protocol
 
 from companion.types import RadarMeasurement, Zone
-from sim_autopilot.world import World
+from sim_autopilot.world.world import World
 
 __all__ = ["DecisionSchedule", "Publisher"]
 

@@ -1,6 +1,6 @@
 """A 6-DoF aircraft on JSBSim, flown by ArduPlane-like inner loops (``uav.dynamics: jsbsim``).
 
-The same interface as :class:`~sim_autopilot.dynamics.VehicleDynamics` (bank and speed
+The same interface as :class:`~sim_autopilot.vehicle.kinematic.VehicleDynamics` (bank and speed
 demands in, the vehicle's state out), so the GUIDED mode machine, the fallback and the
 limits are the ones the kinematic sim flies. The aircraft is one that ships with the
 ``jsbsim`` package (``uav.airframe``, e.g. ``J3Cub``); JSBSim steps at its own rate
@@ -33,7 +33,7 @@ from companion.frames import LocalFrame
 from companion.maths.angles import wrap_pi
 from companion.maths.models import G, clamp
 from companion.types import UAVState, VehicleLimits
-from sim_autopilot.dynamics import ArduPlaneTuning
+from sim_autopilot.vehicle.kinematic import ArduPlaneTuning
 
 log = logging.getLogger(__name__)
 

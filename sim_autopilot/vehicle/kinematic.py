@@ -37,8 +37,8 @@ from dataclasses import dataclass
 from companion.maths.angles import wrap_pi
 from companion.maths.models import G, clamp
 from companion.types import UAVState, VehicleLimits
-from sim_autopilot.params import autopilot_params
-from sim_autopilot.scenario import Scenario
+from sim_autopilot.autopilot.params import autopilot_params
+from sim_autopilot.world.scenario import Scenario
 
 #: ``AP_RollController::get_servo_out()`` never divides by less than this time constant.
 MIN_ROLL_TCONST = 0.05

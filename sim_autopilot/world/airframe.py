@@ -4,17 +4,18 @@ ArduPlane-like GUIDED mode machine.
 Both the MAVLink runner and the in-process campaign advance time through
 :class:`GuidedAirframe`, so a setpoint has the same effect on either path, and both
 build the machine with :func:`mode_machine_for`: ArduPlane's parameter defaults with the
-scenario's overrides on top (:meth:`Scenario.autopilot_overrides`, :mod:`sim_autopilot.params`).
+scenario's overrides on top (:meth:`Scenario.autopilot_overrides`,
+:mod:`sim_autopilot.autopilot.params`).
 """
 
 from __future__ import annotations
 
 from companion.mavlink.messages import f32
-from sim_autopilot.dynamics import ArduPlaneTuning
-from sim_autopilot.modes import GuidedModeMachine
-from sim_autopilot.navigation import NavState
-from sim_autopilot.params import autopilot_params
-from sim_autopilot.world import World
+from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.autopilot.navigation import NavState
+from sim_autopilot.autopilot.params import autopilot_params
+from sim_autopilot.vehicle.kinematic import ArduPlaneTuning
+from sim_autopilot.world.world import World
 
 _EPS = 1e-9
 

@@ -10,7 +10,7 @@ in-process run (there at most one per step, taken at the step's time, as the rad
 measurements are). Over MAVLink the endpoint sends it from the beacon's system id, as
 the autopilot relays a broadcast message of another system
 (``MAVLink_routing::check_and_forward()``, ``libraries/GCS_MAVLink/MAVLink_routing.cpp``);
-in-process, :class:`~sim_autopilot.inprocess.SimVehicle` decodes the same fields.
+in-process, :class:`~sim_autopilot.runs.inprocess.SimVehicle` decodes the same fields.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ import numpy as np
 from companion.mavlink.messages import global_position_int
 from companion.types import UAVState
 from companion.vehicle.beacon import TargetSection
-from sim_autopilot.scenario import Beacon
-from sim_autopilot.world import World
+from sim_autopilot.world.scenario import Beacon
+from sim_autopilot.world.world import World
 
 __all__ = ["BEACON_STREAM", "BeaconPlayer", "target_settings"]
 

@@ -20,8 +20,8 @@ import numpy as np
 
 from companion.estimation import RadarModel
 from companion.types import FloatArray, UAVState
-from sim_autopilot.noise import BlockNormals, MarkovDecay
-from sim_autopilot.scenario import Navigation, Scenario
+from sim_autopilot.world.noise import BlockNormals, MarkovDecay
+from sim_autopilot.world.scenario import Navigation, Scenario
 
 __all__ = ["NAVIGATION_STREAM", "NavigationError", "navigation_rng", "radar_model_for"]
 
@@ -37,7 +37,7 @@ def navigation_rng(seed: int) -> np.random.Generator:
 class NavigationError:
     """Gauss-Markov bias plus white noise on the reported north/east position.
 
-    Python floats, the draws taken from the stream in blocks (:mod:`sim_autopilot.noise`):
+    Python floats, the draws taken from the stream in blocks (:mod:`sim_autopilot.world.noise`):
     the physics loop steps it at every physics step.
     """
 

@@ -28,7 +28,7 @@ from companion.errors import ConfigError
 from companion.frames import LocalFrame
 from companion.types import VehicleLimits, Zone
 from companion.zones import polygon_problem, polygon_zone
-from sim_autopilot.params import ParamError, validate_overrides
+from sim_autopilot.autopilot.params import ParamError, validate_overrides
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -68,12 +68,12 @@ class UAV(BaseModel):
     ``dynamics``: ``kinematic`` (model (1) integrated at the physics rate) or ``jsbsim``
     (design section 10: the 6-DoF JSBSim aircraft named by ``airframe``, one that ships
     with the ``jsbsim`` package, flown by ArduPlane-like inner loops, see
-    :mod:`sim_autopilot.jsbsim_dynamics`; needs ``pip install '.[jsbsim]'``).
+    :mod:`sim_autopilot.vehicle.jsbsim_model`; needs ``pip install '.[jsbsim]'``).
     ``response``: ``ideal`` (default, the paper's vehicle: the bank follows the demand at
     once, or through SIM_ROLL_TC's lag, and the airspeed ramps at the demanded rate) or
     ``arduplane`` (ArduPlane's roll controller and a TECS-like airspeed response, tuned
     by RLL2SRV_TCONST / RLL2SRV_RMAX / TECS_* from the parameter table; see
-    :mod:`sim_autopilot.dynamics`). ``speed`` is the start airspeed.
+    :mod:`sim_autopilot.vehicle.kinematic`). ``speed`` is the start airspeed.
     """
 
     model_config = _STRICT
@@ -91,7 +91,7 @@ class UAV(BaseModel):
     @model_validator(mode="after")
     def _jsbsim_installed(self) -> UAV:
         if self.dynamics == "jsbsim":
-            from sim_autopilot.jsbsim_dynamics import airframe_problem
+            from sim_autopilot.vehicle.jsbsim_model import airframe_problem
 
             problem = airframe_problem(self.airframe)
             if problem:
@@ -196,7 +196,7 @@ class Wind(BaseModel):
     ``speed_mps`` from ``from_deg`` (clockwise from north, where it blows FROM, as
     MAVLink's WIND reports it); ``gust_std_mps``: the standard deviation of each
     horizontal gust component, a first-order Gauss-Markov process with the Dryden
-    model's correlation time (:class:`sim_autopilot.wind.WindField`).
+    model's correlation time (:class:`sim_autopilot.world.wind.WindField`).
     """
 
     model_config = _STRICT

@@ -21,8 +21,8 @@ import math
 import numpy as np
 
 from companion.types import FloatArray
-from sim_autopilot.noise import BlockNormals, MarkovDecay
-from sim_autopilot.scenario import Wind
+from sim_autopilot.world.noise import BlockNormals, MarkovDecay
+from sim_autopilot.world.scenario import Wind
 
 #: Spawn key of the wind's random stream, far from the world's own spawned children.
 WIND_STREAM = 1001
@@ -50,7 +50,7 @@ class WindField:
     """The wind at the vehicle: :attr:`velocity` (north, east m/s), advanced by :meth:`step`.
 
     The gust is kept in python floats, its draws taken from the stream in blocks
-    (:mod:`sim_autopilot.noise`): the physics loop reads and steps it at every physics
+    (:mod:`sim_autopilot.world.noise`): the physics loop reads and steps it at every physics
     step.
     """
 

@@ -18,11 +18,11 @@ import numpy as np
 from companion.maths.angles import wrap_pi
 from companion.types import FloatArray, RadarMeasurement, UAVState, Zone
 from companion.zones import Circle, Ellipse, Polygon, ZoneShape, danger_shape, nofly_shape
-from sim_autopilot.dynamics import VehicleDynamics, arduplane_tuning, response_tuning
-from sim_autopilot.jsbsim_dynamics import JSBSimDynamics
-from sim_autopilot.nav_error import NavigationError, navigation_rng
-from sim_autopilot.scenario import Scenario
-from sim_autopilot.wind import WindField, wind_rng
+from sim_autopilot.vehicle.jsbsim_model import JSBSimDynamics
+from sim_autopilot.vehicle.kinematic import VehicleDynamics, arduplane_tuning, response_tuning
+from sim_autopilot.world.nav_error import NavigationError, navigation_rng
+from sim_autopilot.world.scenario import Scenario
+from sim_autopilot.world.wind import WindField, wind_rng
 
 
 class TargetTruth:
@@ -337,7 +337,7 @@ class World:
     @property
     def reported_uav(self) -> UAVState:
         """The UAV state as the autopilot reports it: the truth plus the scenario's
-        navigation error (:mod:`sim_autopilot.nav_error`)."""
+        navigation error (:mod:`sim_autopilot.world.nav_error`)."""
         return self.navigation.reported(self.vehicle.state)
 
     def zone_now(self, zone: Zone) -> Zone:

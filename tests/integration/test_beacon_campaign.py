@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from sim_autopilot.campaign import run_campaign
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.runs.campaign import run_campaign
+from sim_autopilot.world.scenario import load_scenario
 
 
 def test_the_error_is_reported_in_units_of_the_beacon_std(tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ import pytest
 
 from companion.guidance import GuidanceConfig, RadarModel
 from companion.testing.site import short_scenario as scenario_dict
-from sim_autopilot.campaign import (
+from sim_autopilot.runs.campaign import (
     COMPARED_METRICS,
     PER_RUN_KEYS,
     guidance_margin,
@@ -23,10 +23,10 @@ from sim_autopilot.campaign import (
     table_markdown,
     tasks_for,
 )
-from sim_autopilot.inprocess import RunResult, guidance_config_for, metrics_close, run_one
-from sim_autopilot.nav_error import radar_model_for
-from sim_autopilot.scenario import Scenario, load_scenario, parse_scenario
-from sim_autopilot.world import bank_reversals
+from sim_autopilot.runs.inprocess import RunResult, guidance_config_for, metrics_close, run_one
+from sim_autopilot.world.nav_error import radar_model_for
+from sim_autopilot.world.scenario import Scenario, load_scenario, parse_scenario
+from sim_autopilot.world.world import bank_reversals
 
 # A 25 s scenario in which the UAV's natural track crosses a small zone (the
 # unconstrained policy enters it; the avoiding ones must not), with randomized starts.
@@ -459,7 +459,7 @@ def test_summary_json_is_strict_json_without_obstacles(tmp_path: Path) -> None:
 
 
 def test_a_moving_zone_is_drawn_at_the_encounter(tmp_path: Path) -> None:
-    from sim_autopilot.plots import encounter_time, plot_trajectories
+    from sim_autopilot.runs.plots import encounter_time, plot_trajectories
 
     zone = {"north": 0.0, "east": 100.0, "r_nofly": 5.0, "r_danger": 10.0,
             "vel_north": 0.0, "vel_east": -10.0, "minor_ratio": 1.0, "orientation": 0.0}

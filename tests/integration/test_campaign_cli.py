@@ -160,7 +160,7 @@ def test_cli_bundled_name_resolves(tmp_path: Path, monkeypatch: pytest.MonkeyPat
         seen.update(name=scenario.name, policies=policies, runs=runs, seed=seed, out=out, **kw)
         return {"policies": {}}
 
-    import sim_autopilot.campaign as campaign
+    import sim_autopilot.runs.campaign as campaign
 
     monkeypatch.setattr(campaign, "run_campaign", fake_run_campaign)
     code = main(["campaign", "--scenario", "reference", "--runs", "3", "--seed", "9",

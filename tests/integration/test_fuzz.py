@@ -198,8 +198,8 @@ SIM_COMMANDS = (mc.MAV_CMD_SET_MESSAGE_INTERVAL, mc.MAV_CMD_REQUEST_MESSAGE, 510
 def test_sim_autopilot_survives_fuzzed_commands(seed: int, n: int) -> None:
     """Well-formed frames with edge values in every field (targeted at the sim or not)
     through the sim's receive path: nothing raises, the bank stays within the roll limit."""
-    from sim_autopilot.runner import RunOptions, SimRunner
-    from sim_autopilot.scenario import load_scenario
+    from sim_autopilot.runs.runner import RunOptions, SimRunner
+    from sim_autopilot.world.scenario import load_scenario
 
     rng = random.Random(seed)
     scenario = load_scenario("reference").model_copy(update={"duration_s": 5.0})

@@ -45,7 +45,7 @@ from companion.mavlink.signing import SigningConfig
 from companion.mavlink.tlog import read_tlog
 from companion.testing import fake_autopilot, frames, harness
 from companion.testing.fake_autopilot import FakeAutopilot
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.world.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 KEY = bytes(range(7, 39))
@@ -294,7 +294,7 @@ def _setup(tmp: Path, signing: dict[str, Any] | None) -> tuple[Path, Path, dict[
 
 
 def _in_process_metrics(overrides: dict[str, Any]) -> dict[str, Any]:
-    from sim_autopilot.inprocess import run_one
+    from sim_autopilot.runs.inprocess import run_one
 
     scenario = load_scenario("reference").model_copy(update={"duration_s": float(STEPS)})
     config = load_config(None, overrides).guidance_config()

@@ -15,9 +15,9 @@ from companion.mavlink import constants as mav
 from companion.mavlink.messages import attitude_target_fields, uav_state_from_global_position
 from companion.mavlink.transports import Link, Message, VirtualBus
 from companion.testing.sim_rig import GCS, SimRig
-from sim_autopilot.airframe import nav_state
-from sim_autopilot.runner import RunOptions, SimRunner
-from sim_autopilot.scenario import Scenario, load_scenario
+from sim_autopilot.runs.runner import RunOptions, SimRunner
+from sim_autopilot.world.airframe import nav_state
+from sim_autopilot.world.scenario import Scenario, load_scenario
 
 SYS = 1
 
@@ -360,7 +360,7 @@ async def test_lockstep_over_signed_udp(scenario: Scenario, tmp_path: Path) -> N
     """The whole lockstep loop on 127.0.0.1 with MAVLink 2 signing required both ways."""
     from companion.mavlink.signing import SigningConfig
     from companion.mavlink.transports import MavlinkLink, open_link
-    from sim_autopilot.runner import run_sim
+    from sim_autopilot.runs.runner import run_sim
 
     signing = SigningConfig(bytes(range(32)), require=True)
     companion = await open_link("udpin:127.0.0.1:0", SYS, mav.MAV_COMP_ID_ONBOARD_COMPUTER,

@@ -20,7 +20,7 @@ import pytest
 from companion.config import load_config
 from companion.decision_log import read_decisions
 from companion.testing.processes import ProcessLoop
-from sim_autopilot.inprocess import run_one
+from sim_autopilot.runs.inprocess import run_one
 
 pytestmark = pytest.mark.sitl
 

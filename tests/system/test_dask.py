@@ -10,8 +10,8 @@ import pytest
 
 from companion.testing.processes import child_env
 from companion.testing.site import short_scenario
-from sim_autopilot.campaign import run_campaign, run_tasks, tasks_for
-from sim_autopilot.scenario import Scenario, parse_scenario
+from sim_autopilot.runs.campaign import run_campaign, run_tasks, tasks_for
+from sim_autopilot.world.scenario import Scenario, parse_scenario
 
 distributed = pytest.importorskip("distributed")
 pytest.importorskip("dask")

@@ -29,7 +29,7 @@ from companion.testing.rig import (
     run_link_loss,
     run_radar_silence,
 )
-from sim_autopilot.params import autopilot_params
+from sim_autopilot.autopilot.params import autopilot_params
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(90)]
 T = 1.0  # the decision period of the scenarios and the companion, s

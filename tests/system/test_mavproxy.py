@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 from companion.testing.processes import Output, mavproxy_path, stop
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.world.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -21,8 +21,8 @@ import pytest
 
 from companion.config import load_config
 from companion.testing.processes import ProcessLoop
-from sim_autopilot.inprocess import run_one
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.runs.inprocess import run_one
+from sim_autopilot.world.scenario import load_scenario
 
 pytestmark = pytest.mark.sitl
 

@@ -7,8 +7,8 @@ import pytest
 
 from companion.config import load_config, nested_overrides
 from companion.demo import scenario_overrides
-from sim_autopilot.nav_error import radar_model_for
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.world.nav_error import radar_model_for
+from sim_autopilot.world.scenario import load_scenario
 
 
 @pytest.mark.parametrize("name", ["reference", "physical", "physical-jsbsim"])

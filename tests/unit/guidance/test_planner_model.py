@@ -22,7 +22,7 @@ from companion.maths.airspeed import airspeed_setpoint
 from companion.maths.models import kinematics
 from companion.maths.trajectory import arc_points, rollout
 from companion.types import RadarMeasurement, TargetEstimate, UAVState, VehicleLimits, Zone
-from sim_autopilot.dynamics import VehicleDynamics
+from sim_autopilot.vehicle.kinematic import VehicleDynamics
 
 LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 UAV = UAVState(0.0, 0.0, 20.0, 0.4)

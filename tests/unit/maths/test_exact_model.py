@@ -21,7 +21,7 @@ from companion.maths.arcs import exact_step, exact_steps, next_speed
 from companion.maths.models import G, kinematics
 from companion.maths.trajectory import arc_batch, arc_points, rollout, rollout_batch
 from companion.types import UAVState, VehicleLimits
-from sim_autopilot.dynamics import VehicleDynamics
+from sim_autopilot.vehicle.kinematic import VehicleDynamics
 
 LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 LO, HI = LIM.speed_min, LIM.speed_max

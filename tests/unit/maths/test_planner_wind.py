@@ -18,7 +18,7 @@ from companion.maths.airspeed import airspeed_setpoint
 from companion.maths.models import air_relative, kinematics
 from companion.maths.trajectory import arc_batch, arc_points, rollout, rollout_batch
 from companion.types import TargetEstimate, UAVState, VehicleLimits
-from sim_autopilot.dynamics import VehicleDynamics
+from sim_autopilot.vehicle.kinematic import VehicleDynamics
 
 LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 WIND = (-4.0, 6.0)  # blowing south-east

@@ -20,7 +20,7 @@ from companion.mavlink.fence import (
 from companion.stats import ServiceStats
 from companion.types import Zone
 from companion.zones import danger_shape, polygon_zone
-from sim_autopilot.mission import fence_items
+from sim_autopilot.mavlink.mission import fence_items
 
 FRAME = LocalFrame(47.397742, 8.545594, 488.0)
 PENTAGON = [(-140.0, 1050.0), (90.0, 980.0), (160.0, 1240.0), (-20.0, 1380.0),

@@ -10,9 +10,9 @@ import pytest
 
 from companion.maths.models import G
 from companion.types import UAVState, VehicleLimits
-from sim_autopilot.dynamics import ArduPlaneTuning, VehicleDynamics, response_tuning
-from sim_autopilot.params import autopilot_params
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.autopilot.params import autopilot_params
+from sim_autopilot.vehicle.kinematic import ArduPlaneTuning, VehicleDynamics, response_tuning
+from sim_autopilot.world.scenario import load_scenario
 
 DT = 0.02
 LIMITS = VehicleLimits(12.0, 30.0, 3.0, math.radians(45.0))
@@ -150,8 +150,8 @@ def test_ideal_speed_ramps_linearly() -> None:
 
 
 def test_param_set_retunes_the_airframe_live() -> None:
-    from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
-    from sim_autopilot.world import World
+    from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
+    from sim_autopilot.world.world import World
 
     world = World(load_scenario("physical"), 0)
     modes = mode_machine_for(world, 20.0)

@@ -8,8 +8,8 @@ import pytest
 from companion.mavlink import constants as mav
 from companion.mavlink.transports import Message
 from companion.testing.sim_rig import SimRig
-from sim_autopilot.airframe import GuidedAirframe, nav_state
-from sim_autopilot.scenario import Scenario, load_scenario
+from sim_autopilot.world.airframe import GuidedAirframe, nav_state
+from sim_autopilot.world.scenario import Scenario, load_scenario
 
 SYS = 1
 

@@ -14,12 +14,12 @@ from companion.mavlink.beacon import beacon_report
 from companion.mavlink.transports import VirtualBus
 from companion.vehicle.beacon import PositionFix
 from companion.vehicle.radar import RadarFix
-from sim_autopilot.airframe import mode_machine_for
-from sim_autopilot.beacon import BeaconPlayer, target_settings
-from sim_autopilot.endpoint import SimEndpoint
-from sim_autopilot.inprocess import SimVehicle
-from sim_autopilot.scenario import load_scenario, parse_scenario
-from sim_autopilot.world import World
+from sim_autopilot.mavlink.endpoint import SimEndpoint
+from sim_autopilot.runs.inprocess import SimVehicle
+from sim_autopilot.world.airframe import mode_machine_for
+from sim_autopilot.world.beacon import BeaconPlayer, target_settings
+from sim_autopilot.world.scenario import load_scenario, parse_scenario
+from sim_autopilot.world.world import World
 
 
 def beacon_doc(**beacon: Any) -> dict[str, Any]:

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import yaml
 
-from sim_autopilot.inprocess import run_one
-from sim_autopilot.scenario import bundled_scenarios, load_scenario
-from sim_autopilot.world import World
+from sim_autopilot.runs.inprocess import run_one
+from sim_autopilot.world.scenario import bundled_scenarios, load_scenario
+from sim_autopilot.world.world import World
 
 NAMES = ["fast-obstacle", "start-inside", "standoff"]
 

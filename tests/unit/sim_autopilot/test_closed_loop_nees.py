@@ -4,8 +4,8 @@ first 20 s, expected 2) stays within [1, 4]."""
 
 from __future__ import annotations
 
-from sim_autopilot.inprocess import run_one
-from sim_autopilot.scenario import load_scenario
+from sim_autopilot.runs.inprocess import run_one
+from sim_autopilot.world.scenario import load_scenario
 
 
 def test_reference_run_position_nees_is_consistent() -> None:

@@ -12,9 +12,9 @@ import pytest
 
 from companion.mavlink import constants as mav
 from companion.mavlink.messages import attitude_target_fields, change_speed_params
-from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
-from sim_autopilot.scenario import load_scenario
-from sim_autopilot.world import World
+from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
+from sim_autopilot.world.scenario import load_scenario
+from sim_autopilot.world.world import World
 
 
 def scripted_flight(name: str, seed: int = 3) -> tuple[float, ...]:

@@ -13,7 +13,7 @@ from companion.types import UAVState, VehicleLimits
 
 pytest.importorskip("jsbsim")  # the declared optional extra; the test extra installs it
 
-from sim_autopilot.jsbsim_dynamics import JSBSimDynamics
+from sim_autopilot.vehicle.jsbsim_model import JSBSimDynamics
 
 LIMITS = VehicleLimits(20.0, 35.0, 2.0, math.radians(35.0))
 FRAME = LocalFrame(47.0, 8.0, 400.0)

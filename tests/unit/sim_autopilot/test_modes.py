@@ -14,11 +14,11 @@ from companion.maths.models import G
 from companion.mavlink import constants as mav
 from companion.mavlink.messages import do_reposition_fields, quaternion_bank
 from companion.types import UAVState, VehicleLimits
-from sim_autopilot.commands import MAV_CMD_GUIDED_CHANGE_ALTITUDE
-from sim_autopilot.dynamics import VehicleDynamics
-from sim_autopilot.modes import GuidedModeMachine, Setpoint, forces_roll
-from sim_autopilot.navigation import NavState, load_factor_roll_limit
-from sim_autopilot.params import autopilot_params
+from sim_autopilot.autopilot.commands import MAV_CMD_GUIDED_CHANGE_ALTITUDE
+from sim_autopilot.autopilot.modes import GuidedModeMachine, Setpoint, forces_roll
+from sim_autopilot.autopilot.navigation import NavState, load_factor_roll_limit
+from sim_autopilot.autopilot.params import autopilot_params
+from sim_autopilot.vehicle.kinematic import VehicleDynamics
 
 FRAME = LocalFrame(47.397742, 8.545594, 488.0)
 #: The bundled scenarios' vehicle: the paper's envelope, no stall prevention.
@@ -412,7 +412,7 @@ def test_q_guided_mode_stops_forced_roll_at_the_waypoint() -> None:
 
 
 def test_loiter_bank_is_the_steady_turn_on_the_circle() -> None:
-    from sim_autopilot.navigation import LoiterPoint, loiter_bank
+    from sim_autopilot.autopilot.navigation import LoiterPoint, loiter_bank
 
     point = LoiterPoint(0.0, 0.0, ALT, 60.0, 1)
     # South of the centre, flying west: on the clockwise circle, exactly on course.

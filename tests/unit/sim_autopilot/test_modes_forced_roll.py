@@ -11,9 +11,9 @@ import pytest
 
 from companion.frames import LocalFrame
 from companion.mavlink import constants as mav
-from sim_autopilot.modes import GuidedModeMachine
-from sim_autopilot.navigation import NavState
-from sim_autopilot.params import autopilot_params
+from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.autopilot.navigation import NavState
+from sim_autopilot.autopilot.params import autopilot_params
 
 FRAME = LocalFrame(47.397742, 8.545594, 488.0)
 PAPER = {"AIRSPEED_MIN": 12, "AIRSPEED_MAX": 30, "AIRSPEED_CRUISE": 20, "ROLL_LIMIT_DEG": 35,

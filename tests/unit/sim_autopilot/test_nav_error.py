@@ -14,12 +14,12 @@ from companion.stats import ServiceStats
 from companion.types import RadarMeasurement, UAVState
 from companion.vehicle import RadarQueue, StateHistory, StateSample
 from companion.vehicle.radar import RadarFix
-from sim_autopilot import noise
-from sim_autopilot.airframe import mode_machine_for
-from sim_autopilot.inprocess import SimVehicle, guidance_config_for
-from sim_autopilot.nav_error import NavigationError, navigation_rng, radar_model_for
-from sim_autopilot.scenario import Navigation, Scenario, load_scenario
-from sim_autopilot.world import World
+from sim_autopilot.runs.inprocess import SimVehicle, guidance_config_for
+from sim_autopilot.world import noise
+from sim_autopilot.world.airframe import mode_machine_for
+from sim_autopilot.world.nav_error import NavigationError, navigation_rng, radar_model_for
+from sim_autopilot.world.scenario import Navigation, Scenario, load_scenario
+from sim_autopilot.world.world import World
 
 NAV = Navigation(white_std_m=0.5, bias_std_m=1.5, bias_tau_s=30.0)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from sim_autopilot.params import (
+from sim_autopilot.autopilot.params import (
     PARAMETERS,
     SPECS,
     ParamError,

@@ -14,11 +14,11 @@ import pytest
 import yaml
 
 from companion.errors import ConfigError
-from sim_autopilot.fence import ExclusionCircle, FencePolygon, SimFence
-from sim_autopilot.mission import fence_shapes
-from sim_autopilot.params import autopilot_params
-from sim_autopilot.scenario import PolygonObstacle, load_scenario
-from sim_autopilot.world import World
+from sim_autopilot.autopilot.fence import ExclusionCircle, FencePolygon, SimFence
+from sim_autopilot.autopilot.params import autopilot_params
+from sim_autopilot.mavlink.mission import fence_shapes
+from sim_autopilot.world.scenario import PolygonObstacle, load_scenario
+from sim_autopilot.world.world import World
 
 
 def polygon_dict() -> dict[str, Any]:
@@ -73,7 +73,7 @@ def test_a_bad_polygon_is_a_one_line_config_error_naming_the_key(
 
 def _world_at(north: float, east: float) -> World:
     """The polygon scenario's world, unrandomised, with the UAV starting at (north, east)."""
-    from sim_autopilot.scenario import Randomize
+    from sim_autopilot.world.scenario import Randomize
 
     sc = load_scenario("polygon")
     sc = sc.model_copy(update={"uav": sc.uav.model_copy(update={"north": north, "east": east}),

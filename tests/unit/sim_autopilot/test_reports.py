@@ -9,9 +9,9 @@ import pytest
 from companion.mavlink.messages import follow_target_fields
 from companion.mavlink.transports.base import Message
 from companion.types import TargetEstimate
-from sim_autopilot.reports import CompanionReports, TruthHistory
-from sim_autopilot.scenario import load_scenario
-from sim_autopilot.world import World
+from sim_autopilot.mavlink.reports import CompanionReports, TruthHistory
+from sim_autopilot.world.scenario import load_scenario
+from sim_autopilot.world.world import World
 
 
 def estimate(world: World, t_ms: int, north: float) -> Message:

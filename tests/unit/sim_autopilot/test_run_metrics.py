@@ -1,5 +1,5 @@
 """The second-round per-run metrics: continuous danger clearance, bank reversals and
-position NEES (sim_autopilot.world), in the world and in the sim's run summary."""
+position NEES (sim_autopilot.world.world), in the world and in the sim's run summary."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from companion.mavlink.transports import VirtualBus
-from sim_autopilot.runner import RunOptions, SimRunner
-from sim_autopilot.scenario import Scenario, parse_scenario
-from sim_autopilot.world import BANK_REVERSAL_DEG, World, bank_reversals, position_nees
+from sim_autopilot.runs.runner import RunOptions, SimRunner
+from sim_autopilot.world.scenario import Scenario, parse_scenario
+from sim_autopilot.world.world import BANK_REVERSAL_DEG, World, bank_reversals, position_nees
 
 DEG = math.pi / 180.0
 

@@ -12,7 +12,7 @@ import yaml
 from pydantic import ValidationError
 
 from companion.errors import ConfigError, GuidanceError
-from sim_autopilot.scenario import Scenario, bundled_scenarios, load_scenario, parse_scenario
+from sim_autopilot.world.scenario import Scenario, bundled_scenarios, load_scenario, parse_scenario
 
 BUNDLED = ("reference", "crossing", "corridor")
 

@@ -1,4 +1,4 @@
-"""Paired comparisons (sim_autopilot.statistics) against hand-computed cases."""
+"""Paired comparisons (sim_autopilot.runs.statistics) against hand-computed cases."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sim_autopilot.statistics import (
+from sim_autopilot.runs.statistics import (
     EXACT_MAX,
     PairedComparison,
     compare_policies,

@@ -13,18 +13,18 @@ from companion.errors import ConfigError
 from companion.mavlink import constants as mav
 from companion.mavlink.messages import wind_vector as decode_wind
 from companion.types import UAVState, VehicleLimits
-from sim_autopilot import autopilot_reports as report
-from sim_autopilot import noise
-from sim_autopilot.airframe import GuidedAirframe, mode_machine_for, nav_state
-from sim_autopilot.commands import HEADING_TYPE_COURSE_OVER_GROUND, HEADING_TYPE_HEADING
-from sim_autopilot.dynamics import VehicleDynamics
-from sim_autopilot.inprocess import SimVehicle
-from sim_autopilot.modes import GuidedModeMachine
-from sim_autopilot.navigation import NavState
-from sim_autopilot.params import autopilot_params
-from sim_autopilot.scenario import Scenario, Wind, load_scenario, parse_scenario
-from sim_autopilot.wind import WindField, dryden_scale_length, wind_rng, wind_vector
-from sim_autopilot.world import World
+from sim_autopilot.autopilot.commands import HEADING_TYPE_COURSE_OVER_GROUND, HEADING_TYPE_HEADING
+from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.autopilot.navigation import NavState
+from sim_autopilot.autopilot.params import autopilot_params
+from sim_autopilot.mavlink import autopilot_reports as report
+from sim_autopilot.runs.inprocess import SimVehicle
+from sim_autopilot.vehicle.kinematic import VehicleDynamics
+from sim_autopilot.world import noise
+from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for, nav_state
+from sim_autopilot.world.scenario import Scenario, Wind, load_scenario, parse_scenario
+from sim_autopilot.world.wind import WindField, dryden_scale_length, wind_rng, wind_vector
+from sim_autopilot.world.world import World
 
 LIMITS = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 

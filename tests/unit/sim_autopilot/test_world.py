@@ -11,8 +11,8 @@ import pytest
 
 from companion.maths.angles import wrap_pi
 from companion.zones import danger_shape, nofly_shape
-from sim_autopilot.scenario import Scenario, load_scenario, parse_scenario
-from sim_autopilot.world import World
+from sim_autopilot.world.scenario import Scenario, load_scenario, parse_scenario
+from sim_autopilot.world.world import World
 
 BASE: dict[str, Any] = {
     "name": "unit",
