@@ -51,7 +51,8 @@ from sim_autopilot.autopilot.modes import GuidedModeMachine
 from sim_autopilot.world.nav_error import radar_model_for
 from sim_autopilot.world.scenario import Scenario
 from sim_autopilot.runs.schedule import DecisionSchedule
-from sim_autopilot.world.world import NEES_AFTER_S, World, bank_reversals, position_nees
+from sim_autopilot.world.scoring import NEES_AFTER_S, bank_reversals, position_nees
+from sim_autopilot.world.world import World
 
 __all__ = ["RunResult", "SimVehicle", "guidance_config_for", "metrics_close", "run_one"]
 
@@ -215,13 +216,13 @@ class SimVehicle(VehiclePort):
 class RunResult:
     """Per-run metrics (design sections 7 and 10) and the traces the plots draw.
 
-    ``metrics`` holds the world's (:meth:`~sim_autopilot.world.world.RunMetrics.per_run`)
+    ``metrics`` holds the world's (:meth:`~sim_autopilot.world.scoring.RunMetrics.per_run`)
     and the decision loop's: ``mode_switches`` (the announcer's count of mode changes
     after the first announcement), ``bank_reversals``
-    (:func:`~sim_autopilot.world.world.bank_reversals` of the commanded banks) and
-    ``position_nees_mean`` (:func:`~sim_autopilot.world.world.position_nees` of the
+    (:func:`~sim_autopilot.world.scoring.bank_reversals` of the commanded banks) and
+    ``position_nees_mean`` (:func:`~sim_autopilot.world.scoring.position_nees` of the
     companion's estimate against the truth, averaged over the decisions from
-    :data:`~sim_autopilot.world.world.NEES_AFTER_S` on; NaN if there are none).
+    :data:`~sim_autopilot.world.scoring.NEES_AFTER_S` on; NaN if there are none).
     """
 
     run: int

@@ -26,7 +26,7 @@ from sim_autopilot.runs.campaign import (
 from sim_autopilot.runs.inprocess import RunResult, guidance_config_for, metrics_close, run_one
 from sim_autopilot.world.nav_error import radar_model_for
 from sim_autopilot.world.scenario import Scenario, load_scenario, parse_scenario
-from sim_autopilot.world.world import bank_reversals
+from sim_autopilot.world.scoring import bank_reversals
 
 # A 25 s scenario in which the UAV's natural track crosses a small zone (the
 # unconstrained policy enters it; the avoiding ones must not), with randomized starts.

@@ -12,7 +12,8 @@ import pytest
 from companion.mavlink.transports import VirtualBus
 from sim_autopilot.runs.runner import RunOptions, SimRunner
 from sim_autopilot.world.scenario import Scenario, parse_scenario
-from sim_autopilot.world.world import BANK_REVERSAL_DEG, World, bank_reversals, position_nees
+from sim_autopilot.world.scoring import BANK_REVERSAL_DEG, bank_reversals, position_nees
+from sim_autopilot.world.world import World
 
 DEG = math.pi / 180.0
 
