@@ -9,7 +9,9 @@ Exit codes: 0 success, 2 bad input (one line naming the file and key), 1 runtime
 from __future__ import annotations
 
 import argparse
+import asyncio
 import logging
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,6 +20,8 @@ from companion.errors import ConfigError, GuidanceError
 from companion.guidance import POLICIES
 
 log = logging.getLogger("sim_autopilot")
+
+DEFAULT_URL = "udpout:127.0.0.1:14550"
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -92,13 +96,91 @@ def run_campaign_cli(argv: Sequence[str]) -> int:
     return 0
 
 
+def add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the flags of ``sim-autopilot --mavlink URL ...`` (design section 6)."""
+    parser.add_argument("--mavlink", default=DEFAULT_URL, metavar="URL",
+                        help=f"link URL as pymavlink spells it (default {DEFAULT_URL})")
+    parser.add_argument("--scenario", default="reference", metavar="FILE",
+                        help="scenario YAML or bundled name (default: reference)")
+    parser.add_argument("--seed", type=int, default=0, metavar="N")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="hold simulated time for each decision (design section 4)")
+    parser.add_argument("--speedup", type=float, default=1.0, metavar="X",
+                        help="real-time mode: simulated seconds per wall second")
+    parser.add_argument("--summary", metavar="PATH", help="write the run summary JSON here")
+    parser.add_argument("--signing-key", metavar="FILE",
+                        help="MAVLink 2 signing key file (64 hex digits or a passphrase)")
+    parser.add_argument("--require-signing", action="store_true",
+                        help="reject unsigned or wrongly signed messages")
+    parser.add_argument("--tlog", metavar="PATH", help="log all traffic as a MAVProxy .tlog")
+    parser.add_argument("--system-id", type=int, default=1, metavar="ID")
+    parser.add_argument("--decision-period", type=float, default=1.0, metavar="S")
+    parser.add_argument("--decision-timeout", type=float, default=5.0, metavar="S",
+                        help="lockstep: wall seconds to wait for a decision (default 5)")
+    parser.add_argument("--wait-for-peer", action="store_true",
+                        help="real time: start the clock only once a MAVLink peer is heard "
+                             "(then --settle-time), as lockstep does")
+    parser.add_argument("--connect-timeout", type=float, default=60.0, metavar="S",
+                        help="lockstep / --wait-for-peer: wall seconds to wait for the "
+                             "companion (default 60)")
+    parser.add_argument("--settle-time", type=float, default=1.0, metavar="S",
+                        help="lockstep / --wait-for-peer: wall seconds between first "
+                             "contact and the start of the clock")
+    parser.add_argument("--roll-time-constant", type=float, default=0.0, metavar="S",
+                        help="first-order roll lag of the airframe (default 0 = none)")
+    parser.add_argument("--fence", action="store_true",
+                        help="serve the static obstacles as fence exclusion circles")
+    parser.add_argument("--physics-rate", type=float, default=50.0, metavar="HZ")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run from parsed arguments; exit code 0 ok, 2 bad input, 1 runtime failure."""
+    from companion.mavlink.signing import SigningConfig
+    from sim_autopilot.runs.runner import RunOptions, run_sim
+    from sim_autopilot.world.scenario import load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        signing = None
+        if args.signing_key:
+            signing = SigningConfig.from_key_file(args.signing_key, args.require_signing)
+        elif args.require_signing:
+            raise ConfigError("needs --signing-key", key="--require-signing")
+        if not 1 <= args.system_id <= 255:
+            raise ConfigError("must be 1..255", key="--system-id")
+        if not (args.speedup > 0 and math.isfinite(args.speedup)):
+            raise ConfigError("must be a positive number", key="--speedup")
+        options = RunOptions(
+            lockstep=args.lockstep, speedup=args.speedup, summary_path=args.summary,
+            decision_period=args.decision_period, decision_timeout=args.decision_timeout,
+            connect_timeout=args.connect_timeout, settle_time=args.settle_time,
+            physics_rate_hz=args.physics_rate, roll_time_constant=args.roll_time_constant,
+            fence=args.fence, wait_for_peer=args.wait_for_peer)
+        coro = run_sim(scenario, args.seed, args.mavlink, options, signing=signing,
+                       tlog_path=args.tlog, system_id=args.system_id)
+    except ConfigError as exc:
+        log.error("sim-autopilot: %s", exc)
+        return 2
+    try:
+        summary = asyncio.run(coro)
+    except ConfigError as exc:  # e.g. a bad --mavlink URL, found when opening
+        log.error("sim-autopilot: %s", exc)
+        return 2
+    except (GuidanceError, OSError) as exc:
+        log.error("sim-autopilot: %s", exc)
+        return 1
+    except KeyboardInterrupt:
+        return 1
+    log.info("sim-autopilot: done: %d decisions applied, %d missed",
+             summary["decisions_applied"], summary["decisions_missed"])
+    return 0
+
+
 def run_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="sim-autopilot",
         description="ArduPlane-like software autopilot over MAVLink "
                     "(`sim-autopilot campaign --help` for the Monte Carlo campaign).")
-    from sim_autopilot.runs.runner import add_run_arguments
-
     add_run_arguments(p)
     _add_common(p)
     return p
@@ -116,8 +198,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             return run_campaign_cli(argv[1:])
         args = run_parser().parse_args(argv)
         _logging(args.verbose)
-        from sim_autopilot.runs.runner import run_from_args
-
         return run_from_args(args)
     except ConfigError as exc:
         print(f"sim-autopilot: error: {exc}", file=sys.stderr)

@@ -25,7 +25,6 @@ cannot undo a decision.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import json
 import logging
@@ -51,7 +50,6 @@ from sim_autopilot.world.world import World
 
 log = logging.getLogger(__name__)
 
-DEFAULT_URL = "udpout:127.0.0.1:14550"
 #: 1 Hz. In real time on the simulated clock (as ArduPilot SITL: at --speedup X the
 #: vehicle heartbeats X times a wall second), never slower than 1 Hz of wall time; in
 #: lockstep, where simulated time is held while a decision is awaited, on the wall clock.
@@ -362,86 +360,3 @@ async def run_sim(
         return await runner.run()
     finally:
         await link.close()
-
-
-# ----------------------------------------------------------------------------------
-# Command line (wired into ``sim-autopilot`` by sim_autopilot/cli.py)
-# ----------------------------------------------------------------------------------
-
-
-def add_run_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the flags of ``sim-autopilot --mavlink URL ...`` (design section 6)."""
-    parser.add_argument("--mavlink", default=DEFAULT_URL, metavar="URL",
-                        help=f"link URL as pymavlink spells it (default {DEFAULT_URL})")
-    parser.add_argument("--scenario", default="reference", metavar="FILE",
-                        help="scenario YAML or bundled name (default: reference)")
-    parser.add_argument("--seed", type=int, default=0, metavar="N")
-    parser.add_argument("--lockstep", action="store_true",
-                        help="hold simulated time for each decision (design section 4)")
-    parser.add_argument("--speedup", type=float, default=1.0, metavar="X",
-                        help="real-time mode: simulated seconds per wall second")
-    parser.add_argument("--summary", metavar="PATH", help="write the run summary JSON here")
-    parser.add_argument("--signing-key", metavar="FILE",
-                        help="MAVLink 2 signing key file (64 hex digits or a passphrase)")
-    parser.add_argument("--require-signing", action="store_true",
-                        help="reject unsigned or wrongly signed messages")
-    parser.add_argument("--tlog", metavar="PATH", help="log all traffic as a MAVProxy .tlog")
-    parser.add_argument("--system-id", type=int, default=1, metavar="ID")
-    parser.add_argument("--decision-period", type=float, default=1.0, metavar="S")
-    parser.add_argument("--decision-timeout", type=float, default=5.0, metavar="S",
-                        help="lockstep: wall seconds to wait for a decision (default 5)")
-    parser.add_argument("--wait-for-peer", action="store_true",
-                        help="real time: start the clock only once a MAVLink peer is heard "
-                             "(then --settle-time), as lockstep does")
-    parser.add_argument("--connect-timeout", type=float, default=60.0, metavar="S",
-                        help="lockstep / --wait-for-peer: wall seconds to wait for the "
-                             "companion (default 60)")
-    parser.add_argument("--settle-time", type=float, default=1.0, metavar="S",
-                        help="lockstep / --wait-for-peer: wall seconds between first "
-                             "contact and the start of the clock")
-    parser.add_argument("--roll-time-constant", type=float, default=0.0, metavar="S",
-                        help="first-order roll lag of the airframe (default 0 = none)")
-    parser.add_argument("--fence", action="store_true",
-                        help="serve the static obstacles as fence exclusion circles")
-    parser.add_argument("--physics-rate", type=float, default=50.0, metavar="HZ")
-
-
-def run_from_args(args: argparse.Namespace) -> int:
-    """Run from parsed arguments; exit code 0 ok, 2 bad input, 1 runtime failure."""
-    from companion.mavlink.signing import SigningConfig
-
-    try:
-        scenario = load_scenario(args.scenario)
-        signing = None
-        if args.signing_key:
-            signing = SigningConfig.from_key_file(args.signing_key, args.require_signing)
-        elif args.require_signing:
-            raise ConfigError("needs --signing-key", key="--require-signing")
-        if not 1 <= args.system_id <= 255:
-            raise ConfigError("must be 1..255", key="--system-id")
-        if not (args.speedup > 0 and math.isfinite(args.speedup)):
-            raise ConfigError("must be a positive number", key="--speedup")
-        options = RunOptions(
-            lockstep=args.lockstep, speedup=args.speedup, summary_path=args.summary,
-            decision_period=args.decision_period, decision_timeout=args.decision_timeout,
-            connect_timeout=args.connect_timeout, settle_time=args.settle_time,
-            physics_rate_hz=args.physics_rate, roll_time_constant=args.roll_time_constant,
-            fence=args.fence, wait_for_peer=args.wait_for_peer)
-        coro = run_sim(scenario, args.seed, args.mavlink, options, signing=signing,
-                       tlog_path=args.tlog, system_id=args.system_id)
-    except ConfigError as exc:
-        log.error("sim-autopilot: %s", exc)
-        return 2
-    try:
-        summary = asyncio.run(coro)
-    except ConfigError as exc:  # e.g. a bad --mavlink URL, found when opening
-        log.error("sim-autopilot: %s", exc)
-        return 2
-    except (GuidanceError, OSError) as exc:
-        log.error("sim-autopilot: %s", exc)
-        return 1
-    except KeyboardInterrupt:
-        return 1
-    log.info("sim-autopilot: done: %d decisions applied, %d missed",
-             summary["decisions_applied"], summary["decisions_missed"])
-    return 0
