@@ -1,6 +1,6 @@
 """A 6-DoF aircraft on JSBSim, flown by ArduPlane-like inner loops (``uav.dynamics: jsbsim``).
 
-The same interface as :class:`~sim_autopilot.vehicle.kinematic.VehicleDynamics` (bank and speed
+The same interface as :class:`~sim_autopilot.vehicle.kinematic.KinematicDynamics` (bank and speed
 demands in, the vehicle's state out), so the GUIDED mode machine, the fallback and the
 limits are the ones the kinematic sim flies. The aircraft is one that ships with the
 ``jsbsim`` package (``uav.airframe``, e.g. ``J3Cub``); JSBSim steps at its own rate
@@ -33,7 +33,7 @@ from companion.frames import LocalFrame
 from companion.maths.angles import wrap_pi
 from companion.maths.models import G, clamp
 from companion.types import UAVState, VehicleLimits
-from sim_autopilot.vehicle.kinematic import ArduPlaneTuning
+from sim_autopilot.vehicle.dynamics import ArduPlaneTuning, VehicleDynamics, VehicleSetup
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +84,7 @@ def airframe_problem(airframe: str) -> str | None:
     return None
 
 
-class JSBSimDynamics:
+class JSBSimDynamics(VehicleDynamics):
     """A JSBSim aircraft holding the demanded bank, airspeed and altitude."""
 
     def __init__(self, state: UAVState, limits: VehicleLimits, *, frame: LocalFrame,
@@ -154,7 +154,24 @@ class JSBSimDynamics:
         self._ground_ft = float(fdm["position/h-sl-ft"]) - altitude_m / _FT
         self._sync()
 
+    @classmethod
+    def from_setup(cls, setup: VehicleSetup) -> JSBSimDynamics:
+        """The scenario's ``uav.airframe`` at its altitude, started in the wind, with
+        ArduPlane's tuning whatever ``uav.response`` says."""
+        return cls(setup.start, setup.limits, frame=setup.frame, altitude_m=setup.altitude_m,
+                   airframe=setup.airframe, wind=setup.wind, tuning=setup.tuning)
+
     # -- the interface the GUIDED mode machine drives ---------------------------------
+    @property
+    def speed(self) -> float:
+        """Ground speed (m/s)."""
+        return self._speed
+
+    @property
+    def course(self) -> float:
+        """Course over the ground (rad, clockwise from north)."""
+        return self._course
+
     @property
     def tuning(self) -> ArduPlaneTuning | None:
         """ArduPlane's RLL2SRV_TCONST, RLL2SRV_RMAX and TECS_TIME_CONST, as the inner loops
@@ -269,8 +286,8 @@ class JSBSimDynamics:
         self.north, self.east = n, e
         vn = float(fdm["velocities/v-north-fps"]) * _FT
         ve = float(fdm["velocities/v-east-fps"]) * _FT
-        self.speed = math.hypot(vn, ve)
-        self.course = wrap_pi(math.atan2(ve, vn)) if self.speed > 0.1 else \
+        self._speed = math.hypot(vn, ve)
+        self._course = wrap_pi(math.atan2(ve, vn)) if self._speed > 0.1 else \
             wrap_pi(float(fdm["attitude/psi-rad"]))
         self.bank = float(fdm["attitude/phi-rad"])
         self.heading = wrap_pi(float(fdm["attitude/psi-rad"]))

@@ -3,7 +3,7 @@
 The aircraft flies through the air at airspeed ``v`` and heading ``psi``, and the air
 moves with the wind ``w`` (:meth:`VehicleDynamics.set_wind`; calm by default):
 ``dn/dt = v cos(psi) + w_n``, ``de/dt = v sin(psi) + w_e``, ``dpsi/dt = g tan(phi) / v``
-(a coordinated turn). :attr:`VehicleDynamics.state` is the ground track (ground speed
+(a coordinated turn). :attr:`KinematicDynamics.state` is the ground track (ground speed
 and course), what GNSS measures; in calm air it is model (1) itself. Integrated with the
 midpoint rule at the physics step (the planner keeps the discrete model: a realistic
 mismatch).
@@ -31,52 +31,14 @@ How bank and airspeed follow the autopilot's demands (``uav.response`` in a scen
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
 
 from companion.maths.angles import wrap_pi
 from companion.maths.models import G, clamp
 from companion.types import UAVState, VehicleLimits
-from sim_autopilot.autopilot.params import autopilot_params
-from sim_autopilot.world.scenario import Scenario
-
-#: ``AP_RollController::get_servo_out()`` never divides by less than this time constant.
-MIN_ROLL_TCONST = 0.05
+from sim_autopilot.vehicle.dynamics import ArduPlaneTuning, VehicleDynamics, VehicleSetup
 
 
-@dataclass(frozen=True, slots=True)
-class ArduPlaneTuning:
-    """ArduPlane's roll and TECS tuning, as the airframe response uses it (SI units)."""
-
-    roll_tc: float  # s, RLL2SRV_TCONST
-    roll_rate_max: float  # rad/s, RLL2SRV_RMAX (inf = no limit)
-    tecs_tc: float  # s, TECS_TIME_CONST
-    climb_max: float  # m/s, TECS_CLMB_MAX
-    sink_min: float  # m/s, TECS_SINK_MIN
-
-    @classmethod
-    def from_params(cls, value: Callable[[str], float]) -> ArduPlaneTuning:
-        """From a parameter lookup (``ParamTable.value``)."""
-        rmax = value("RLL2SRV_RMAX")
-        return cls(roll_tc=max(value("RLL2SRV_TCONST"), MIN_ROLL_TCONST),
-                   roll_rate_max=math.radians(rmax) if rmax > 0.0 else math.inf,
-                   tecs_tc=max(value("TECS_TIME_CONST"), 0.1),  # AP_TECS::timeConstant()
-                   climb_max=value("TECS_CLMB_MAX"), sink_min=value("TECS_SINK_MIN"))
-
-
-def arduplane_tuning(scenario: Scenario) -> ArduPlaneTuning:
-    """The roll and TECS tuning from ArduPlane's defaults under the scenario's
-    ``autopilot_params``."""
-    return ArduPlaneTuning.from_params(autopilot_params(scenario.autopilot_overrides()).value)
-
-
-def response_tuning(scenario: Scenario) -> ArduPlaneTuning | None:
-    """The airframe response of ``scenario``: None for ``uav.response: ideal``, else
-    :func:`arduplane_tuning`."""
-    return arduplane_tuning(scenario) if scenario.uav.response == "arduplane" else None
-
-
-class VehicleDynamics:
+class KinematicDynamics(VehicleDynamics):
     """A fixed-wing UAV in coordinated, level flight at constant altitude.
 
     ``airspeed`` and ``heading`` are its motion through the air; ``speed`` and ``course``
@@ -100,6 +62,13 @@ class VehicleDynamics:
         self.airspeed_demand = self.airspeed  # Plane's target_airspeed_cm (arduplane)
         self.tecs_demand = self.airspeed  # AP_TECS::_TAS_dem_adj (arduplane)
         self.wind = (0.0, 0.0)
+
+    @classmethod
+    def from_setup(cls, setup: VehicleSetup) -> KinematicDynamics:
+        """Started calm (the world sets the wind before the first step); the ArduPlane
+        response for ``uav.response: arduplane``, else the ideal one."""
+        return cls(setup.start, setup.limits, setup.roll_time_constant,
+                   setup.tuning if setup.response == "arduplane" else None)
 
     @property
     def calm(self) -> bool:

@@ -14,7 +14,7 @@ from companion.mavlink.messages import f32
 from sim_autopilot.autopilot.modes import GuidedModeMachine
 from sim_autopilot.autopilot.navigation import NavState
 from sim_autopilot.autopilot.params import autopilot_params
-from sim_autopilot.vehicle.kinematic import ArduPlaneTuning
+from sim_autopilot.vehicle.dynamics import ArduPlaneTuning
 from sim_autopilot.world.world import World
 
 _EPS = 1e-9

@@ -18,13 +18,20 @@ import numpy as np
 from companion.maths.angles import wrap_pi
 from companion.types import RadarMeasurement, UAVState, Zone
 from companion.zones import danger_shape, nofly_shape
-from sim_autopilot.vehicle.jsbsim_model import JSBSimDynamics
-from sim_autopilot.vehicle.kinematic import VehicleDynamics, arduplane_tuning, response_tuning
+from sim_autopilot.autopilot.params import autopilot_params
+from sim_autopilot.vehicle import DYNAMICS
+from sim_autopilot.vehicle.dynamics import ArduPlaneTuning, VehicleDynamics, VehicleSetup
 from sim_autopilot.world.nav_error import NavigationError, navigation_rng
 from sim_autopilot.world.scenario import Scenario
 from sim_autopilot.world.scoring import ClearanceZone, RunMetrics
 from sim_autopilot.world.target import TargetTruth
 from sim_autopilot.world.wind import WindField, wind_rng
+
+
+def arduplane_tuning(scenario: Scenario) -> ArduPlaneTuning:
+    """The roll and TECS tuning from ArduPlane's defaults under the scenario's
+    ``autopilot_params``."""
+    return ArduPlaneTuning.from_params(autopilot_params(scenario.autopilot_overrides()).value)
 
 
 class World:
@@ -46,14 +53,10 @@ class World:
         self.limits = u.limits.to_limits()
         self.wind = WindField(scenario.wind, wind_rng(seed), altitude_m=u.altitude_m,
                               airspeed=u.speed)
-        self.vehicle: VehicleDynamics | JSBSimDynamics
-        if u.dynamics == "jsbsim":
-            self.vehicle = JSBSimDynamics(
-                start, self.limits, frame=scenario.origin.frame, altitude_m=u.altitude_m,
-                airframe=u.airframe, wind=self.wind.velocity, tuning=arduplane_tuning(scenario))
-        else:
-            self.vehicle = VehicleDynamics(start, self.limits, roll_time_constant,
-                                           response_tuning(scenario))
+        self.vehicle: VehicleDynamics = DYNAMICS[u.dynamics].from_setup(VehicleSetup(
+            start, self.limits, frame=scenario.origin.frame, altitude_m=u.altitude_m,
+            airframe=u.airframe, wind=self.wind.velocity, roll_time_constant=roll_time_constant,
+            tuning=arduplane_tuning(scenario), response=u.response))
         self.navigation = NavigationError(scenario.navigation, navigation_rng(seed))
         self.zones: list[Zone] = []
         for i, ob in enumerate(scenario.obstacles):

@@ -22,7 +22,7 @@ from companion.maths.airspeed import airspeed_setpoint
 from companion.maths.models import kinematics
 from companion.maths.trajectory import arc_points, rollout
 from companion.types import RadarMeasurement, TargetEstimate, UAVState, VehicleLimits, Zone
-from sim_autopilot.vehicle.kinematic import VehicleDynamics
+from sim_autopilot.vehicle.kinematic import KinematicDynamics
 
 LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 UAV = UAVState(0.0, 0.0, 20.0, 0.4)
@@ -77,11 +77,11 @@ def _flown_min_clearance(uav: UAVState, plan: np.ndarray, wind: tuple[float, flo
     """The simulator's vehicle flying the plan (bank at once, airspeed setpoint at |a|),
     minimum distance to the zone's grown boundary (115 m) over the whole flight."""
     h = plan.shape[1]
-    veh = VehicleDynamics(uav, LIM)
+    veh = KinematicDynamics(uav, LIM)
     if wind != (0.0, 0.0):
         air_v = (uav.speed * math.cos(uav.course) - wind[0],
                  uav.speed * math.sin(uav.course) - wind[1])
-        veh = VehicleDynamics(UAVState(uav.north, uav.east, math.hypot(*air_v),
+        veh = KinematicDynamics(UAVState(uav.north, uav.east, math.hypot(*air_v),
                                        math.atan2(air_v[1], air_v[0])), LIM)
         veh.set_wind(*wind)
     best = math.inf

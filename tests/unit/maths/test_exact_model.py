@@ -21,7 +21,7 @@ from companion.maths.arcs import exact_step, exact_steps, next_speed
 from companion.maths.models import G, kinematics
 from companion.maths.trajectory import arc_batch, arc_points, rollout, rollout_batch
 from companion.types import UAVState, VehicleLimits
-from sim_autopilot.vehicle.kinematic import VehicleDynamics
+from sim_autopilot.vehicle.kinematic import KinematicDynamics
 
 LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 LO, HI = LIM.speed_min, LIM.speed_max
@@ -231,7 +231,7 @@ def _flown(s0: UAVState, z: np.ndarray, dt: float) -> np.ndarray:
     """The simulator's vehicle (ideal response, midpoint rule at 50 Hz) flying the plan as
     the companion commands it: the bank, and the airspeed clamp(v + a T) at rate |a|."""
     h = z.size // 2
-    veh = VehicleDynamics(s0, LIM)
+    veh = KinematicDynamics(s0, LIM)
     out = [veh.state.position]
     for j in range(h + 1):
         a, phi = (z[j], z[h + j]) if j < h else (0.0, 0.0)

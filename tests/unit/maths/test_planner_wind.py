@@ -18,7 +18,7 @@ from companion.maths.airspeed import airspeed_setpoint
 from companion.maths.models import air_relative, kinematics
 from companion.maths.trajectory import arc_batch, arc_points, rollout, rollout_batch
 from companion.types import TargetEstimate, UAVState, VehicleLimits
-from sim_autopilot.vehicle.kinematic import VehicleDynamics
+from sim_autopilot.vehicle.kinematic import KinematicDynamics
 
 LIM = VehicleLimits(12.0, 30.0, 3.0, math.radians(35.0))
 WIND = (-4.0, 6.0)  # blowing south-east
@@ -59,7 +59,7 @@ def _flown(air: UAVState, z: np.ndarray, wind: tuple[float, float]) -> np.ndarra
     """The simulator's vehicle in the wind, commanded as the companion does (the airspeed
     setpoint from the ground state and the wind estimate, at rate |a|), at 50 Hz."""
     h = z.size // 2
-    veh = VehicleDynamics(air, LIM)
+    veh = KinematicDynamics(air, LIM)
     veh.set_wind(*wind)
     out = [veh.state.position]
     for j in range(h + 1):

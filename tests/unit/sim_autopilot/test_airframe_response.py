@@ -11,8 +11,10 @@ import pytest
 from companion.maths.models import G
 from companion.types import UAVState, VehicleLimits
 from sim_autopilot.autopilot.params import autopilot_params
-from sim_autopilot.vehicle.kinematic import ArduPlaneTuning, VehicleDynamics, response_tuning
+from sim_autopilot.vehicle.dynamics import ArduPlaneTuning
+from sim_autopilot.vehicle.kinematic import KinematicDynamics
 from sim_autopilot.world.scenario import load_scenario
+from sim_autopilot.world.world import World
 
 DT = 0.02
 LIMITS = VehicleLimits(12.0, 30.0, 3.0, math.radians(45.0))
@@ -25,11 +27,11 @@ def tuning(**kw: float) -> ArduPlaneTuning:
 
 
 def vehicle(t: ArduPlaneTuning | None, speed: float = 20.0,
-            limits: VehicleLimits = LIMITS) -> VehicleDynamics:
-    return VehicleDynamics(UAVState(0.0, 0.0, speed, 0.0), limits, tuning=t)
+            limits: VehicleLimits = LIMITS) -> KinematicDynamics:
+    return KinematicDynamics(UAVState(0.0, 0.0, speed, 0.0), limits, tuning=t)
 
 
-def history(v: VehicleDynamics, seconds: float, attr: str) -> list[float]:
+def history(v: KinematicDynamics, seconds: float, attr: str) -> list[float]:
     out = [getattr(v, attr)]
     for _ in range(round(seconds / DT)):
         v.step(DT)
@@ -58,8 +60,8 @@ def test_tuning_defaults_are_arduplanes() -> None:
 
 
 def test_response_follows_the_scenario_setting() -> None:
-    assert response_tuning(load_scenario("reference")) is None  # ideal: today's vehicle
-    t = response_tuning(load_scenario("physical"))
+    assert World(load_scenario("reference"), 0).vehicle.tuning is None  # ideal: the paper's
+    t = World(load_scenario("physical"), 0).vehicle.tuning
     assert t is not None and t.roll_rate_max == pytest.approx(math.radians(45.0))
 
 
@@ -151,7 +153,6 @@ def test_ideal_speed_ramps_linearly() -> None:
 
 def test_param_set_retunes_the_airframe_live() -> None:
     from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
-    from sim_autopilot.world.world import World
 
     world = World(load_scenario("physical"), 0)
     modes = mode_machine_for(world, 20.0)

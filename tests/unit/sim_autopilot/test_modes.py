@@ -18,7 +18,7 @@ from sim_autopilot.autopilot.commands import MAV_CMD_GUIDED_CHANGE_ALTITUDE
 from sim_autopilot.autopilot.modes import GuidedModeMachine, Setpoint, forces_roll
 from sim_autopilot.autopilot.navigation import NavState, load_factor_roll_limit
 from sim_autopilot.autopilot.params import autopilot_params
-from sim_autopilot.vehicle.kinematic import VehicleDynamics
+from sim_autopilot.vehicle.kinematic import KinematicDynamics
 
 FRAME = LocalFrame(47.397742, 8.545594, 488.0)
 #: The bundled scenarios' vehicle: the paper's envelope, no stall prevention.
@@ -43,12 +43,12 @@ def at(north: float = 0.0, east: float = 0.0, course: float = 0.0, speed: float 
 
 
 class Flight:
-    """A machine flying a VehicleDynamics at 50 Hz (no lag), as GuidedAirframe does."""
+    """A machine flying a KinematicDynamics at 50 Hz (no lag), as GuidedAirframe does."""
 
     def __init__(self, m: GuidedModeMachine, north: float = 0.0, east: float = 0.0,
                  course: float = math.pi / 2, bank_max_deg: float = 35.0) -> None:
         self.m = m
-        self.veh = VehicleDynamics(UAVState(north, east, 20.0, course),
+        self.veh = KinematicDynamics(UAVState(north, east, 20.0, course),
                                    VehicleLimits(12, 30, 3, math.radians(bank_max_deg)))
         self.t = 0.0
         self.sp: Setpoint = m.update(0.0, self.state())
@@ -261,7 +261,7 @@ def test_firmware_without_guided_slew_answers_unsupported() -> None:
 def test_airspeed_ramp_through_dynamics() -> None:
     """The demand, applied by the vehicle dynamics, ramps at the commanded rate."""
     m = machine()
-    veh = VehicleDynamics(UAVState(0, 0, 20, 0), VehicleLimits(12, 30, 3, math.radians(35)))
+    veh = KinematicDynamics(UAVState(0, 0, 20, 0), VehicleLimits(12, 30, 3, math.radians(35)))
     m.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 24.0, 2.0], 0.0)
     for i in range(100):  # 1 s at 100 Hz
         sp = m.update(i * 0.01, at(veh.north, veh.east, veh.course, veh.speed))

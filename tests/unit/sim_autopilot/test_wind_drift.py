@@ -19,7 +19,7 @@ from sim_autopilot.autopilot.navigation import NavState
 from sim_autopilot.autopilot.params import autopilot_params
 from sim_autopilot.mavlink import autopilot_reports as report
 from sim_autopilot.runs.inprocess import SimVehicle
-from sim_autopilot.vehicle.kinematic import VehicleDynamics
+from sim_autopilot.vehicle.kinematic import KinematicDynamics
 from sim_autopilot.world import noise
 from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for, nav_state
 from sim_autopilot.world.scenario import Scenario, Wind, load_scenario, parse_scenario
@@ -34,15 +34,15 @@ def with_wind(name: str = "reference", **wind: Any) -> Scenario:
     return s.model_copy(update={"wind": Wind(**wind) if wind else None})
 
 
-def fly(v: VehicleDynamics, seconds: float, dt: float = 0.02) -> None:
+def fly(v: KinematicDynamics, seconds: float, dt: float = 0.02) -> None:
     for k in range(round(seconds / dt)):
         v.command_bank(math.radians(20.0 if k * dt < 5.0 else -10.0))
         v.step(dt)
 
 
 def test_ground_track_is_air_track_plus_wind_times_t() -> None:
-    calm = VehicleDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
-    windy = VehicleDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
+    calm = KinematicDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
+    windy = KinematicDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
     windy.set_wind(3.0, -4.0)
     for v in (calm, windy):
         v.command_speed(24.0, 1.0)
@@ -59,7 +59,7 @@ def test_ground_track_is_air_track_plus_wind_times_t() -> None:
 
 
 def test_calm_state_is_the_air_state() -> None:
-    v = VehicleDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
+    v = KinematicDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
     fly(v, 3.0)
     assert (v.speed, v.course) == (v.airspeed, v.heading)
 
