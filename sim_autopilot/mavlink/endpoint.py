@@ -85,7 +85,12 @@ class SimEndpoint:
         self.frame = world.scenario.origin.frame
         self.altitude = world.scenario.uav.altitude_m
         self.acks_sent = 0
-        self.last_attitude_target: Message | None = None
+        #: The newest ``time_boot_ms`` of a setpoint in time (-1: none yet).
+        self.newest_setpoint_ms = -1
+        #: The stamp of the last setpoint offered to :meth:`apply_setpoint`, None when it was
+        #: dropped unread (for another system, malformed or stale).
+        self.setpoint_ms: int | None = None
+        self._setpoint_taken = False
         items: list[dict[str, Any]] = []
         if fence:
             items = fence_items(world.zones, self.frame)
@@ -280,11 +285,36 @@ class SimEndpoint:
             target_component=msg.src_component,
         )
 
+    def apply_setpoint(self, msg: Message) -> bool:
+        """Offer the companion's SET_ATTITUDE_TARGET to the mode machine; True when it
+        flies it.
+
+        Dropped before the machine sees it (:attr:`setpoint_ms` None): another system's,
+        a malformed stamp, or one older than :attr:`newest_setpoint_ms`
+        (``attitude_stale``), so a late re-send cannot undo a decision. Else the machine
+        takes or refuses it as ArduPlane would (counted in ``modes.rejected``).
+        """
+        self.setpoint_ms = None
+        if msg.get("target_system", 0) not in (0, self.system_id):
+            return False
+        try:
+            stamp = int(msg["time_boot_ms"])
+        except (KeyError, TypeError, ValueError):
+            self.modes.rejected["malformed_set_attitude_target"] += 1
+            return False
+        if stamp < self.newest_setpoint_ms:
+            self.modes.rejected["attitude_stale"] += 1
+            return False
+        self.setpoint_ms = self.newest_setpoint_ms = stamp
+        self._setpoint_taken = False
+        self.handle(msg)
+        return self._setpoint_taken
+
     def _on_set_attitude_target(self, msg: Message) -> None:
         if not self._for_me(msg):
             return
         if self.modes.set_attitude_target(msg.fields, self.now):
-            self.last_attitude_target = msg
+            self._setpoint_taken = True
 
     def _on_command(self, msg: Message) -> None:
         if not self._for_me(msg):

@@ -132,7 +132,6 @@ class SimRunner:
         self.max_airspeed_cmd = 0.0  # the largest GUIDED_CHANGE_SPEED airspeed received
         self.decisions_applied = 0
         self.decisions_missed = 0
-        self._newest_stamp = -1
         self._awaited_stamp: int | None = None
         self._stamp_arrived = asyncio.Event()
         self._heard_companion = asyncio.Event()
@@ -279,21 +278,12 @@ class SimRunner:
                 self.reports.observe(msg)
 
     def _on_attitude_target(self, msg: Message) -> None:
-        if msg.get("target_system", 0) not in (0, self.link.system_id):
+        newest = self.endpoint.newest_setpoint_ms
+        accepted = self.endpoint.apply_setpoint(msg)
+        stamp = self.endpoint.setpoint_ms
+        if stamp is None:  # dropped unread (the endpoint counted why)
             return
-        try:
-            stamp = int(msg["time_boot_ms"])
-        except (KeyError, TypeError, ValueError):
-            self.modes.rejected["malformed_set_attitude_target"] += 1
-            return
-        if stamp < self._newest_stamp:
-            self.modes.rejected["attitude_stale"] += 1
-            return
-        fresh = stamp > self._newest_stamp
-        self._newest_stamp = stamp
-        self.endpoint.last_attitude_target = None
-        self.endpoint.handle(msg)
-        accepted = self.endpoint.last_attitude_target is msg
+        fresh = stamp > newest
         if self.options.lockstep:
             if stamp == self._awaited_stamp and not self._stamp_arrived.is_set():
                 self.decisions_applied += int(accepted)
