@@ -4,7 +4,8 @@ Two clocks:
 
 * **Real time** with a speedup X: simulated time runs X times faster than the wall
   clock; telemetry streams, the radar (every ``radar.period_s``) and the obstacle
-  sensor (every decision period) follow simulated time.
+  sensor (every decision period) follow simulated time
+  (:meth:`~sim_autopilot.runs.schedule.DecisionSchedule.tick`).
 * **Lockstep** (design section 4): for decision step k the sim publishes, at
   autopilot time ``k*T``, the radar measurements due, the zones in sensor range, the
   due streams and last ``GLOBAL_POSITION_INT`` (the companion decides on the position
@@ -226,21 +227,14 @@ class SimRunner:
         loop = asyncio.get_running_loop()
         dt = 1.0 / opts.physics_rate_hz
         duration = self.scenario.duration_s
-        radar_period = self.scenario.radar.period_s
-        next_radar = next_waypoint = 0.0
+        schedule = DecisionSchedule(self.world, opts.decision_period)
         wall0 = loop.time()
         while True:
             sim_target = min(duration, (loop.time() - wall0) * opts.speedup)
             chunks = 0
             while True:
                 now = self.world.time
-                if now >= next_waypoint - _EPS:
-                    self.endpoint.publish_zones(self.world.reported_zones())
-                    self.world.record_waypoint()
-                    next_waypoint = round(next_waypoint + opts.decision_period, 9)
-                if now >= next_radar - _EPS:
-                    self.endpoint.publish_radar(self.world.radar_measurement())
-                    next_radar = round(next_radar + radar_period, 9)
+                schedule.tick(self.endpoint)
                 self.endpoint.poll_streams()
                 if now >= sim_target - _EPS or now >= duration - _EPS:
                     break
