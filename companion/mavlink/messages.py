@@ -466,3 +466,30 @@ def do_reposition_fields(
         "y": round(lon * 1e7),
         "z": f32(alt_amsl_m),
     }
+
+
+# ----------------------------------------------------------------------------------
+# The sim's ArduPlane: GNSS fix, home and fence items (degE7 both ways)
+# ----------------------------------------------------------------------------------
+
+
+def deg_e7(deg: float) -> int:
+    """Degrees as the wire's degE7 integer (lat/lon of positions and mission items)."""
+    return round(deg * 1e7)
+
+
+def from_deg_e7(value: float) -> float:
+    """A degE7 integer as degrees."""
+    return value * 1e-7
+
+
+def gps_raw_int(time_s: float, lat: float, lon: float, alt: float, speed: float,
+                course: float) -> dict[str, Any]:
+    """GPS_RAW_INT of a 3-D fix at geodetic (lat, lon, alt AMSL), ground speed (m/s) and
+    course (rad): a fixed HDOP/VDOP and satellite count."""
+    return {
+        "time_usec": round(time_s * 1e6), "fix_type": mc.GPS_FIX_TYPE_3D_FIX,
+        "lat": deg_e7(lat), "lon": deg_e7(lon), "alt": round(alt * 1000.0),
+        "eph": 100, "epv": 150, "vel": min(65534, round(speed * 100.0)),
+        "cog": round(math.degrees(course) % 360.0 * 100.0) % 36000, "satellites_visible": 12,
+    }

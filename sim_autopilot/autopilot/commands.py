@@ -40,7 +40,7 @@ from companion.frames import LocalFrame
 from companion.maths.angles import wrap_pi
 from companion.maths.models import G, clamp
 from companion.mavlink import constants as mav
-from companion.mavlink.messages import f32
+from companion.mavlink.messages import f32, from_deg_e7
 from sim_autopilot.autopilot.fence import SimFence
 from sim_autopilot.autopilot.navigation import NavState, Waypoint
 from sim_autopilot.autopilot.params import ParamTable
@@ -264,7 +264,7 @@ class GuidedCommands:
         if (x == 0 and y == 0) or (relative and z == 0.0) or not math.isfinite(z):
             return mav.MAV_RESULT_DENIED  # Location::sanitize() had to change it
         ccw = not (math.isnan(p[3]) or p[3] == 0.0)
-        north, east, _ = self.frame.to_ned(x * 1e-7, y * 1e-7)
+        north, east, _ = self.frame.to_ned(from_deg_e7(x), from_deg_e7(y))
         if not self.fence.location_within(north, east, altitude):
             self.messages.append((mav.MAV_SEVERITY_WARNING, "Destination outside fence"))
             return mav.MAV_RESULT_FAILED  # LogErrorCode::DEST_OUTSIDE_FENCE

@@ -88,25 +88,14 @@ def fence_status(modes: GuidedModeMachine) -> dict[str, Any] | None:
 def gps_raw_int(world: World, now: float, altitude: float) -> dict[str, Any]:
     uav = world.reported_uav  # the GNSS fix, with the scenario's navigation error
     lat, lon, alt = world.scenario.origin.frame.to_geodetic(uav.north, uav.east, -altitude)
-    return {
-        "time_usec": round(now * 1e6),
-        "fix_type": mav.GPS_FIX_TYPE_3D_FIX,
-        "lat": round(lat * 1e7),
-        "lon": round(lon * 1e7),
-        "alt": round(alt * 1000.0),
-        "eph": 100,
-        "epv": 150,
-        "vel": min(65534, round(uav.speed * 100.0)),
-        "cog": round(math.degrees(uav.course) % 360.0 * 100.0) % 36000,
-        "satellites_visible": 12,
-    }
+    return wire.gps_raw_int(now, lat, lon, alt, uav.speed, uav.course)
 
 
 def home_position(world: World, now: float) -> dict[str, Any]:
     origin = world.scenario.origin
     return {
-        "latitude": round(origin.lat_deg * 1e7),
-        "longitude": round(origin.lon_deg * 1e7),
+        "latitude": wire.deg_e7(origin.lat_deg),
+        "longitude": wire.deg_e7(origin.lon_deg),
         "altitude": round(origin.alt_m * 1000.0),
         "x": 0.0,
         "y": 0.0,

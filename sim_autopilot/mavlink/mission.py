@@ -25,7 +25,7 @@ from typing import Any
 from companion.frames import LocalFrame
 from companion.mavlink import constants as mav
 from companion.mavlink.fence import POLYGON_VERTEX_EXCLUSION, POLYGON_VERTEX_INCLUSION
-from companion.mavlink.messages import f32
+from companion.mavlink.messages import deg_e7, f32, from_deg_e7
 from companion.mavlink.transports.base import Link, Message
 from companion.types import Zone
 from sim_autopilot.autopilot.fence import ExclusionCircle, FencePolygon, FenceShape
@@ -61,8 +61,8 @@ def _item(command: int, lat: float, lon: float, param1: float) -> dict[str, Any]
         "param2": 0.0,  # inclusion group (all inclusions in group 0)
         "param3": 0.0,
         "param4": 0.0,
-        "x": round(lat * 1e7),
-        "y": round(lon * 1e7),
+        "x": deg_e7(lat),
+        "y": deg_e7(lon),
         "z": 0.0,
     }
 
@@ -124,8 +124,8 @@ class MissionServer:
         name = "MISSION_ITEM_INT"
         if msg.name == "MISSION_REQUEST":  # the deprecated float form asks for MISSION_ITEM
             name = "MISSION_ITEM"
-            item["x"] = item["x"] * 1e-7
-            item["y"] = item["y"] * 1e-7
+            item["x"] = from_deg_e7(item["x"])
+            item["y"] = from_deg_e7(item["y"])
         self.link.send(name, target_system=msg.src_system, target_component=msg.src_component,
                        seq=seq, mission_type=mission_type, **item)
 
