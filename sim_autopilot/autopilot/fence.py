@@ -122,8 +122,8 @@ class SimFence:
         self.breach_count = 0
         self.breach_time_ms = 0
         self._floor_enabled = False
-        self._circle_backup = 0.0
-        self._alt_max_backup = 0.0
+        #: The backup distance of each breached limit with one (0 = none yet).
+        self._backup = {FENCE_TYPE_CIRCLE: 0.0, FENCE_TYPE_ALT_MAX: 0.0}
 
     # -- configuration -----------------------------------------------------------------
 
@@ -201,29 +201,27 @@ class SimFence:
         return 0
 
     def _check_alt_max(self, altitude: float, now: float) -> int:
-        bit = FENCE_TYPE_ALT_MAX
-        if altitude >= self._p("FENCE_ALT_MAX"):
-            fresh = not self.breaches & bit
-            if fresh or (self._alt_max_backup and altitude >= self._alt_max_backup):
-                self._record(bit, now)
-                self._alt_max_backup = altitude + ALT_MAX_BACKUP_M
-                return bit
-            return 0
-        self.breaches &= ~bit
-        self._alt_max_backup = 0.0
-        return 0
+        return self._check_beyond(FENCE_TYPE_ALT_MAX, altitude, self._p("FENCE_ALT_MAX"),
+                                  ALT_MAX_BACKUP_M, now)
 
     def _check_circle(self, home_distance: float, now: float) -> int:
-        bit = FENCE_TYPE_CIRCLE
-        if home_distance >= self._p("FENCE_RADIUS"):
-            fresh = not self.breaches & bit
-            if fresh or (self._circle_backup and home_distance >= self._circle_backup):
+        return self._check_beyond(FENCE_TYPE_CIRCLE, home_distance, self._p("FENCE_RADIUS"),
+                                  CIRCLE_BACKUP_M, now)
+
+    def _check_beyond(self, bit: int, value: float, limit: float, backup_m: float,
+                      now: float) -> int:
+        """``value`` at or beyond ``limit`` (``AC_Fence::check_fence_alt_max()``,
+        ``check_fence_circle()``): a breach when fresh, and again each time it gets
+        ``backup_m`` past where the last one was recorded; cleared back inside."""
+        if value >= limit:
+            backup = self._backup[bit]
+            if not self.breaches & bit or (backup and value >= backup):
                 self._record(bit, now)
-                self._circle_backup = home_distance + CIRCLE_BACKUP_M
+                self._backup[bit] = value + backup_m
                 return bit
             return 0
         self.breaches &= ~bit
-        self._circle_backup = 0.0
+        self._backup[bit] = 0.0
         return 0
 
     def _record(self, bit: int, now: float) -> None:

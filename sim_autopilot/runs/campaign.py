@@ -26,8 +26,8 @@ import numpy as np
 from companion import limit_blas_threads
 from companion.guidance import GuidanceConfig
 from sim_autopilot.runs.inprocess import RunResult, guidance_config_for, run_one
-from sim_autopilot.world.scenario import Scenario
 from sim_autopilot.runs.statistics import compare_policies
+from sim_autopilot.world.scenario import Scenario
 
 log = logging.getLogger(__name__)
 

@@ -44,13 +44,13 @@ from companion.vehicle.beacon import Fix, merge_fixes
 from companion.vehicle.history import StateSample
 from companion.vehicle.port import Authority, Severity, Snapshot, VehiclePort
 from companion.vehicle.radar import RadarFix
-from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
-from sim_autopilot.mavlink.autopilot_reports import wind_fields
-from sim_autopilot.world.beacon import BeaconPlayer, target_settings
 from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.mavlink.autopilot_reports import wind_fields
+from sim_autopilot.runs.schedule import DecisionSchedule
+from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
+from sim_autopilot.world.beacon import BeaconPlayer, target_settings
 from sim_autopilot.world.nav_error import radar_model_for
 from sim_autopilot.world.scenario import Scenario
-from sim_autopilot.runs.schedule import DecisionSchedule
 from sim_autopilot.world.scoring import NEES_AFTER_S, bank_reversals, position_nees
 from sim_autopilot.world.world import World
 

@@ -41,12 +41,12 @@ from companion.errors import ConfigError, GuidanceError
 from companion.mavlink import constants as mav
 from companion.mavlink.transports.base import Link, Message
 from companion.types import RadarMeasurement, Zone
-from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
-from sim_autopilot.mavlink.endpoint import SimEndpoint
 from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.mavlink.endpoint import SimEndpoint
 from sim_autopilot.mavlink.reports import CompanionReports, TruthHistory
-from sim_autopilot.world.scenario import Scenario, load_scenario
 from sim_autopilot.runs.schedule import DecisionSchedule
+from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
+from sim_autopilot.world.scenario import Scenario, load_scenario
 from sim_autopilot.world.world import World
 
 log = logging.getLogger(__name__)
