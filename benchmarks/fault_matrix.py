@@ -44,7 +44,7 @@ from pathlib import Path
 
 from companion.mavlink import constants as mc
 from companion.testing.wire_limits import PARAMS, AutopilotReport, judge_commands
-from sim_autopilot.params import autopilot_params
+from sim_autopilot.autopilot.params import autopilot_params
 from sim_autopilot.testing import rig
 from sim_autopilot.testing.faultproxy import TO_SERVER, Faults
 from sim_autopilot.testing.kill_point import await_kill_point

@@ -19,7 +19,7 @@ import pytest
 
 from companion.config import load_config
 from companion.decision_log import read_decisions
-from sim_autopilot.inprocess import run_one
+from sim_autopilot.runs.inprocess import run_one
 from sim_autopilot.testing.processes import ProcessLoop
 
 pytestmark = pytest.mark.sitl

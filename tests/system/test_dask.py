@@ -9,9 +9,9 @@ from typing import Any
 import pytest
 
 from companion.testing.site import short_scenario
-from sim_autopilot.campaign import run_campaign, run_tasks, tasks_for
-from sim_autopilot.scenario import Scenario, parse_scenario
+from sim_autopilot.runs.campaign import run_campaign, run_tasks, tasks_for
 from sim_autopilot.testing.processes import child_env
+from sim_autopilot.world.scenario import Scenario, parse_scenario
 
 distributed = pytest.importorskip("distributed")
 pytest.importorskip("dask")

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from companion.mavlink import constants as mc
-from sim_autopilot.params import autopilot_params
+from sim_autopilot.autopilot.params import autopilot_params
 from sim_autopilot.testing.faultproxy import TO_CLIENT, TO_SERVER, Faults
 from sim_autopilot.testing.network_median import network_acceptance
 from sim_autopilot.testing.rig import (

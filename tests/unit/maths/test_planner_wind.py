@@ -19,7 +19,7 @@ from companion.maths.models import air_relative, kinematics
 from companion.maths.trajectory import arc_batch, arc_points, rollout, rollout_batch
 from companion.testing.site import PAPER_LIMITS as LIM
 from companion.types import TargetEstimate, UAVState
-from sim_autopilot.dynamics import VehicleDynamics
+from sim_autopilot.vehicle.kinematic import KinematicDynamics
 
 WIND = (-4.0, 6.0)  # blowing south-east
 MODELS = ("paper", "exact")
@@ -59,7 +59,7 @@ def _flown(air: UAVState, z: np.ndarray, wind: tuple[float, float]) -> np.ndarra
     """The simulator's vehicle in the wind, commanded as the companion does (the airspeed
     setpoint from the ground state and the wind estimate, at rate |a|), at 50 Hz."""
     h = z.size // 2
-    veh = VehicleDynamics(air, LIM)
+    veh = KinematicDynamics(air, LIM)
     veh.set_wind(*wind)
     out = [veh.state.position]
     for j in range(h + 1):

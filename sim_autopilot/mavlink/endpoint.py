@@ -5,12 +5,12 @@ components of the same system: the radar (``RADAR_TARGET_MEASUREMENT``) and the
 obstacle sensor (``NO_FLY_ZONE``). It answers what real ground stations and the
 companion ask of ArduPlane: heartbeat (``system_status`` from
 ``GCS_MAVLINK_Plane::vehicle_system_status()``), telemetry streams honouring
-``SET_MESSAGE_INTERVAL`` and ``REQUEST_DATA_STREAM`` (:mod:`sim_autopilot.streams`),
+``SET_MESSAGE_INTERVAL`` and ``REQUEST_DATA_STREAM`` (:mod:`sim_autopilot.mavlink.streams`),
 ``COMMAND_ACK`` for every command addressed to it, ``AUTOPILOT_VERSION`` /
 ``HOME_POSITION`` on request, the parameter protocol over the vehicle's parameter table
-(:mod:`sim_autopilot.params`), the mission protocol (the fence:
-:mod:`sim_autopilot.mission`), ``STATUSTEXT`` for what the autopilot has to say, and
-mode changes. Flight behaviour lives in :mod:`sim_autopilot.modes`.
+(:mod:`sim_autopilot.autopilot.params`), the mission protocol (the fence:
+:mod:`sim_autopilot.mavlink.mission`), ``STATUSTEXT`` for what the autopilot has to say, and
+mode changes. Flight behaviour lives in :mod:`sim_autopilot.autopilot.modes`.
 
 ArduPilot handles a COMMAND_LONG as the COMMAND_INT it converts it into
 (``GCS_MAVLINK::try_command_long_as_command_int()``): frame GLOBAL, and for the commands
@@ -32,14 +32,12 @@ from companion.mavlink import constants as mav
 from companion.mavlink import messages as wire
 from companion.mavlink.transports.base import Link, Message
 from companion.types import RadarMeasurement, Zone
-from sim_autopilot import autopilot_reports as report
-from sim_autopilot.airframe import nav_state
-from sim_autopilot.beacon import BeaconPlayer
-from sim_autopilot.commands import LOCATION_COMMANDS
-from sim_autopilot.mission import MissionServer, exclusion_circles, fence_items
-from sim_autopilot.modes import GuidedModeMachine
-from sim_autopilot.params import Param, ParamTable
-from sim_autopilot.streams import (
+from sim_autopilot.autopilot.commands import LOCATION_COMMANDS
+from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.autopilot.params import Param, ParamTable
+from sim_autopilot.mavlink import autopilot_reports as report
+from sim_autopilot.mavlink.mission import MissionServer, exclusion_circles, fence_items
+from sim_autopilot.mavlink.streams import (
     ARDUPILOT_STREAMABLE,
     DATA_STREAM_GROUPS,
     MSG_ID_NAV_CONTROLLER_OUTPUT,
@@ -48,7 +46,9 @@ from sim_autopilot.streams import (
     StreamScheduler,
     no_ap_message_text,
 )
-from sim_autopilot.world import World
+from sim_autopilot.world.airframe import nav_state
+from sim_autopilot.world.beacon import BeaconPlayer
+from sim_autopilot.world.world import World
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +85,12 @@ class SimEndpoint:
         self.frame = world.scenario.origin.frame
         self.altitude = world.scenario.uav.altitude_m
         self.acks_sent = 0
-        self.last_attitude_target: Message | None = None
+        #: The newest ``time_boot_ms`` of a setpoint in time (-1: none yet).
+        self.newest_setpoint_ms = -1
+        #: The stamp of the last setpoint offered to :meth:`apply_setpoint`, None when it was
+        #: dropped unread (for another system, malformed or stale).
+        self.setpoint_ms: int | None = None
+        self._setpoint_taken = False
         items: list[dict[str, Any]] = []
         if fence:
             items = fence_items(world.zones, self.frame)
@@ -93,7 +98,7 @@ class SimEndpoint:
         self.mission = MissionServer(link, items)
         self._breaches_seen = 0
         self._last_breach_push = -math.inf
-        spec = world.scenario.target.beacon  # the target's beacon, relayed (sim_autopilot.beacon)
+        spec = world.scenario.target.beacon  # the target's beacon, relayed (world/beacon.py)
         self.beacon = BeaconPlayer(world, spec) if spec and spec.sysid != self.system_id else None
         self._radar_on = spec is None or spec.radar
 
@@ -280,11 +285,36 @@ class SimEndpoint:
             target_component=msg.src_component,
         )
 
+    def apply_setpoint(self, msg: Message) -> bool:
+        """Offer the companion's SET_ATTITUDE_TARGET to the mode machine; True when it
+        flies it.
+
+        Dropped before the machine sees it (:attr:`setpoint_ms` None): another system's,
+        a malformed stamp, or one older than :attr:`newest_setpoint_ms`
+        (``attitude_stale``), so a late re-send cannot undo a decision. Else the machine
+        takes or refuses it as ArduPlane would (counted in ``modes.rejected``).
+        """
+        self.setpoint_ms = None
+        if msg.get("target_system", 0) not in (0, self.system_id):
+            return False
+        try:
+            stamp = int(msg["time_boot_ms"])
+        except (KeyError, TypeError, ValueError):
+            self.modes.rejected["malformed_set_attitude_target"] += 1
+            return False
+        if stamp < self.newest_setpoint_ms:
+            self.modes.rejected["attitude_stale"] += 1
+            return False
+        self.setpoint_ms = self.newest_setpoint_ms = stamp
+        self._setpoint_taken = False
+        self.handle(msg)
+        return self._setpoint_taken
+
     def _on_set_attitude_target(self, msg: Message) -> None:
         if not self._for_me(msg):
             return
         if self.modes.set_attitude_target(msg.fields, self.now):
-            self.last_attitude_target = msg
+            self._setpoint_taken = True
 
     def _on_command(self, msg: Message) -> None:
         if not self._for_me(msg):

@@ -4,7 +4,8 @@ Two clocks:
 
 * **Real time** with a speedup X: simulated time runs X times faster than the wall
   clock; telemetry streams, the radar (every ``radar.period_s``) and the obstacle
-  sensor (every decision period) follow simulated time.
+  sensor (every decision period) follow simulated time
+  (:meth:`~sim_autopilot.runs.schedule.DecisionSchedule.tick`).
 * **Lockstep** (docs/mavlink.md, the software autopilot): for decision step k the sim publishes, at
   autopilot time ``k*T``, the radar measurements due, the zones in sensor range, the
   due streams and last ``GLOBAL_POSITION_INT`` (the companion decides on the position
@@ -12,7 +13,7 @@ Two clocks:
   It then holds simulated time until it receives a ``SET_ATTITUDE_TARGET``
   stamped with that ``time_boot_ms``, or a wall timeout (default 5 s, a missed
   decision), applies it and advances by T. The publishing order is the one
-  :class:`~sim_autopilot.schedule.DecisionSchedule` (shared with the in-process
+  :class:`~sim_autopilot.runs.schedule.DecisionSchedule` (shared with the in-process
   campaign), so both agree for one seed.
 
 What the companion reports feeds the run summary (docs/conventions.md, Output schemas):
@@ -25,7 +26,6 @@ cannot undo a decision.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import json
 import logging
@@ -41,17 +41,16 @@ from companion.errors import ConfigError, GuidanceError
 from companion.mavlink import constants as mav
 from companion.mavlink.transports.base import Link, Message
 from companion.types import RadarMeasurement, Zone
-from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
-from sim_autopilot.endpoint import SimEndpoint
-from sim_autopilot.modes import GuidedModeMachine
-from sim_autopilot.reports import CompanionReports, TruthHistory
-from sim_autopilot.scenario import Scenario, load_scenario
-from sim_autopilot.schedule import DecisionSchedule
-from sim_autopilot.world import World
+from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.mavlink.endpoint import SimEndpoint
+from sim_autopilot.mavlink.reports import CompanionReports, TruthHistory
+from sim_autopilot.runs.schedule import DecisionSchedule
+from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
+from sim_autopilot.world.scenario import Scenario, load_scenario
+from sim_autopilot.world.world import World
 
 log = logging.getLogger(__name__)
 
-DEFAULT_URL = "udpout:127.0.0.1:14550"
 #: 1 Hz. In real time on the simulated clock (as ArduPilot SITL: at --speedup X the
 #: vehicle heartbeats X times a wall second), never slower than 1 Hz of wall time; in
 #: lockstep, where simulated time is held while a decision is awaited, on the wall clock.
@@ -134,7 +133,6 @@ class SimRunner:
         self.max_airspeed_cmd = 0.0  # the largest GUIDED_CHANGE_SPEED airspeed received
         self.decisions_applied = 0
         self.decisions_missed = 0
-        self._newest_stamp = -1
         self._awaited_stamp: int | None = None
         self._stamp_arrived = asyncio.Event()
         self._heard_companion = asyncio.Event()
@@ -229,21 +227,14 @@ class SimRunner:
         loop = asyncio.get_running_loop()
         dt = 1.0 / opts.physics_rate_hz
         duration = self.scenario.duration_s
-        radar_period = self.scenario.radar.period_s
-        next_radar = next_waypoint = 0.0
+        schedule = DecisionSchedule(self.world, opts.decision_period)
         wall0 = loop.time()
         while True:
             sim_target = min(duration, (loop.time() - wall0) * opts.speedup)
             chunks = 0
             while True:
                 now = self.world.time
-                if now >= next_waypoint - _EPS:
-                    self.endpoint.publish_zones(self.world.reported_zones())
-                    self.world.record_waypoint()
-                    next_waypoint = round(next_waypoint + opts.decision_period, 9)
-                if now >= next_radar - _EPS:
-                    self.endpoint.publish_radar(self.world.radar_measurement())
-                    next_radar = round(next_radar + radar_period, 9)
+                schedule.tick(self.endpoint)
                 self.endpoint.poll_streams()
                 if now >= sim_target - _EPS or now >= duration - _EPS:
                     break
@@ -281,21 +272,12 @@ class SimRunner:
                 self.reports.observe(msg)
 
     def _on_attitude_target(self, msg: Message) -> None:
-        if msg.get("target_system", 0) not in (0, self.link.system_id):
+        newest = self.endpoint.newest_setpoint_ms
+        accepted = self.endpoint.apply_setpoint(msg)
+        stamp = self.endpoint.setpoint_ms
+        if stamp is None:  # dropped unread (the endpoint counted why)
             return
-        try:
-            stamp = int(msg["time_boot_ms"])
-        except (KeyError, TypeError, ValueError):
-            self.modes.rejected["malformed_set_attitude_target"] += 1
-            return
-        if stamp < self._newest_stamp:
-            self.modes.rejected["attitude_stale"] += 1
-            return
-        fresh = stamp > self._newest_stamp
-        self._newest_stamp = stamp
-        self.endpoint.last_attitude_target = None
-        self.endpoint.handle(msg)
-        accepted = self.endpoint.last_attitude_target is msg
+        fresh = stamp > newest
         if self.options.lockstep:
             if stamp == self._awaited_stamp and not self._stamp_arrived.is_set():
                 self.decisions_applied += int(accepted)
@@ -362,86 +344,3 @@ async def run_sim(
         return await runner.run()
     finally:
         await link.close()
-
-
-# ----------------------------------------------------------------------------------
-# Command line (wired into ``sim-autopilot`` by sim_autopilot/cli.py)
-# ----------------------------------------------------------------------------------
-
-
-def add_run_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the flags of ``sim-autopilot --mavlink URL ...`` (docs/conventions.md, Command lines)."""
-    parser.add_argument("--mavlink", default=DEFAULT_URL, metavar="URL",
-                        help=f"link URL as pymavlink spells it (default {DEFAULT_URL})")
-    parser.add_argument("--scenario", default="reference", metavar="FILE",
-                        help="scenario YAML or bundled name (default: reference)")
-    parser.add_argument("--seed", type=int, default=0, metavar="N")
-    parser.add_argument("--lockstep", action="store_true",
-                        help="hold simulated time for each decision (docs/mavlink.md)")
-    parser.add_argument("--speedup", type=float, default=1.0, metavar="X",
-                        help="real-time mode: simulated seconds per wall second")
-    parser.add_argument("--summary", metavar="PATH", help="write the run summary JSON here")
-    parser.add_argument("--signing-key", metavar="FILE",
-                        help="MAVLink 2 signing key file (64 hex digits or a passphrase)")
-    parser.add_argument("--require-signing", action="store_true",
-                        help="reject unsigned or wrongly signed messages")
-    parser.add_argument("--tlog", metavar="PATH", help="log all traffic as a MAVProxy .tlog")
-    parser.add_argument("--system-id", type=int, default=1, metavar="ID")
-    parser.add_argument("--decision-period", type=float, default=1.0, metavar="S")
-    parser.add_argument("--decision-timeout", type=float, default=5.0, metavar="S",
-                        help="lockstep: wall seconds to wait for a decision (default 5)")
-    parser.add_argument("--wait-for-peer", action="store_true",
-                        help="real time: start the clock only once a MAVLink peer is heard "
-                             "(then --settle-time), as lockstep does")
-    parser.add_argument("--connect-timeout", type=float, default=60.0, metavar="S",
-                        help="lockstep / --wait-for-peer: wall seconds to wait for the "
-                             "companion (default 60)")
-    parser.add_argument("--settle-time", type=float, default=1.0, metavar="S",
-                        help="lockstep / --wait-for-peer: wall seconds between first "
-                             "contact and the start of the clock")
-    parser.add_argument("--roll-time-constant", type=float, default=0.0, metavar="S",
-                        help="first-order roll lag of the airframe (default 0 = none)")
-    parser.add_argument("--fence", action="store_true",
-                        help="serve the static obstacles as fence exclusion circles")
-    parser.add_argument("--physics-rate", type=float, default=50.0, metavar="HZ")
-
-
-def run_from_args(args: argparse.Namespace) -> int:
-    """Run from parsed arguments; exit code 0 ok, 2 bad input, 1 runtime failure."""
-    from companion.mavlink.signing import SigningConfig
-
-    try:
-        scenario = load_scenario(args.scenario)
-        signing = None
-        if args.signing_key:
-            signing = SigningConfig.from_key_file(args.signing_key, args.require_signing)
-        elif args.require_signing:
-            raise ConfigError("needs --signing-key", key="--require-signing")
-        if not 1 <= args.system_id <= 255:
-            raise ConfigError("must be 1..255", key="--system-id")
-        if not (args.speedup > 0 and math.isfinite(args.speedup)):
-            raise ConfigError("must be a positive number", key="--speedup")
-        options = RunOptions(
-            lockstep=args.lockstep, speedup=args.speedup, summary_path=args.summary,
-            decision_period=args.decision_period, decision_timeout=args.decision_timeout,
-            connect_timeout=args.connect_timeout, settle_time=args.settle_time,
-            physics_rate_hz=args.physics_rate, roll_time_constant=args.roll_time_constant,
-            fence=args.fence, wait_for_peer=args.wait_for_peer)
-        coro = run_sim(scenario, args.seed, args.mavlink, options, signing=signing,
-                       tlog_path=args.tlog, system_id=args.system_id)
-    except ConfigError as exc:
-        log.error("sim-autopilot: %s", exc)
-        return 2
-    try:
-        summary = asyncio.run(coro)
-    except ConfigError as exc:  # e.g. a bad --mavlink URL, found when opening
-        log.error("sim-autopilot: %s", exc)
-        return 2
-    except (GuidanceError, OSError) as exc:
-        log.error("sim-autopilot: %s", exc)
-        return 1
-    except KeyboardInterrupt:
-        return 1
-    log.info("sim-autopilot: done: %d decisions applied, %d missed",
-             summary["decisions_applied"], summary["decisions_missed"])
-    return 0
