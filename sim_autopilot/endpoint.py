@@ -30,7 +30,8 @@ from typing import Any, ClassVar
 
 from companion.mavlink import constants as mav
 from companion.mavlink import messages as wire
-from companion.mavlink.transports.base import Link, Message
+from companion.mavlink.message import Message
+from companion.mavlink.transports.base import Link
 from companion.types import RadarMeasurement, Zone
 from sim_autopilot import autopilot_reports as report
 from sim_autopilot.airframe import nav_state

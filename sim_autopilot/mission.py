@@ -25,8 +25,9 @@ from typing import Any
 from companion.frames import LocalFrame
 from companion.mavlink import constants as mav
 from companion.mavlink.fence import POLYGON_VERTEX_EXCLUSION, POLYGON_VERTEX_INCLUSION
+from companion.mavlink.message import Message
 from companion.mavlink.messages import f32
-from companion.mavlink.transports.base import Link, Message
+from companion.mavlink.transports.base import Link
 from companion.types import Zone
 from sim_autopilot.fence import ExclusionCircle, FencePolygon, FenceShape
 

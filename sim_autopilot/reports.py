@@ -12,8 +12,8 @@ import math
 from collections import deque
 
 from companion.mavlink import constants as mav
+from companion.mavlink.message import Message
 from companion.mavlink.messages import follow_target_position
-from companion.mavlink.transports.base import Message
 from sim_autopilot.world import World
 
 __all__ = ["CompanionReports", "TruthHistory"]

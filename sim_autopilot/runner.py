@@ -39,7 +39,8 @@ from typing import Any
 
 from companion.errors import ConfigError, GuidanceError
 from companion.mavlink import constants as mav
-from companion.mavlink.transports.base import Link, Message
+from companion.mavlink.message import Message
+from companion.mavlink.transports.base import Link
 from companion.types import RadarMeasurement, Zone
 from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
 from sim_autopilot.endpoint import SimEndpoint

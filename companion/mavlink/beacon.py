@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from companion.frames import LocalFrame
-from companion.mavlink.transports.base import Message
+from companion.mavlink.message import Message
 from companion.stats import ServiceStats
 from companion.vehicle.beacon import (
     BeaconClock,

@@ -16,8 +16,8 @@ from typing import Any
 
 from companion.errors import ConfigError, LinkError
 from companion.mavlink.dialect import load_dialect
+from companion.mavlink.message import LinkStats, Message
 from companion.mavlink.signing import NEW_STREAM_WINDOW, SigningConfig, signing_timestamp
-from companion.mavlink.transports.base import LinkStats, Message
 
 __all__ = ["Codec", "frame_length"]
 

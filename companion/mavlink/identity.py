@@ -44,12 +44,10 @@ import math
 from collections import Counter, OrderedDict
 from collections.abc import Hashable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from companion.mavlink import constants as mc
-
-if TYPE_CHECKING:  # the transports import this module
-    from companion.mavlink.transports.base import Message
+from companion.mavlink.message import Message
 
 log = logging.getLogger(__name__)
 

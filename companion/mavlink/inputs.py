@@ -11,9 +11,9 @@ from typing import TYPE_CHECKING
 
 from companion.mavlink import constants as mc
 from companion.mavlink.autopilot_limits import FENCE_PARAMS
+from companion.mavlink.message import Message
 from companion.mavlink.messages import adsb_zone, zone_from_fields
 from companion.mavlink.params import param_id
-from companion.mavlink.transports.base import Message
 from companion.stats import MAX_REJECT_REASONS
 
 if TYPE_CHECKING:

@@ -16,7 +16,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from companion.mavlink.codec import Codec, frame_length
-from companion.mavlink.transports.base import Message
+from companion.mavlink.message import Message
 
 log = logging.getLogger(__name__)
 

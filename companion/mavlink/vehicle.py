@@ -26,6 +26,7 @@ from companion.mavlink.autopilot_limits import AutopilotLimits
 from companion.mavlink.beacon import BeaconInput
 from companion.mavlink.fence import FenceDownloader, boundary_summary, boundary_zones
 from companion.mavlink.identity import reports_autopilot_state
+from companion.mavlink.message import Message
 from companion.mavlink.messages import (
     MAX_BEARING_STD_RAD,
     radar_from_fields,
@@ -35,7 +36,7 @@ from companion.mavlink.messages import (
 from companion.mavlink.outbox import BankHold, Outbox, reposition_params
 from companion.mavlink.params import PARAM_MESSAGES, ParamServer, ParamTable
 from companion.mavlink.streams import StreamWatch
-from companion.mavlink.transports.base import Link, Message
+from companion.mavlink.transports.base import Link
 from companion.mavlink.vehicle_identity import VehicleIdentity
 from companion.stats import ServiceStats
 from companion.types import TargetEstimate

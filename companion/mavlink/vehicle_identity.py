@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 from companion.config import MavlinkSection
 from companion.mavlink.identity import LINK, Identity, IdentityBook, Rules, parse_peer
-from companion.mavlink.transports.base import Link, Message
+from companion.mavlink.message import Message
+from companion.mavlink.transports.base import Link
 from companion.mavlink.transports.udp import UdpLink
 
 log = logging.getLogger(__name__)

@@ -22,8 +22,9 @@ from companion.maths.angles import wrap_pi
 from companion.mavlink import constants as mc
 from companion.mavlink import messages as wire
 from companion.mavlink.codec import Codec
+from companion.mavlink.message import Message
 from companion.mavlink.signing import SigningConfig
-from companion.mavlink.transports import Link, MavlinkLink, Message
+from companion.mavlink.transports import Link, MavlinkLink
 from companion.testing.site import ALT, COMPANION_COMP, FRAME, SYS
 from companion.types import RadarMeasurement, UAVState, Zone
 

@@ -28,7 +28,7 @@ from typing import Any, ClassVar
 
 from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
-from companion.mavlink.transports import Message
+from companion.mavlink.message import Message
 from companion.testing.frames import frame_msg_id, message_id
 
 __all__ = ["DIRECTIONS", "TO_CLIENT", "TO_SERVER", "Blackout", "ClockRestart", "Counters",

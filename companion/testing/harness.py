@@ -27,10 +27,11 @@ from typing import Any
 from companion.config import FieldConfig
 from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
+from companion.mavlink.message import Message
 from companion.mavlink.messages import quaternion_bank
 from companion.mavlink.params import param_id
 from companion.mavlink.signing import SigningConfig
-from companion.mavlink.transports import MavlinkLink, Message, VirtualBus
+from companion.mavlink.transports import MavlinkLink, VirtualBus
 from companion.service import CompanionService
 from companion.testing.fake_autopilot import WAIT, FakeAutopilot, FrameLink
 from companion.testing.frames import corpus, random_frames

@@ -14,7 +14,8 @@ import math
 from typing import Any
 
 from companion.errors import LinkError
-from companion.mavlink.transports.base import Link, Message
+from companion.mavlink.message import Message
+from companion.mavlink.transports.base import Link
 from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
 from companion.vehicle import Authority, RadarFix, Snapshot, StateSample, VehiclePort
 from companion.vehicle.port import Severity

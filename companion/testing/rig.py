@@ -24,7 +24,7 @@ from typing import IO, Any
 
 from companion.demo import free_udp_port, scenario_overrides
 from companion.mavlink import constants as mc
-from companion.mavlink.transports import Message
+from companion.mavlink.message import Message
 from companion.testing.faultproxy import (
     DIRECTIONS,
     TO_CLIENT,

@@ -7,7 +7,8 @@ from typing import Any
 
 from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
-from companion.mavlink.transports import Link, Message, VirtualBus
+from companion.mavlink.message import Message
+from companion.mavlink.transports import Link, VirtualBus
 from sim_autopilot.airframe import mode_machine_for
 from sim_autopilot.endpoint import SimEndpoint
 from sim_autopilot.scenario import Scenario

@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 
 from companion.decision_log import DecisionRecord
-from companion.mavlink.transports.base import Message
+from companion.mavlink.message import Message
 from companion.testing.fake_autopilot import attitude, named, statustext
 from companion.testing.harness import on_bus
 from companion.testing.site import field_config

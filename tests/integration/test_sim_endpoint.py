@@ -12,8 +12,9 @@ import pytest
 import yaml
 
 from companion.mavlink import constants as mav
+from companion.mavlink.message import Message
 from companion.mavlink.messages import attitude_target_fields, uav_state_from_global_position
-from companion.mavlink.transports import Link, Message, VirtualBus
+from companion.mavlink.transports import Link, VirtualBus
 from companion.testing.sim_rig import GCS, SimRig
 from sim_autopilot.airframe import nav_state
 from sim_autopilot.runner import RunOptions, SimRunner

@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 
 from companion.mavlink.signing import SigningConfig
-from companion.mavlink.transports.base import Link, LinkStats, MavlinkLink, Message, OpenOptions
+from companion.mavlink.transports.base import Link, MavlinkLink, OpenOptions
 from companion.mavlink.transports.serial import SerialLink
 from companion.mavlink.transports.tcp import TcpLink
 from companion.mavlink.transports.udp import UdpLink
@@ -20,9 +20,7 @@ from companion.mavlink.urls import parse_url
 __all__ = [
     "TRANSPORTS",
     "Link",
-    "LinkStats",
     "MavlinkLink",
-    "Message",
     "OpenOptions",
     "SerialLink",
     "TcpLink",

@@ -1,9 +1,10 @@
-"""The link contract: messages as plain records, the async :class:`Link`, its byte base.
+"""The link contract: the async :class:`Link` and its byte base.
 
-Messages cross a link as :class:`Message` records (name + field dict), so nothing
-outside :mod:`companion.mavlink` touches pymavlink's objects or its global dialect
-state. :class:`MavlinkLink` is the base of the byte transports (udp, tcp, serial):
-a :class:`~companion.mavlink.codec.Codec` and an optional tlog over ``_write``.
+Messages cross a link as :class:`~companion.mavlink.message.Message` records (name +
+field dict), so nothing outside :mod:`companion.mavlink` touches pymavlink's objects
+or its global dialect state. :class:`MavlinkLink` is the base of the byte transports
+(udp, tcp, serial): a :class:`~companion.mavlink.codec.Codec` and an optional tlog over
+``_write``.
 """
 
 from __future__ import annotations
@@ -12,57 +13,22 @@ import asyncio
 import logging
 import os
 from abc import ABC, abstractmethod
-from collections import Counter
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from companion.errors import LinkError
+from companion.mavlink.codec import Codec
+from companion.mavlink.message import LinkStats, Message
 from companion.mavlink.signing import SigningConfig
+from companion.mavlink.tlog import TlogWriter
 from companion.mavlink.urls import LinkAddress
 
 if TYPE_CHECKING:
     from typing import Self
 
-    from companion.mavlink.codec import Codec
-    from companion.mavlink.tlog import TlogWriter
-
 log = logging.getLogger(__name__)
 
-__all__ = ["Link", "LinkStats", "MavlinkLink", "Message"]
-
-
-@dataclass(frozen=True, slots=True)
-class Message:
-    """One MAVLink message: ``name`` as in the XML (``"GLOBAL_POSITION_INT"``) and its fields.
-
-    Field values are the wire values (ints as sent, floats as float32 rounded by the
-    codec when the message went through one); arrays (``q``) are lists.
-    """
-
-    name: str
-    fields: Mapping[str, Any]
-    src_system: int = 0
-    src_component: int = 0
-    signed: bool = False
-
-    def __getitem__(self, key: str) -> Any:
-        return self.fields[key]
-
-    def get(self, key: str, default: Any = None) -> Any:
-        return self.fields.get(key, default)
-
-
-@dataclass(slots=True)
-class LinkStats:
-    """Counters a link keeps: what it accepted, sent, and rejected by reason."""
-
-    received: int = 0
-    sent: int = 0
-    rejected: Counter[str] = field(default_factory=Counter)
-
-    def reject(self, reason: str) -> None:
-        self.rejected[reason] += 1
+__all__ = ["Link", "MavlinkLink", "OpenOptions"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,10 +108,6 @@ class MavlinkLink(Link):
     async def open(cls, url: str, address: LinkAddress, options: OpenOptions) -> Self:
         """A codec for (system, component) with ``signing``, a tlog if asked, and the
         transport opened by the subclass's ``_from_address``."""
-        # Imported here: the codec and the tlog import Message from this package.
-        from companion.mavlink.codec import Codec
-        from companion.mavlink.tlog import TlogWriter
-
         codec = Codec(options.system_id, options.component_id, options.signing)
         tlog = TlogWriter(options.tlog_path) if options.tlog_path is not None else None
         try:

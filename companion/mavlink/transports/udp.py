@@ -17,7 +17,8 @@ from typing import TYPE_CHECKING, Any
 
 from companion.errors import LinkError
 from companion.mavlink.identity import Identity, IdentityBook, may_precede_confirmation
-from companion.mavlink.transports.base import MavlinkLink, Message
+from companion.mavlink.message import Message
+from companion.mavlink.transports.base import MavlinkLink
 from companion.mavlink.urls import LinkAddress
 
 if TYPE_CHECKING:

@@ -12,7 +12,8 @@ import logging
 from typing import Any
 
 from companion.errors import ConfigError
-from companion.mavlink.transports.base import Link, Message, OpenOptions
+from companion.mavlink.message import Message
+from companion.mavlink.transports.base import Link, OpenOptions
 from companion.mavlink.urls import LinkAddress
 
 log = logging.getLogger(__name__)

@@ -12,8 +12,8 @@ from companion.config import FieldConfig
 from companion.errors import ConfigError
 from companion.frames import LocalFrame
 from companion.mavlink import constants as mc
+from companion.mavlink.message import Message
 from companion.mavlink.messages import ADSB_ZONE_BASE, global_position_int
-from companion.mavlink.transports.base import Message
 from companion.mavlink.vehicle import MavlinkVehicle
 from companion.stats import ServiceStats
 from companion.testing.ports import RecordingLink

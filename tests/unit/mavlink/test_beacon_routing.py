@@ -14,8 +14,8 @@ from companion.frames import LocalFrame
 from companion.mavlink import constants as mc
 from companion.mavlink.beacon import beacon_report
 from companion.mavlink.identity import IdentityBook
+from companion.mavlink.message import Message
 from companion.mavlink.messages import follow_target_fields, global_position_int
-from companion.mavlink.transports.base import Message
 from companion.mavlink.vehicle import MavlinkVehicle
 from companion.stats import ServiceStats
 from companion.testing.ports import RecordingLink

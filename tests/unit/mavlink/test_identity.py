@@ -17,7 +17,7 @@ from companion.mavlink.identity import (
     may_precede_confirmation,
     parse_peer,
 )
-from companion.mavlink.transports.base import Message
+from companion.mavlink.message import Message
 
 STRANGER = ("10.0.0.66", 40000)
 AUTOPILOT = ("10.0.0.1", 14550)

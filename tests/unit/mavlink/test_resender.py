@@ -10,8 +10,9 @@ from typing import Any
 
 from companion.config import FieldConfig
 from companion.mavlink import constants as mc
+from companion.mavlink.message import Message
 from companion.mavlink.outbox import SPEED_RETRIES
-from companion.mavlink.transports.base import Link, Message
+from companion.mavlink.transports.base import Link
 from companion.mavlink.vehicle import MavlinkVehicle
 from companion.stats import ServiceStats
 from companion.vehicle import Authority

@@ -13,9 +13,9 @@ import pytest
 
 from companion.config import FieldConfig
 from companion.mavlink import constants as mc
+from companion.mavlink.message import Message
 from companion.mavlink.messages import global_position_int
 from companion.mavlink.streams import MAX_ASKS, WINDOW_S, StreamWatch
-from companion.mavlink.transports.base import Message
 from companion.mavlink.vehicle import MavlinkVehicle
 from companion.stats import ServiceStats
 from companion.testing.fake_autopilot import heartbeat_fields

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from companion.mavlink import constants as mav
-from companion.mavlink.transports import Message
+from companion.mavlink.message import Message
 from companion.testing.sim_rig import SimRig
 from sim_autopilot.airframe import GuidedAirframe, nav_state
 from sim_autopilot.scenario import Scenario, load_scenario

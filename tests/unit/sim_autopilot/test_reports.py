@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from companion.mavlink.message import Message
 from companion.mavlink.messages import follow_target_fields
-from companion.mavlink.transports.base import Message
 from companion.types import TargetEstimate
 from sim_autopilot.reports import CompanionReports, TruthHistory
 from sim_autopilot.scenario import load_scenario

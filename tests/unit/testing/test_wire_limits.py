@@ -9,8 +9,8 @@ import pytest
 
 from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
+from companion.mavlink.message import Message
 from companion.mavlink.messages import attitude_target_fields, change_speed_params
-from companion.mavlink.transports import Message
 from companion.testing.harness import CommandChecker, make_config
 from companion.testing.site import COMPANION_COMP, SYS
 from companion.testing.wire_limits import (
