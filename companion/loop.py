@@ -19,7 +19,7 @@ from typing import Protocol
 from companion.decision_log import DecisionRecord
 from companion.step import DecisionStep, StepResult
 from companion.types import Mode
-from companion.vehicle.beacon import Fix
+from companion.vehicle.fixes import Fix
 from companion.vehicle.history import StateSample
 from companion.vehicle.port import Severity, Snapshot, VehiclePort
 

@@ -48,7 +48,7 @@ from companion.maths.airspeed import airspeed_setpoint
 from companion.maths.models import clamp_control
 from companion.stats import ServiceStats
 from companion.types import Control, Decision, Mode, TargetEstimate
-from companion.vehicle.beacon import Fix, PositionFix
+from companion.vehicle.fixes import Fix, PositionFix
 from companion.vehicle.port import Authority, Snapshot
 
 log = logging.getLogger(__name__)

@@ -40,7 +40,7 @@ from companion.mavlink.messages import (
 from companion.mavlink.outbox import reposition_params
 from companion.step import DecisionStep
 from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
-from companion.vehicle.beacon import Fix, merge_fixes
+from companion.vehicle.fixes import Fix, merge_fixes
 from companion.vehicle.history import StateSample
 from companion.vehicle.port import Authority, Severity, Snapshot, VehiclePort
 from companion.vehicle.radar import RadarFix

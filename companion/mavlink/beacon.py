@@ -38,10 +38,10 @@ from companion.vehicle.beacon import (
     BeaconClock,
     BeaconQueue,
     BeaconReport,
-    PositionFix,
     TargetSection,
     fix_covariance,
 )
+from companion.vehicle.fixes import PositionFix
 
 __all__ = ["BEACON_MESSAGES", "BeaconFixes", "BeaconInput", "beacon_report"]
 

@@ -40,8 +40,8 @@ from companion.mavlink.transports.base import Link
 from companion.mavlink.vehicle_identity import VehicleIdentity
 from companion.stats import ServiceStats
 from companion.types import TargetEstimate
-from companion.vehicle.beacon import Fix, merge_fixes
 from companion.vehicle.clock import CLOCK_RESET_MS, ClockOrder
+from companion.vehicle.fixes import Fix, merge_fixes
 from companion.vehicle.history import StateHistory, StateSample
 from companion.vehicle.origin import OriginResolver
 from companion.vehicle.port import Authority, Severity, Snapshot, VehiclePort

@@ -39,12 +39,10 @@ import numpy as np
 from pydantic import Field, ValidationInfo, field_validator
 
 from companion.types import FloatArray, section
-from companion.vehicle.radar import RadarFix
+from companion.vehicle.fixes import PositionFix
 
 __all__ = ["CLOCK_JUMP_S", "OFFSET_WINDOW_S", "TARGET_SOURCES", "BeaconClock", "BeaconQueue",
-           "BeaconReport",
-           "ClockOffset", "Fix", "PositionFix", "TargetSection", "fix_covariance",
-           "merge_fixes"]
+           "BeaconReport", "ClockOffset", "TargetSection", "fix_covariance"]
 
 #: ``target.source``: where target fixes come from.
 TARGET_SOURCES = ("radar", "beacon")
@@ -98,19 +96,6 @@ class TargetSection:
     @property
     def beacon(self) -> bool:
         return self.source == "beacon"
-
-
-@dataclass(frozen=True, slots=True)
-class PositionFix:
-    """A target position (n, e) with its covariance, stamped ``t_us`` on the autopilot clock."""
-
-    t_us: int
-    position: FloatArray
-    cov: FloatArray
-
-
-#: What the decision step fuses: a radar measurement or a beacon fix.
-Fix = RadarFix | PositionFix
 
 
 class ClockOffset:
@@ -229,15 +214,6 @@ class BeaconQueue:
 
     def clear(self) -> None:
         self._pending.clear()
-
-
-def merge_fixes(radar: list[RadarFix], beacon: list[PositionFix]) -> list[Fix]:
-    """Radar fixes and beacon fixes in one time order (ties: radar first), so the one
-    filter sees them as they were taken."""
-    out: list[Fix] = [*radar, *beacon]
-    if beacon:
-        out.sort(key=lambda f: (f.t_us, isinstance(f, PositionFix)))
-    return out
 
 
 def fix_covariance(std_m: float, declared: tuple[float, float] | None = None) -> FloatArray:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from companion.types import TargetEstimate, Zone
-from companion.vehicle.beacon import Fix
+from companion.vehicle.fixes import Fix
 from companion.vehicle.history import StateSample
 
 __all__ = ["Authority", "Severity", "Snapshot", "VehiclePort"]

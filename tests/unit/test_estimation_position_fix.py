@@ -14,7 +14,7 @@ from companion.guidance import GuidanceConfig
 from companion.maths.models import cv_process_noise, cv_transition
 from companion.step import DecisionStep
 from companion.types import RadarMeasurement, UAVState
-from companion.vehicle.beacon import PositionFix
+from companion.vehicle.fixes import PositionFix
 from companion.vehicle.radar import RadarFix
 
 Q = 0.5  # m/s^2, the tracker's default accel_noise

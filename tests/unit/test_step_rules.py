@@ -21,7 +21,7 @@ from companion.testing.ports import RecordingPort, radar_fix
 from companion.testing.site import PAPER_LIMITS
 from companion.types import Control, Decision, Mode, RadarMeasurement, UAVState
 from companion.vehicle import StateSample
-from companion.vehicle.beacon import Fix, PositionFix
+from companion.vehicle.fixes import Fix, PositionFix
 
 UAV = UAVState(0.0, 0.0, 20.0, math.pi / 2)  # flying east at 20 m/s
 

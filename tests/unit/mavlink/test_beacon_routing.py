@@ -20,7 +20,7 @@ from companion.mavlink.vehicle import MavlinkVehicle
 from companion.stats import ServiceStats
 from companion.testing.ports import RecordingLink
 from companion.types import TargetEstimate, UAVState
-from companion.vehicle.beacon import PositionFix
+from companion.vehicle.fixes import PositionFix
 from companion.vehicle.radar import RadarFix
 
 ORIGIN = {"lat_deg": 47.397742, "lon_deg": 8.545594, "alt_m": 488.0}

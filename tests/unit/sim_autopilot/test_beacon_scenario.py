@@ -12,7 +12,7 @@ import pytest
 from companion.errors import ConfigError
 from companion.mavlink.beacon import beacon_report
 from companion.mavlink.transports import VirtualBus
-from companion.vehicle.beacon import PositionFix
+from companion.vehicle.fixes import PositionFix
 from companion.vehicle.radar import RadarFix
 from sim_autopilot.airframe import mode_machine_for
 from sim_autopilot.beacon import BeaconPlayer, target_settings

@@ -16,11 +16,10 @@ from companion.vehicle.beacon import (
     BeaconQueue,
     BeaconReport,
     ClockOffset,
-    PositionFix,
     TargetSection,
     fix_covariance,
-    merge_fixes,
 )
+from companion.vehicle.fixes import PositionFix, merge_fixes
 from companion.vehicle.radar import RadarFix
 
 OFFSET_S = 3600.25  # the beacon booted this long before the autopilot
