@@ -1,12 +1,15 @@
 """The asyncio companion service: a vehicle port wired to the decision loop.
 
-Two concerns run side by side: the port's own I/O (:meth:`MavlinkVehicle.run`: reader,
-heartbeat, bank re-sender, watchdog) and the **decider**, the only task that touches
-the decision step. It runs one decision per period T *on the autopilot's clock*: the
-first UAV state whose time reaches the next instant k*T triggers it; the decision
-waits briefly for a radar measurement due then, and :class:`~companion.loop.DecisionLoop`
-fuses, decides (in a worker thread, so the link never stalls) and commands. This order
-is what makes a lockstep MAVLink run agree with the in-process campaign of the same seed.
+The service takes any :class:`~companion.vehicle.port.VehiclePort`; :func:`run_companion`
+(and :func:`mavlink_service`) hand it the MAVLink one (:mod:`companion.mavlink.connect`).
+Two concerns run side by side: the port's own I/O (:meth:`VehiclePort.run`; over
+MAVLink: reader, heartbeat, bank re-sender, watchdog) and the **decider**, the only
+task that touches the decision step. It runs one decision per period T *on the
+autopilot's clock*: the first UAV state whose time reaches the next instant k*T
+triggers it; the decision waits briefly for a radar measurement due then, and
+:class:`~companion.loop.DecisionLoop` fuses, decides (in a worker thread, so the link
+never stalls) and commands. This order is what makes a lockstep MAVLink run agree
+with the in-process campaign of the same seed.
 
 The safety rules are written out once, in :mod:`companion.step`.
 """
@@ -21,38 +24,47 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Generic, TypeVar
 
 from companion.config import FieldConfig
 from companion.decision_log import DecisionLog, DecisionRecord
 from companion.errors import ConfigError
 from companion.guidance import GuidanceConfig
 from companion.loop import DecisionLoop, DecisionSink
+from companion.mavlink.connect import mavlink_vehicle, open_vehicle
 from companion.mavlink.transports.base import Link
 from companion.mavlink.vehicle import MavlinkVehicle
 from companion.params import ParamTable, params_path
 from companion.stats import ServiceStats
 from companion.step import DecisionStep
 from companion.types import Mode
+from companion.vehicle.port import VehiclePort
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CompanionRun", "CompanionService", "DecisionSink", "run_companion"]
+__all__ = ["CompanionRun", "CompanionService", "DecisionSink", "mavlink_service",
+           "run_companion"]
+
+PortT = TypeVar("PortT", bound=VehiclePort)
 
 
-class CompanionService:
-    """The companion over one link: the vehicle port's tasks and the decider."""
+class CompanionService(Generic[PortT]):
+    """The companion over one vehicle port: the port's tasks and the decider.
 
-    def __init__(self, config: FieldConfig, link: Link, *, sinks: Sequence[DecisionSink] = (),
-                 clock: Callable[[], float] = time.monotonic,
-                 params: ParamTable | None = None) -> None:
-        self.params = params if params is not None else ParamTable(config)
-        config = self.params.config  # with the saved GUID_* parameters
+    ``params`` holds the field config with the GUID_* parameters (the port serves
+    them, the decider applies their changes); ``stats`` are the counters the port and
+    the decision step share.
+    """
+
+    def __init__(self, vehicle: PortT, params: ParamTable, stats: ServiceStats, *,
+                 sinks: Sequence[DecisionSink] = ()) -> None:
+        self.params = params
+        config = params.config  # with the saved GUID_* parameters
         self.config = config
-        self.link = link
-        self.stats = ServiceStats()
+        self.stats = stats
         self._period_ms = round(config.guidance.decision_period_s * 1000.0)
         self._stop = asyncio.Event()
-        self.vehicle = MavlinkVehicle(config, link, self.stats, clock=clock, params=self.params)
+        self.vehicle = vehicle
         self._flown = config  # with the GUID_* parameters set since
         self.step = DecisionStep(self._guidance_config(config), stats=self.stats,
                                  fallback=config.fallback_settings())
@@ -97,7 +109,7 @@ class CompanionService:
             log.info("companion stopped: %d decisions (%d commanded, %d skipped), rejected %s, "
                      "link rejected %s", self.stats.decisions, self.stats.commands,
                      self.stats.decisions_skipped, dict(self.stats.rejected),
-                     dict(self.link.stats.rejected))
+                     dict(self.vehicle.link_rejected()))
 
     async def _decider(self) -> None:
         """One decision per instant k*T of the autopilot clock (see the module docstring)."""
@@ -109,8 +121,7 @@ class CompanionService:
                 self.step.reset()
             await self.vehicle.await_radar(sample.t_ms, self._period_ms)
             self._apply_params()
-            if self.vehicle.limits_changed:  # the autopilot's limits, read at start
-                self.vehicle.limits_changed = False
+            if self.vehicle.take_limits_changed():  # the autopilot's, read at start
                 self.step.reconfigure(self._guidance_config(self._flown),
                                       ["autopilot limits applied"])
             await self.loop.cycle_async(sample)
@@ -129,12 +140,23 @@ class CompanionService:
     def _guidance_config(self, config: FieldConfig) -> GuidanceConfig:
         """``config``'s guidance with the vehicle limits within the autopilot's."""
         gc = config.guidance_config()
-        return replace(gc, limits=self.vehicle.autopilot_limits.intersect(gc.limits))
+        return replace(gc, limits=self.vehicle.within_limits(gc.limits))
 
     async def _link_monitor(self) -> None:
         while True:
             await self.vehicle.wait_link_lost()
             self.loop.announcer.update(Mode.IDLE, "autopilot link lost")
+
+
+def mavlink_service(config: FieldConfig, link: Link, *, sinks: Sequence[DecisionSink] = (),
+                    clock: Callable[[], float] = time.monotonic,
+                    params: ParamTable | None = None) -> CompanionService[MavlinkVehicle]:
+    """The service over an open MAVLink ``link`` (GUID_* parameters from ``params``,
+    default: ``config``'s, not persisted)."""
+    params = params if params is not None else ParamTable(config)
+    stats = ServiceStats()
+    return CompanionService(mavlink_vehicle(params, link, stats, clock=clock), params, stats,
+                            sinks=sinks)
 
 
 @dataclass(frozen=True, slots=True)
@@ -158,7 +180,6 @@ async def run_companion(config: FieldConfig, *, sinks: Sequence[DecisionSink] = 
     cancelled, the decision log flushed and closed, the link closed.
     """
     from companion.mavlink.signing import SigningConfig
-    from companion.mavlink.transports import open_link
     from companion.mavlink.urls import parse_url
 
     mav = config.mavlink
@@ -176,13 +197,13 @@ async def run_companion(config: FieldConfig, *, sinks: Sequence[DecisionSink] = 
         warm_up()  # compiled or loaded before the link opens: never a stall of its reads
     dlog = DecisionLog(config.logging.dir, decisions=config.logging.decisions)
     tlog = dlog.tlog_path if config.logging.tlog else None
+    stats = ServiceStats()
     try:
-        link = await open_link(mav.url, mav.system_id or 1, mav.component_id,
-                               signing=signing, tlog_path=tlog)
+        vehicle = await open_vehicle(params, stats, signing=signing, tlog_path=tlog)
     except BaseException:
         dlog.close()
         raise
-    service = CompanionService(config, link, sinks=(dlog, *sinks), params=params)
+    service = CompanionService(vehicle, params, stats, sinks=(dlog, *sinks))
     loop = asyncio.get_running_loop()
     installed: list[signal.Signals] = []
     if install_signals:
@@ -190,7 +211,7 @@ async def run_companion(config: FieldConfig, *, sinks: Sequence[DecisionSink] = 
             with contextlib.suppress(NotImplementedError, RuntimeError):
                 loop.add_signal_handler(sig, service.stop)
                 installed.append(sig)
-    watcher = asyncio.create_task(_relay_stop(stop, service)) if stop is not None else None
+    watcher = asyncio.create_task(_relay_stop(stop, service.stop)) if stop is not None else None
     try:
         await service.run()
     finally:
@@ -199,10 +220,10 @@ async def run_companion(config: FieldConfig, *, sinks: Sequence[DecisionSink] = 
         for sig in installed:
             loop.remove_signal_handler(sig)
         dlog.close()
-        await link.close()
+        await vehicle.close()
     return CompanionRun(service.stats, dlog.run_dir, dlog.decisions_path)
 
 
-async def _relay_stop(stop: asyncio.Event, service: CompanionService) -> None:
+async def _relay_stop(stop: asyncio.Event, halt: Callable[[], None]) -> None:
     await stop.wait()
-    service.stop()
+    halt()

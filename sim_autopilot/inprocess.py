@@ -39,7 +39,7 @@ from companion.mavlink.messages import (
 )
 from companion.mavlink.outbox import reposition_params
 from companion.step import DecisionStep
-from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
+from companion.types import RadarMeasurement, TargetEstimate, UAVState, VehicleLimits, Zone
 from companion.vehicle.fixes import Fix, merge_fixes
 from companion.vehicle.history import StateSample
 from companion.vehicle.port import Authority, Severity, Snapshot, VehiclePort
@@ -209,6 +209,15 @@ class SimVehicle(VehiclePort):
 
     def report_policy(self, name: str) -> None:
         self.status.append(f"{mc.STATUSTEXT_POLICY_PREFIX}{name}")
+
+    # -- the port: limits -------------------------------------------------------------
+
+    def within_limits(self, limits: VehicleLimits) -> VehicleLimits:
+        """The scenario's limits are the guidance's: the sim has no others."""
+        return limits
+
+    def take_limits_changed(self) -> bool:
+        return False
 
 
 @dataclass

@@ -1,45 +1,43 @@
-"""The vehicle port over MAVLink: identity, routing, stream requests, retries, fence, reboots.
+"""The vehicle port over MAVLink: a facade over identity, routing, handlers and requests.
 
 One reader takes every received message. The vehicle's system id (and a ``udpin``
 link's peer) comes from its autopilot stream (:mod:`companion.mavlink.identity`);
-only that system is listened to (others are rejected and counted; the target's GPS
-beacon is :mod:`companion.mavlink.beacon`'s), and commanding waits until its position
-stream has confirmed it. Bad input is decoded by
-:mod:`companion.mavlink.messages`, whose ``ValueError(reason)`` is counted by reason,
-and the small state holders of :mod:`companion.vehicle` keep what was learned. Around
-it run the heartbeat (1 Hz), the bank re-sender (ArduPlane drops a forced roll after
-3 s) and the watchdog (autopilot link loss, fence download retries, suspect input).
+only that system is listened to (:mod:`companion.mavlink.router`: others are
+rejected and counted; the target's GPS beacon is :mod:`companion.mavlink.beacon`'s),
+and commanding waits until its position stream has confirmed it. Bad input is decoded
+by :mod:`companion.mavlink.messages`, whose ``ValueError(reason)`` is counted by
+reason; the handlers (:mod:`companion.mavlink.handlers`) keep what was learned in the
+small state holders of :mod:`companion.vehicle`. Around it run the heartbeat (1 Hz),
+the bank re-sender (ArduPlane drops a forced roll after 3 s) and the watchdog
+(autopilot link loss, fence download retries, the requests of
+:mod:`companion.mavlink.requests` that went unanswered, suspect input).
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
-import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 from companion.config import FieldConfig
 from companion.mavlink import constants as mc
-from companion.mavlink import inputs
+from companion.mavlink import handlers
 from companion.mavlink.autopilot_limits import AutopilotLimits
 from companion.mavlink.beacon import BeaconInput
 from companion.mavlink.fence import FenceDownloader, boundary_summary, boundary_zones
+from companion.mavlink.handlers import VehicleState
 from companion.mavlink.identity import reports_autopilot_state
 from companion.mavlink.message import Message
-from companion.mavlink.messages import (
-    MAX_BEARING_STD_RAD,
-    radar_from_fields,
-    uav_state_from_global_position,
-    wind_vector,
-)
 from companion.mavlink.outbox import BankHold, Outbox, reposition_params
 from companion.mavlink.params import PARAM_MESSAGES, ParamServer, ParamTable
+from companion.mavlink.requests import WATCHED_STREAMS, Requests
+from companion.mavlink.router import Addressing, Route, heartbeat_refusal, route
 from companion.mavlink.streams import StreamWatch
 from companion.mavlink.transports.base import Link
 from companion.mavlink.vehicle_identity import VehicleIdentity
 from companion.stats import ServiceStats
-from companion.types import TargetEstimate
+from companion.types import TargetEstimate, VehicleLimits
 from companion.vehicle.clock import CLOCK_RESET_MS, ClockOrder
 from companion.vehicle.fixes import Fix, merge_fixes
 from companion.vehicle.history import StateHistory, StateSample
@@ -54,23 +52,8 @@ log = logging.getLogger(__name__)
 
 __all__ = ["MavlinkVehicle"]
 
-#: Streams the companion asks for, with MAV_CMD_SET_MESSAGE_INTERVAL.
-#: ATTITUDE and VFR_HUD: for the flight report, from the tlog; FENCE_STATUS: the stand-down.
-STREAM_IDS = (mc.MSG_ID_GLOBAL_POSITION_INT, mc.MSG_ID_ATTITUDE, mc.MSG_ID_VFR_HUD,
-              mc.MSG_ID_WIND, mc.MSG_ID_FENCE_STATUS, mc.MSG_ID_ADSB_VEHICLE)
-#: The periodic ones, watched until they come at the rate asked (companion.mavlink.streams).
-WATCHED_STREAMS = {"GLOBAL_POSITION_INT": mc.MSG_ID_GLOBAL_POSITION_INT,
-                   "ATTITUDE": mc.MSG_ID_ATTITUDE, "VFR_HUD": mc.MSG_ID_VFR_HUD,
-                   "WIND": mc.MSG_ID_WIND}
 MAX_EARLY = 500  # messages kept while waiting for the autopilot's first heartbeat
 WATCHDOG_PERIOD_S = 0.2
-#: Messages taken only from the autopilot component (HEARTBEAT and GLOBAL_POSITION_INT
-#: check it in their handlers); radar, NO_FLY_ZONE and ADS-B come from any component
-#: of the vehicle's system but the companion's own.
-AUTOPILOT_ONLY = frozenset({"HOME_POSITION", "WIND", "MISSION_COUNT", "MISSION_ITEM_INT",
-                            "COMMAND_ACK", "FENCE_STATUS", "PARAM_VALUE"})
-#: Messages addressed to a component: ignored (counted) unless addressed to us.
-ADDRESSED = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "COMMAND_ACK"})
 
 
 class MavlinkVehicle(VehiclePort):
@@ -85,7 +68,6 @@ class MavlinkVehicle(VehiclePort):
         self._clock = clock
         self.ident = VehicleIdentity(link, mav)
         self.streams = StreamWatch(WATCHED_STREAMS, mav.stream_rate_hz, mav.link_timeout_s)
-        self._home_asked = -math.inf  # wall time of the last HOME_POSITION request
         self.outbox = Outbox(link, self._target)
         self.params = ParamServer.over(config, self.outbox, params)  # GUID_* parameters
         self.watch = AutopilotWatch(mav.link_timeout_s)
@@ -99,12 +81,8 @@ class MavlinkVehicle(VehiclePort):
         self.fence = FenceDownloader(self.outbox.to_autopilot)
         self.beacon = BeaconInput(config.target, stats, clock, lambda: self.origin.frame)
         self.autopilot_limits = AutopilotLimits()
-        self.home: tuple[float, float] | None = None  # lat, lon of HOME_POSITION
-        self.limits_changed = False  # new autopilot limits for the decision step
-        self.refused = False  # the vehicle is one the companion must not fly
-        self.wind = (0.0, 0.0)
-        self.speed_acks = 0  # COMMAND_ACKs of MAV_CMD_GUIDED_CHANGE_SPEED received
-        self.hold: BankHold | None = None
+        self.requests = Requests(self.outbox, self.streams, self.autopilot_limits, mav, stats)
+        self.state = VehicleState()
         self._speed: tuple[float, float] | None = None  # this decision's (airspeed, ramp)
         self._policy: str | None = None
         self._epoch = 0
@@ -113,19 +91,35 @@ class MavlinkVehicle(VehiclePort):
         self.trigger = DecisionTrigger(round(config.guidance.decision_period_s * 1000.0),
                                        stats, clock)
         self._link_lost = asyncio.Event()
-        self._handlers: dict[str, Callable[[Message], None]] = {
+        self._handlers = self._handler_table()
+
+    def _handler_table(self) -> dict[str, Callable[[Message], None]]:
+        """Each handled message's handler, with the state holders it changes (read when
+        it runs: a new vehicle gets a new watch)."""
+        cfg, state, stats = self.config, self.state, self.stats
+
+        def mission(m: Message) -> None:
+            handlers.on_mission(m, self.fence, self._clock, self.refresh_fence)
+
+        return {
             "GLOBAL_POSITION_INT": self._on_position,
-            "RADAR_TARGET_MEASUREMENT": self._on_radar,
+            "RADAR_TARGET_MEASUREMENT": lambda m: handlers.on_radar(
+                m, self.radar, cfg.radar.sigma_phi),
             "FOLLOW_TARGET": self.beacon.not_beacon,  # the beacon's: companion.mavlink.beacon
-            "NO_FLY_ZONE": lambda m: inputs.on_zone(self, m),
-            "ADSB_VEHICLE": lambda m: inputs.on_adsb(self, m),
-            "WIND": self._on_wind,
-            "HOME_POSITION": self._on_home,
-            "MISSION_COUNT": self._on_mission_count,
-            "MISSION_ITEM_INT": self._on_mission_item,
-            "COMMAND_ACK": lambda m: inputs.on_command_ack(self, m),
-            "FENCE_STATUS": lambda m: inputs.on_fence_status(self, m),
-            "PARAM_VALUE": lambda m: inputs.on_param_value(self, m),
+            "NO_FLY_ZONE": lambda m: handlers.on_zone(
+                m, self.zones, self.origin.frame, self.autopilot_now(), stats),
+            "ADSB_VEHICLE": lambda m: handlers.on_adsb(
+                m, self.zones, self.origin.frame, self.autopilot_now(), self.history.latest,
+                cfg.obstacles, stats),
+            "WIND": lambda m: handlers.on_wind(m, state),
+            "HOME_POSITION": lambda m: handlers.on_home(m, self.origin, state,
+                                                        self.refresh_fence),
+            "MISSION_COUNT": mission,
+            "MISSION_ITEM_INT": mission,
+            "COMMAND_ACK": lambda m: handlers.on_command_ack(m, state, self.outbox, stats),
+            "FENCE_STATUS": lambda m: handlers.on_fence_status(m, self.watch, state),
+            "PARAM_VALUE": lambda m: handlers.on_param_value(
+                m, self.autopilot_limits, state, self.outbox, self.refresh_fence),
         }
 
     # -- the port: state and sensors --------------------------------------------------
@@ -145,7 +139,7 @@ class MavlinkVehicle(VehiclePort):
         return Authority(not why, why)
 
     def snapshot(self, sample: StateSample) -> Snapshot:
-        return Snapshot(sample, self.zones.in_view(sample.t_ms * 1e-3), self.wind,
+        return Snapshot(sample, self.zones.in_view(sample.t_ms * 1e-3), self.state.wind,
                         self.authority())
 
     def take_radar(self, t_us: int) -> list[Fix]:
@@ -159,6 +153,12 @@ class MavlinkVehicle(VehiclePort):
         await self._link_lost.wait()
         self._link_lost.clear()
 
+    def link_rejected(self) -> Mapping[str, int]:
+        return self.link.stats.rejected
+
+    async def close(self) -> None:
+        await self.link.close()
+
     # -- the port: commands -----------------------------------------------------------
 
     def set_airspeed(self, airspeed: float, ramp: float) -> None:
@@ -170,12 +170,13 @@ class MavlinkVehicle(VehiclePort):
 
     def set_bank(self, bank: float, stamp_ms: int) -> None:
         now = self._clock()
-        self.hold = BankHold.of(bank, stamp_ms, now, self._speed, self.speed_acks)
+        hold = self.state.hold = BankHold.of(bank, stamp_ms, now, self._speed,
+                                             self.state.speed_acks)
         self._speed = None
-        self.outbox.attitude(self.hold.fields)
+        self.outbox.attitude(hold.fields)
 
     def release(self) -> None:
-        self.hold = None
+        self.state.hold = None
         self._speed = None
 
     def reposition(self, north: float, east: float, altitude_m: float) -> None:
@@ -201,6 +202,15 @@ class MavlinkVehicle(VehiclePort):
     def report_policy(self, name: str) -> None:
         self._policy = name
         self.outbox.statustext(f"{mc.STATUSTEXT_POLICY_PREFIX}{name}")
+
+    # -- the port: limits -------------------------------------------------------------
+
+    def within_limits(self, limits: VehicleLimits) -> VehicleLimits:
+        return self.autopilot_limits.intersect(limits)
+
+    def take_limits_changed(self) -> bool:
+        changed, self.state.limits_changed = self.state.limits_changed, False
+        return changed
 
     # -- tasks ------------------------------------------------------------------------
 
@@ -236,7 +246,7 @@ class MavlinkVehicle(VehiclePort):
             self._sync_identity(now)
             self.fence.tick(now)
             if self.watch.up:
-                self._request_limits(now)
+                self.requests.ask_limits(now)
                 self._re_request_streams(now)
             self.ident.report_link_rejects(self.link.stats.rejected, now)
             await asyncio.sleep(WATCHDOG_PERIOD_S)
@@ -245,7 +255,7 @@ class MavlinkVehicle(VehiclePort):
         period = 1.0 / self.config.setpoints.bank_resend_hz
         hold_s = self.config.guidance.decision_period_s + self.config.setpoints.max_hold_s
         while True:
-            sp = self.hold
+            sp = self.state.hold
             now = self._clock()
             if sp is None or not self.authority().may_command or now - sp.decided_at > hold_s:
                 await asyncio.sleep(period)
@@ -255,7 +265,7 @@ class MavlinkVehicle(VehiclePort):
                 await asyncio.sleep(due - now)
                 continue
             sp.resends += 1
-            if sp.speed is not None and sp.speed_retry_due(self.speed_acks):
+            if sp.speed is not None and sp.speed_retry_due(self.state.speed_acks):
                 self.outbox.change_speed(*sp.speed)  # unacknowledged: lost?
                 sp.speed_retries += 1
                 self.stats.speed_retries += 1
@@ -271,7 +281,7 @@ class MavlinkVehicle(VehiclePort):
         """Follow the identity decision (a new vehicle resets the track)."""
         change = self.ident.update(now)
         if change is not None and change.stand_down:
-            self.hold = None
+            self.state.hold = None
         if change is not None and change.new_vehicle:
             self._early.clear()
             self._reset_track(0)
@@ -300,7 +310,7 @@ class MavlinkVehicle(VehiclePort):
             return
         if msg.name in PARAM_MESSAGES:  # a ground station's, from any system
             if self.params.handle(msg, self.vehicle_id):
-                self.hold = None  # GUID_ENABLE=0: the forced roll stops at once
+                self.state.hold = None  # GUID_ENABLE=0: the forced roll stops at once
             return
         if msg.name in self.streams:
             self._stream_seen(msg)
@@ -314,30 +324,15 @@ class MavlinkVehicle(VehiclePort):
             self._early.append(msg)
             return
         mav = self.config.mavlink
-        if self.vehicle_id is None:
-            self.stats.reject("no_vehicle_yet")
-        elif (msg.name == "ADSB_VEHICLE"
-              and msg.src_system in self.config.obstacles.adsb_receiver_sysids):
-            self._guarded(handler, msg)  # a MAVLink ADS-B receiver with its own system id
-        elif msg.src_system != self.vehicle_id:  # the target's beacon, else foreign_system
-            self._guarded(self.beacon.handler(msg, self.vehicle_id), msg)
-        elif msg.src_component == mav.component_id:
-            self.stats.reject("own_identity")  # an echo of our own traffic, or a spoof
-        elif msg.name in AUTOPILOT_ONLY and msg.src_component != mav.autopilot_component:
-            self.stats.reject(f"{msg.name.lower()}_not_from_autopilot")
-        elif msg.name in ADDRESSED and not self._for_us(msg):
-            self.stats.reject("not_for_us")
-        else:
+        verdict = route(msg, Addressing(self.vehicle_id, mav.component_id,
+                                        mav.autopilot_component,
+                                        self.config.obstacles.adsb_receiver_sysids))
+        if verdict is Route.HANDLE:
             self._guarded(handler, msg)
-
-    def _for_us(self, msg: Message) -> bool:
-        """Whether an addressed message targets us (0 = broadcast, as MAVLink routes)."""
-        try:
-            sysid = int(msg.get("target_system", 0) or 0)
-            comp = int(msg.get("target_component", 0) or 0)
-        except (TypeError, ValueError):
-            return False
-        return sysid in (0, self.vehicle_id) and comp in (0, self.config.mavlink.component_id)
+        elif verdict is Route.BEACON:
+            self._guarded(self.beacon.handler(msg, self.vehicle_id), msg)
+        else:
+            self.stats.reject(verdict)
 
     def _guarded(self, handler: Callable[[Message], None], msg: Message) -> None:
         try:
@@ -355,8 +350,7 @@ class MavlinkVehicle(VehiclePort):
     # -- handlers ---------------------------------------------------------------------
 
     def _on_heartbeat(self, msg: Message) -> None:
-        wrong = ("bad_system_id" if msg.src_system == 0  # the broadcast id: no vehicle's
-                 else "foreign_system" if self.vehicle_id not in (None, msg.src_system) else "")
+        wrong = heartbeat_refusal(msg, self.vehicle_id)
         if wrong:
             self.stats.reject(wrong)
             return
@@ -381,7 +375,7 @@ class MavlinkVehicle(VehiclePort):
             log.info("autopilot: %s", "armed, GUIDED" if self.watch.may_command
                      else self.watch.why_not())
         if self.watch.stand_down:
-            self.hold = None  # a failsafe or the fence: the forced roll stops at once
+            self.state.hold = None  # a failsafe or the fence: the forced roll stops at once
 
     def _link_up(self, first: bool) -> None:
         now = self._clock()
@@ -397,43 +391,17 @@ class MavlinkVehicle(VehiclePort):
         if self._policy is not None:
             self.report_policy(self._policy)
         self._request_streams()
-        self._request_limits(now)  # at once: the first decision should know them
-
-    def _request_limits(self, now: float) -> None:
-        for name in self.autopilot_limits.due(now):
-            self.outbox.to_autopilot("PARAM_REQUEST_READ", param_id=name, param_index=-1)
+        self.requests.ask_limits(now)  # at once: the first decision should know them
 
     def _request_streams(self) -> None:
-        """Ask for the streams (and HOME_POSITION while the origin is unknown); a new
-        connection or autopilot clock, so the stream watch starts over."""
+        """Ask for the streams (a new connection or autopilot clock: the watch starts
+        over), and HOME_POSITION while it has not come."""
         now = self._clock()
-        for msg_id in STREAM_IDS:
-            self._ask_stream(msg_id)
-        self.outbox.command_long(mc.MAV_CMD_SET_MESSAGE_INTERVAL, mc.MSG_ID_HEARTBEAT, 1e6)
-        self.streams.asked(WATCHED_STREAMS, self._autopilot_time(), now, fresh=True)
-        self._ask_home(now)
-
-    def _ask_stream(self, msg_id: int) -> None:
-        interval_us = 1e6 / self.config.mavlink.stream_rate_hz
-        self.outbox.command_long(mc.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
-
-    def _ask_home(self, now: float) -> None:
-        if self.home is None:  # the origin (unless configured) and FENCE_RADIUS's centre
-            self.outbox.command_long(mc.MAV_CMD_REQUEST_MESSAGE, mc.MSG_ID_HOME_POSITION)
-            self._home_asked = now
+        self.requests.ask_streams(now, self._autopilot_time(), self.state.home is not None)
 
     def _re_request_streams(self, now: float) -> None:
-        """Requests lost on the link go again: the streams short of their rate
-        (companion.mavlink.streams), and HOME_POSITION while it has not come."""
-        names = self.streams.due(self._autopilot_time(), now)
-        for name in names:
-            self._ask_stream(WATCHED_STREAMS[name])
-            self.stats.stream_requests_repeated += 1
-        if names:
-            self.streams.asked(names, self._autopilot_time(), now)
-            log.debug("streams asked for again: %s", ", ".join(names))
-        if now - self._home_asked >= self.config.mavlink.link_timeout_s:
-            self._ask_home(now)
+        """The requests lost on the link, again (the watchdog's)."""
+        self.requests.ask_again(now, self._autopilot_time(), self.state.home is not None)
 
     def _stream_seen(self, msg: Message) -> None:
         """One arrival of a watched stream from the autopilot, at its autopilot time (its
@@ -451,29 +419,10 @@ class MavlinkVehicle(VehiclePort):
         last = self.history.latest
         return last.t_ms * 1e-3 if last is not None else None
 
-    def _on_home(self, msg: Message) -> None:
-        lat, lon = int(msg["latitude"]) * 1e-7, int(msg["longitude"]) * 1e-7
-        self.origin.on_home(lat, lon, int(msg["altitude"]) * 1e-3)
-        self.home = (lat, lon)  # the centre of FENCE_RADIUS
-        self.refresh_fence()
-
     def _on_position(self, msg: Message) -> None:
-        if msg.src_component != self.config.mavlink.autopilot_component:
-            self.stats.reject("position_not_from_autopilot")
-            return
-        had_frame = self.origin.frame is not None
-        frame = self.origin.on_position(int(msg["lat"]) * 1e-7, int(msg["lon"]) * 1e-7,
-                                        int(msg["alt"]) * 1e-3, self._clock())
-        if frame is None:
-            self.stats.reject("waiting_for_origin")
-            return
-        if not had_frame:
-            self.refresh_fence()
-        _, state, alt = uav_state_from_global_position(msg.fields, frame)
-        if not all(math.isfinite(v) for v in (state.north, state.east, state.speed, alt)):
-            raise ValueError("position_not_finite")
-        sample = StateSample(int(msg["time_boot_ms"]), state, alt)
-        if not self._in_clock_order(sample):
+        sample = handlers.on_position(msg, self.origin, self.config.mavlink.autopilot_component,
+                                      self.stats, self._clock, self.refresh_fence)
+        if sample is None or not self._in_clock_order(sample):
             return
         self.history.add(sample)
         self.beacon.on_autopilot(sample.t_ms, self._clock())
@@ -509,35 +458,15 @@ class MavlinkVehicle(VehiclePort):
         self.radar.restart(radar_cut_us)
         self.beacon.restart()
         self.zones.clear_live()
-        self.hold = None
+        self.state.hold = None
         self._epoch += 1
         self.trigger.restart()
-
-    def _on_radar(self, msg: Message) -> None:
-        meas = radar_from_fields(msg.fields)
-        if (meas.bearing_std or self.config.radar.sigma_phi * meas.range) > MAX_BEARING_STD_RAD:
-            raise ValueError("radar_too_uncertain")  # the model's bearing std at this range
-        self.radar.add(int(msg["time_usec"]), meas)
-
-    def _on_wind(self, msg: Message) -> None:
-        direction, speed = float(msg["direction"]), float(msg["speed"])
-        if not (math.isfinite(direction) and math.isfinite(speed) and 0.0 <= speed < 100.0):
-            raise ValueError("wind_bad_value")
-        self.wind = wind_vector(direction, speed)
-
-    def _on_mission_count(self, msg: Message) -> None:
-        if self.fence.on_count(msg.fields, self._clock()):
-            self.refresh_fence()
-
-    def _on_mission_item(self, msg: Message) -> None:
-        if self.fence.on_item(msg.fields, self._clock()):
-            self.refresh_fence()
 
     def refresh_fence(self) -> None:
         frame, radius = self.origin.frame, self.autopilot_limits.fence_radius
         if frame is None or (self.fence.items is None and radius is None):
             return
-        home = None if self.home is None else frame.to_ned(*self.home)[:2]
+        home = None if self.state.home is None else frame.to_ned(*self.state.home)[:2]
         zones = boundary_zones(self.fence.items, frame,
                                self.config.obstacles.fence_danger_buffer_m, self.stats,
                                radius, home)

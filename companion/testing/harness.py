@@ -32,7 +32,7 @@ from companion.mavlink.messages import quaternion_bank
 from companion.mavlink.params import param_id
 from companion.mavlink.signing import SigningConfig
 from companion.mavlink.transports import MavlinkLink, VirtualBus
-from companion.service import CompanionService
+from companion.service import CompanionService, mavlink_service
 from companion.testing.fake_autopilot import WAIT, FakeAutopilot, FrameLink
 from companion.testing.frames import corpus, random_frames
 from companion.testing.site import COMPANION_COMP, SYS, field_config
@@ -56,7 +56,7 @@ async def on_bus(config: FieldConfig, *, sinks: tuple[Any, ...] = (), acks: bool
     """A running companion on one end of a :class:`VirtualBus`, a fake on the other
     (which has sent an armed GUIDED heartbeat if ``heartbeat``)."""
     bus = VirtualBus((SYS, COMPANION_COMP), (SYS, mc.MAV_COMP_ID_AUTOPILOT1))
-    service = CompanionService(config, bus.a, sinks=sinks)
+    service = mavlink_service(config, bus.a, sinks=sinks)
     task = asyncio.create_task(service.run())
     fake = FakeAutopilot(bus.b, acks=acks)
     if heartbeat:
@@ -263,7 +263,7 @@ class Harness:
         self.signing = signing
         self.checker = CommandChecker(self.config, signing)
         self.link = CaptureLink(Codec(SYS, COMPANION_COMP, signing), on_frame=self._sent)
-        self.service = CompanionService(self.config, self.link)
+        self.service = mavlink_service(self.config, self.link)
         self.stamps: set[int] = set()
         dispatch = self.service.vehicle.dispatch
 

@@ -1,27 +1,31 @@
 """The vehicle port: the vehicle as the companion sees it, split by concern.
 
-In the manner of MAVSDK's plugins: **state and sensors** (UAV states on the autopilot
-clock, radar measurements paired with the state at their time, zones, wind, whether
-the autopilot hands over control), **commands** (bank and airspeed setpoints, the
-fallback loiter point) and **reports** (target estimate, decision values, status
-text). Nothing here knows a wire protocol:
-:class:`companion.mavlink.vehicle.MavlinkVehicle` implements it over MAVLink,
-:class:`sim_autopilot.inprocess.SimVehicle` over the simulated world with the wire's
-rounding. A new transport (MAVSDK, say) is one new implementation of this class.
+In the manner of MAVSDK's plugins, one interface per concern: :class:`Sensors` (UAV
+states on the autopilot clock, radar measurements paired with the state at their
+time, zones, wind, whether the autopilot hands over control, link loss),
+:class:`Commands` (bank and airspeed setpoints, the fallback loiter point),
+:class:`Reports` (target estimate, decision values, status text) and :class:`Limits`
+(the vehicle's own limits, within which the guidance's must stay). :class:`VehiclePort`
+is all four, plus the port's own I/O (:meth:`VehiclePort.run`). Nothing here knows a
+wire protocol: :class:`companion.mavlink.vehicle.MavlinkVehicle` implements it over
+MAVLink, :class:`sim_autopilot.inprocess.SimVehicle` over the simulated world with the
+wire's rounding. A new transport (MAVSDK, say) is one new implementation of this class.
 """
 
 from __future__ import annotations
 
+import asyncio
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 
-from companion.types import TargetEstimate, Zone
+from companion.types import TargetEstimate, VehicleLimits, Zone
 from companion.vehicle.fixes import Fix
 from companion.vehicle.history import StateSample
 
-__all__ = ["Authority", "Severity", "Snapshot", "VehiclePort"]
+__all__ = ["Authority", "Commands", "Limits", "Reports", "Sensors", "Severity", "Snapshot",
+           "VehiclePort"]
 
 
 class Severity(IntEnum):
@@ -60,11 +64,8 @@ class Snapshot:
         return self.sample.t_ms * 1e-3
 
 
-class VehiclePort(ABC):
-    """The vehicle by concern. Commands and reports never raise: a failed send is the
-    port's to count and log, never the decision loop's to handle."""
-
-    # -- state and sensors ------------------------------------------------------------
+class Sensors(ABC):
+    """What the vehicle tells: states, measurements, zones, wind, authority, link loss."""
 
     @abstractmethod
     async def next_decision_state(self) -> StateSample:
@@ -91,7 +92,15 @@ class VehiclePort(ABC):
     async def await_radar(self, t_ms: int, period_ms: int) -> None:  # noqa: B027 - optional
         """Wait briefly for a measurement due at ``t_ms`` that has not arrived yet."""
 
-    # -- commands ---------------------------------------------------------------------
+    async def wait_link_lost(self) -> None:
+        """Return once the link to the autopilot has been lost (each loss once). A port
+        whose link cannot be lost never returns."""
+        await asyncio.Event().wait()
+
+
+class Commands(ABC):
+    """What the companion demands. Never raises: a failed send is the port's to count
+    and log, never the decision loop's to handle."""
 
     @abstractmethod
     def set_airspeed(self, airspeed: float, ramp: float) -> None:
@@ -111,7 +120,9 @@ class VehiclePort(ABC):
         to ``north``, ``east`` (m from the origin) at ``altitude_m`` (as the port's
         :class:`StateSample` altitudes). A port without one keeps the autopilot's own."""
 
-    # -- reports ----------------------------------------------------------------------
+
+class Reports(ABC):
+    """What the companion tells the ground. Never raises, as :class:`Commands`."""
 
     @abstractmethod
     def report_estimate(self, estimate: TargetEstimate, stamp_ms: int) -> None:
@@ -128,3 +139,32 @@ class VehiclePort(ABC):
     @abstractmethod
     def report_policy(self, name: str) -> None:
         """Announce the policy in use (again whenever the link reappears)."""
+
+
+class Limits(ABC):
+    """The vehicle's own limits (an autopilot's airspeed range and bank cap)."""
+
+    @abstractmethod
+    def within_limits(self, limits: VehicleLimits) -> VehicleLimits:
+        """``limits`` within the vehicle's own (``limits`` itself while those are unknown)."""
+
+    @abstractmethod
+    def take_limits_changed(self) -> bool:
+        """Whether the vehicle's limits changed since the last call (then the guidance is
+        configured again with :meth:`within_limits`)."""
+
+
+class VehiclePort(Sensors, Commands, Reports, Limits):
+    """The vehicle, by concern (see the module docstring), and the port's own I/O."""
+
+    async def run(self) -> None:
+        """The port's own tasks (reading the link, heartbeats, re-sending), until
+        cancelled; a failure propagates. A port without I/O of its own waits."""
+        await asyncio.Event().wait()
+
+    def link_rejected(self) -> Mapping[str, int]:
+        """What the link under the port refused so far, by reason (none without one)."""
+        return {}
+
+    async def close(self) -> None:
+        """Release what the port holds (its link)."""

@@ -275,7 +275,7 @@ async def test_which_components_are_listened_to() -> None:
         v.send("WIND", {"direction": 0.0, "speed": 30.0, "speed_z": 0.0}, comp=RADAR_COMP)
         await asyncio.sleep(0.05)
         assert h.service.vehicle.origin.frame is None  # not the autopilot's home
-        assert h.service.vehicle.wind == (0.0, 0.0)
+        assert h.service.vehicle.state.wind == (0.0, 0.0)
         v.send("HOME_POSITION", home)  # the autopilot's
         await asyncio.sleep(0.05)
         assert h.service.vehicle.origin.frame is not None

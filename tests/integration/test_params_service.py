@@ -94,10 +94,10 @@ async def test_guid_enable_0_stops_the_forced_roll_at_once() -> None:
     records: list[DecisionRecord] = []
     async with on_bus(field_config(), sinks=(records.append,), heartbeat=True) as (svc, ap):
         uav = await ap.fly_decided(UAV0, 2)
-        assert svc.vehicle.hold is not None
+        assert svc.vehicle.state.hold is not None
         ap.send("PARAM_SET", param_set("GUID_ENABLE", 0.0), sysid=GCS, comp=190)
         assert (await ap.expect(value_of("GUID_ENABLE")))["param_value"] == 0.0
-        assert svc.vehicle.hold is None  # released now, not at the next decision
+        assert svc.vehicle.state.hold is None  # released now, not at the next decision
         assert svc.vehicle.authority().reason == "GUID_ENABLE=0"
         late = [m for m in await ap.drain(0.4) if m.name == "SET_ATTITUDE_TARGET"]
         assert late == []

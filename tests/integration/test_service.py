@@ -22,7 +22,7 @@ from companion.mavlink import constants as mc
 from companion.mavlink import messages as wire
 from companion.mavlink.messages import quaternion_bank
 from companion.mavlink.transports import VirtualBus
-from companion.service import CompanionService
+from companion.service import mavlink_service
 from companion.status import StatusLine, format_status
 from companion.testing.fake_autopilot import attitude, fly, named, statustext
 from companion.testing.frames import templates
@@ -401,7 +401,7 @@ def test_status_logs_periodically_without_a_tty(caplog: pytest.LogCaptureFixture
 
 async def test_stop_is_prompt() -> None:
     bus = VirtualBus((1, 191), (1, 1))
-    service = CompanionService(make_config(), bus.a)
+    service = mavlink_service(make_config(), bus.a)
     task = asyncio.create_task(service.run())
     await asyncio.sleep(0.05)
     service.stop()

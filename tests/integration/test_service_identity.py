@@ -15,7 +15,7 @@ import logging
 import pytest
 
 from companion.mavlink.transports import UdpLink, open_link
-from companion.service import CompanionService
+from companion.service import mavlink_service
 from companion.testing.fake_autopilot import WAIT, FakeAutopilot, named, statustext
 from companion.testing.harness import on_bus
 from companion.testing.site import field_config
@@ -62,7 +62,7 @@ async def test_udpin_companion_learns_the_next_autopilots_identity_from_its_stre
     link = await open_link("udpin:127.0.0.1:0", 1, 191)
     assert isinstance(link, UdpLink)
     link.relock_after_s = 0.6
-    service = CompanionService(field_config(), link)
+    service = mavlink_service(field_config(), link)
     task = asyncio.create_task(service.run())
     url = f"udpout:127.0.0.1:{link.local_address[1]}"
     first = FakeAutopilot(await open_link(url, 42, 1))

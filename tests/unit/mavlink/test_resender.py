@@ -71,7 +71,7 @@ async def test_an_acknowledged_speed_is_not_sent_again() -> None:
     vehicle, link = commanding_vehicle()
     vehicle.set_airspeed(19.0, 1.0)
     vehicle.set_bank(0.2, 1000)
-    vehicle.speed_acks += 1  # the COMMAND_ACK arrived
+    vehicle.state.speed_acks += 1  # the COMMAND_ACK arrived
     link.sent.clear()
     await resend_for(vehicle, 0.6)
     assert attitudes(link) >= 3
