@@ -180,7 +180,7 @@ async def run_companion(config: FieldConfig, *, sinks: Sequence[DecisionSink] = 
     cancelled, the decision log flushed and closed, the link closed.
     """
     from companion.mavlink.signing import SigningConfig
-    from companion.mavlink.urls import parse_url
+    from companion.mavlink.transports import parse_url
 
     mav = config.mavlink
     if mav.url is None:

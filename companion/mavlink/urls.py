@@ -1,20 +1,22 @@
-"""Link URLs as pymavlink spells them, parsed into a :class:`LinkAddress`.
+"""Link URLs as pymavlink spells them: the parsed :class:`LinkAddress` and the pieces
+the transports parse their own part with.
 
-Parsing is separate from opening so a malformed URL is reported as bad input before
-anything (a log directory, a socket) is created.
+Each transport declares its URL schemes and parses the rest after ``scheme:``
+(:meth:`companion.mavlink.transports.base.Link.parse`);
+:func:`companion.mavlink.transports.parse_url` picks the transport. Parsing is
+separate from opening so a malformed URL is reported as bad input before anything
+(a log directory, a socket) is created.
 """
 
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from typing import Literal
 
 from companion.errors import ConfigError
 
-__all__ = ["DEFAULT_BAUD", "LinkAddress", "Scheme", "parse_url"]
+__all__ = ["DEFAULT_BAUD", "LinkAddress", "bad_url", "baud", "host_port"]
 
-Scheme = Literal["udpin", "udpout", "tcp", "tcpin", "serial", "virtual"]
 DEFAULT_BAUD = 115200
 
 
@@ -23,7 +25,7 @@ class LinkAddress:
     """A parsed link URL: ``scheme`` with host/port, a serial ``device`` and ``baud``,
     or the ``name`` of an in-process virtual bus."""
 
-    scheme: Scheme
+    scheme: str
     host: str = ""
     port: int = 0
     device: str = ""
@@ -31,56 +33,28 @@ class LinkAddress:
     name: str = ""
 
 
-def parse_url(url: str) -> LinkAddress:
-    """Parse a pymavlink-style link URL; raise :class:`ConfigError` naming it when bad.
-
-    ``udpin:HOST:PORT`` (``udp:`` is the same), ``udpout:HOST:PORT``, ``tcp:HOST:PORT``,
-    ``tcpin:HOST:PORT``, ``/dev/ttyX[,BAUD]`` or ``serial:/dev/ttyX[:BAUD]``. IPv6
-    hosts go in brackets: ``udpin:[::1]:14550``. ``virtual:NAME`` is an in-process bus
-    (tests, in-process runs): the two links opened with one name are its two ends.
-    """
-    text = url.strip()
-    head, sep, rest = text.partition(":")
-    scheme = head.lower()
-    if sep and scheme in ("udp", "udpin", "udpout", "tcp", "tcpin"):
-        host, port = _host_port(url, rest, listening=scheme in ("udp", "udpin", "tcpin"))
-        kind: Scheme = "udpin" if scheme == "udp" else scheme  # type: ignore[assignment]
-        return LinkAddress(kind, host=host, port=port)
-    if scheme == "serial" and sep:
-        match = re.fullmatch(r"(.+?)(?:[:,](\d*))?", rest)
-        if match is None:
-            raise ConfigError(
-                f"bad MAVLink URL {url!r}: expected serial:DEVICE[:BAUD]", key="mavlink"
-            )
-        return LinkAddress("serial", device=match.group(1), baud=_baud(url, match.group(2) or ""))
-    if scheme == "virtual" and sep:
-        if not re.fullmatch(r"[\w.-]+", rest):
-            raise ConfigError(f"bad MAVLink URL {url!r}: expected virtual:NAME", key="mavlink")
-        return LinkAddress("virtual", name=rest)
-    if text.startswith("/dev/") or re.fullmatch(r"COM\d+(,\d+)?", text, re.IGNORECASE):
-        device, _, baud = text.partition(",")
-        return LinkAddress("serial", device=device, baud=_baud(url, baud))
-    raise ConfigError(
-        f"bad MAVLink URL {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, "
-        "tcp:HOST:PORT, tcpin:HOST:PORT, a serial device or virtual:NAME",
-        key="mavlink",
-    )
+def bad_url(url: str, why: str) -> ConfigError:
+    """The error for a malformed link URL ``url``: ``why`` names what was expected."""
+    return ConfigError(f"bad MAVLink URL {url!r}: {why}", key="mavlink")
 
 
-def _host_port(url: str, rest: str, *, listening: bool) -> tuple[str, int]:
+def host_port(url: str, rest: str, *, listening: bool) -> tuple[str, int]:
+    """``HOST:PORT`` (IPv6 hosts in brackets: ``[::1]:14550``); port 0 only when
+    ``listening`` (the system picks one)."""
     match = re.fullmatch(r"\[([^\]]+)\]:(\d+)|([^:\[\]]+):(\d+)", rest)
     if match is None:
-        raise ConfigError(f"bad MAVLink URL {url!r}: expected HOST:PORT", key="mavlink")
+        raise bad_url(url, "expected HOST:PORT")
     host = match.group(1) or match.group(3)
     port = int(match.group(2) or match.group(4))
     if not (0 if listening else 1) <= port <= 65535:
-        raise ConfigError(f"bad MAVLink URL {url!r}: port {port} out of range", key="mavlink")
+        raise bad_url(url, f"port {port} out of range")
     return host, port
 
 
-def _baud(url: str, text: str) -> int:
+def baud(url: str, text: str) -> int:
+    """A serial baud rate (:data:`DEFAULT_BAUD` when ``text`` is empty)."""
     if not text:
         return DEFAULT_BAUD
     if not text.isdigit() or int(text) <= 0:
-        raise ConfigError(f"bad MAVLink URL {url!r}: bad baud rate {text!r}", key="mavlink")
+        raise bad_url(url, f"bad baud rate {text!r}")
     return int(text)

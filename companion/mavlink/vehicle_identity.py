@@ -1,10 +1,11 @@
 """The vehicle port's side of the identity rule: which book, and following its decision.
 
-A listening UDP link chooses its peer by an :class:`~companion.mavlink.identity.IdentityBook`
-(or has it pinned by ``mavlink.peer``); any other link has one peer, whose messages
-are fed to a book of one candidate here. :class:`VehicleIdentity` reads the decision,
-logs every change (learned, confirmed, re-established, dropped, conflict), times the
-stream requests to a provisional peer and warns, now and then, about refused senders.
+A ``multi_peer`` link (a listening UDP socket) chooses its peer by an
+:class:`~companion.mavlink.identity.IdentityBook` (or has it pinned by ``mavlink.peer``);
+any other link has one peer, whose messages are fed to a book of one candidate here.
+:class:`VehicleIdentity` reads the decision, logs every change (learned, confirmed,
+re-established, dropped, conflict), times the stream requests to a provisional peer
+and warns, now and then, about refused senders.
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ from companion.config import MavlinkSection
 from companion.mavlink.identity import LINK, Identity, IdentityBook, Rules, parse_peer
 from companion.mavlink.message import Message
 from companion.mavlink.transports.base import Link
-from companion.mavlink.transports.udp import UdpLink
 
 log = logging.getLogger(__name__)
 
@@ -58,14 +58,14 @@ class VehicleIdentity:
             link.set_system_id(mav.system_id)
         self._last_system: int | None = None
         self._read: Callable[[float], Identity] | None = None
-        if isinstance(link, UdpLink) and link.listening and mav.peer is None:
+        if link.multi_peer and mav.peer is None:
             self.book = IdentityBook(open_=True, system_id=mav.system_id,
                                      autopilot_component=mav.autopilot_component,
                                      rules=Rules(silence_s=link.relock_after_s))
             link.use_identity(self.book)
             self._read = lambda _now: link.current_identity()
         else:
-            if isinstance(link, UdpLink) and link.listening:
+            if link.multi_peer:
                 link.pin_peer(*parse_peer(str(mav.peer)))
             elif mav.peer is not None:
                 log.warning("mavlink.peer %s ignored: only a udpin link has a choice of peer",

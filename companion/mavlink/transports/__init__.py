@@ -1,8 +1,9 @@
-"""Links by URL: the transport registry and :func:`open_link`.
+"""Links by URL: the transport registry, :func:`parse_url` and :func:`open_link`.
 
-:data:`TRANSPORTS` maps each URL scheme :func:`~companion.mavlink.urls.parse_url`
-accepts to the :class:`~companion.mavlink.transports.base.Link` class that opens it
-(its public ``open`` classmethod); a new transport is one more entry.
+Each transport class declares its URL schemes and parses the rest of its URLs
+(:meth:`~companion.mavlink.transports.base.Link.parse`); :data:`TRANSPORTS` maps every
+scheme to its class, so a new transport is one module and one entry in
+:data:`_CLASSES`.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from companion.mavlink.transports.serial import SerialLink
 from companion.mavlink.transports.tcp import TcpLink
 from companion.mavlink.transports.udp import UdpLink
 from companion.mavlink.transports.virtual import VirtualBus, VirtualLink
-from companion.mavlink.urls import parse_url
+from companion.mavlink.urls import LinkAddress, bad_url
 
 __all__ = [
     "TRANSPORTS",
@@ -28,19 +29,35 @@ __all__ = [
     "VirtualBus",
     "VirtualLink",
     "open_link",
+    "parse_url",
 ]
 
+#: The transports, in the order the URL error names their spellings.
+_CLASSES: tuple[type[Link], ...] = (UdpLink, TcpLink, SerialLink, VirtualLink)
 #: URL scheme -> transport class. ``udp`` is ``udpin``; serial devices given as
 #: ``/dev/ttyX`` or ``COMn`` parse to scheme ``serial``.
-TRANSPORTS: dict[str, type[Link]] = {
-    "udpin": UdpLink,
-    "udpout": UdpLink,
-    "udp": UdpLink,
-    "tcp": TcpLink,
-    "tcpin": TcpLink,
-    "serial": SerialLink,
-    "virtual": VirtualLink,
-}
+TRANSPORTS: dict[str, type[Link]] = {s: cls for cls in _CLASSES for s in cls.schemes}
+
+
+def parse_url(url: str) -> LinkAddress:
+    """Parse a pymavlink-style link URL; raise :class:`ConfigError` naming it when bad.
+
+    ``udpin:HOST:PORT`` (``udp:`` is the same), ``udpout:HOST:PORT``, ``tcp:HOST:PORT``,
+    ``tcpin:HOST:PORT``, ``/dev/ttyX[,BAUD]`` or ``serial:/dev/ttyX[:BAUD]``. IPv6
+    hosts go in brackets: ``udpin:[::1]:14550``. ``virtual:NAME`` is an in-process bus
+    (tests, in-process runs): the two links opened with one name are its two ends.
+    """
+    text = url.strip()
+    head, sep, rest = text.partition(":")
+    scheme = head.lower()
+    if sep and scheme in TRANSPORTS:
+        return TRANSPORTS[scheme].parse(url, scheme, rest)
+    for cls in _CLASSES:
+        address = cls.parse_bare(url, text)
+        if address is not None:
+            return address
+    *first, last = (cls.spelling for cls in _CLASSES)
+    raise bad_url(url, f"expected {', '.join(first)} or {last}")
 
 
 async def open_link(

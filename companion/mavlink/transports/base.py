@@ -14,14 +14,15 @@ import logging
 import os
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from companion.errors import LinkError
 from companion.mavlink.codec import Codec
+from companion.mavlink.identity import Identity, IdentityBook
 from companion.mavlink.message import LinkStats, Message
 from companion.mavlink.signing import SigningConfig
 from companion.mavlink.tlog import TlogWriter
-from companion.mavlink.urls import LinkAddress
+from companion.mavlink.urls import LinkAddress, bad_url
 
 if TYPE_CHECKING:
     from typing import Self
@@ -42,7 +43,24 @@ class OpenOptions:
 
 
 class Link(ABC):
-    """An async MAVLink endpoint with a fixed own identity (system, component)."""
+    """An async MAVLink endpoint with a fixed own identity (system, component).
+
+    A transport is one subclass: it declares the URL ``schemes`` it opens and parses
+    the rest of its URLs (:meth:`parse`); the registry
+    (:mod:`companion.mavlink.transports`) collects them. Its capabilities are
+    attributes: ``multi_peer`` when it hears several peers and answers one (a listening
+    UDP socket), which an :class:`IdentityBook` then chooses (:meth:`use_identity`,
+    :meth:`pin_peer`, :meth:`current_identity`).
+    """
+
+    #: The URL schemes (before the first ``:``) this transport opens.
+    schemes: ClassVar[tuple[str, ...]] = ()
+    #: How its URLs are spelled, for the error naming every accepted spelling.
+    spelling: ClassVar[str] = ""
+    #: It hears several peers and answers one, chosen by an identity book.
+    multi_peer: bool = False
+    #: Silence (s) after which a multi-peer link accepts a new peer.
+    relock_after_s: float = 3.0
 
     def __init__(self, system_id: int, component_id: int) -> None:
         self.system_id = system_id
@@ -69,6 +87,30 @@ class Link(ABC):
     def set_system_id(self, system_id: int) -> None:
         """Speak as ``system_id`` from now on (a companion adopts its vehicle's id)."""
         self.system_id = system_id
+
+    @classmethod
+    def parse(cls, url: str, scheme: str, rest: str) -> LinkAddress:
+        """The address of ``url`` (``scheme:rest``, ``scheme`` one of :attr:`schemes`,
+        lower-cased); raise :class:`~companion.errors.ConfigError` when malformed."""
+        raise bad_url(url, f"{cls.__name__} opens no URL")
+
+    @classmethod
+    def parse_bare(cls, url: str, text: str) -> LinkAddress | None:
+        """The address of a URL without a scheme (a serial device), if it is this
+        transport's."""
+        return None
+
+    def use_identity(self, book: IdentityBook) -> None:
+        """Let ``book`` choose the peer of a ``multi_peer`` link."""
+        raise LinkError(f"{type(self).__name__} has one peer: no identity book needed")
+
+    def pin_peer(self, host: str, port: int) -> None:
+        """Answer and listen to ``host:port`` only (a ``multi_peer`` link)."""
+        raise LinkError(f"{type(self).__name__} has one peer: nothing to pin")
+
+    def current_identity(self) -> Identity:
+        """The identity book's decision now (a ``multi_peer`` link follows it)."""
+        raise LinkError(f"{type(self).__name__} has no identity book")
 
     @classmethod
     async def open(cls, url: str, address: LinkAddress, options: OpenOptions) -> Link:

@@ -5,13 +5,14 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import re
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
 
 from companion.errors import LinkError
 from companion.mavlink.transports.base import MavlinkLink
-from companion.mavlink.urls import LinkAddress
+from companion.mavlink.urls import LinkAddress, bad_url, baud
 
 if TYPE_CHECKING:
     from typing import Self
@@ -27,6 +28,9 @@ __all__ = ["SerialLink"]
 class SerialLink(MavlinkLink):
     """A serial port through pyserial: a reader thread and a one-thread write executor."""
 
+    schemes = ("serial",)
+    spelling = "a serial device"
+
     def __init__(self, url: str, codec: Codec, tlog: TlogWriter | None) -> None:
         super().__init__(codec, tlog)
         self.url = url
@@ -34,6 +38,22 @@ class SerialLink(MavlinkLink):
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mavlink-serial-tx")
+
+    @classmethod
+    def parse(cls, url: str, scheme: str, rest: str) -> LinkAddress:
+        """``serial:DEVICE[:BAUD]`` (or ``,BAUD``)."""
+        match = re.fullmatch(r"(.+?)(?:[:,](\d*))?", rest)
+        if match is None:
+            raise bad_url(url, "expected serial:DEVICE[:BAUD]")
+        return LinkAddress("serial", device=match.group(1), baud=baud(url, match.group(2) or ""))
+
+    @classmethod
+    def parse_bare(cls, url: str, text: str) -> LinkAddress | None:
+        """``/dev/ttyX[,BAUD]`` or ``COMn[,BAUD]``."""
+        if text.startswith("/dev/") or re.fullmatch(r"COM\d+(,\d+)?", text, re.IGNORECASE):
+            device, _, rate = text.partition(",")
+            return LinkAddress("serial", device=device, baud=baud(url, rate))
+        return None
 
     @classmethod
     async def _from_address(

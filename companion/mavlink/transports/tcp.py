@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 from companion.errors import LinkError
 from companion.mavlink.transports.base import MavlinkLink
-from companion.mavlink.urls import LinkAddress
+from companion.mavlink.urls import LinkAddress, host_port
 
 if TYPE_CHECKING:
     from typing import Self
@@ -32,6 +32,9 @@ class TcpLink(MavlinkLink):
     until it disconnects.
     """
 
+    schemes = ("tcp", "tcpin")
+    spelling = "tcp:HOST:PORT, tcpin:HOST:PORT"
+
     def __init__(self, url: str, codec: Codec, tlog: TlogWriter | None) -> None:
         super().__init__(codec, tlog)
         self.url = url
@@ -50,6 +53,12 @@ class TcpLink(MavlinkLink):
         else:
             raise LinkError("link not open")
         return str(sock[0]), int(sock[1])
+
+    @classmethod
+    def parse(cls, url: str, scheme: str, rest: str) -> LinkAddress:
+        """``tcp:HOST:PORT`` (connect) or ``tcpin:HOST:PORT`` (serve)."""
+        host, port = host_port(url, rest, listening=scheme == "tcpin")
+        return LinkAddress(scheme, host=host, port=port)
 
     @classmethod
     async def _from_address(

@@ -19,7 +19,7 @@ from companion.errors import LinkError
 from companion.mavlink.identity import Identity, IdentityBook, may_precede_confirmation
 from companion.mavlink.message import Message
 from companion.mavlink.transports.base import MavlinkLink
-from companion.mavlink.urls import LinkAddress
+from companion.mavlink.urls import LinkAddress, host_port
 
 if TYPE_CHECKING:
     from typing import Self
@@ -71,12 +71,15 @@ class UdpLink(MavlinkLink):
     #: Silence (s) after which a udpin link accepts a new peer: three missed 1 Hz
     #: heartbeats, the companion's own link-loss criterion.
     RELOCK_AFTER_S = 3.0
+    schemes = ("udpin", "udpout", "udp")
+    spelling = "udpin:HOST:PORT, udpout:HOST:PORT"
 
     def __init__(self, url: str, codec: Codec, tlog: TlogWriter | None, *, listening: bool,
                  relock_after_s: float | None = None) -> None:
         super().__init__(codec, tlog)
         self.url = url
         self.listening = listening
+        self.multi_peer = listening  # a bound socket hears anyone: a book picks the peer
         self.peer: tuple[str, int] | None = None
         self.relock_after_s = self.RELOCK_AFTER_S if relock_after_s is None else relock_after_s
         self.relocks = 0
@@ -97,6 +100,12 @@ class UdpLink(MavlinkLink):
             raise LinkError("link not open")
         sock = self._transport.get_extra_info("sockname")
         return str(sock[0]), int(sock[1])
+
+    @classmethod
+    def parse(cls, url: str, scheme: str, rest: str) -> LinkAddress:
+        """``udpin:HOST:PORT`` (``udp:`` is the same) or ``udpout:HOST:PORT``."""
+        host, port = host_port(url, rest, listening=scheme in ("udp", "udpin"))
+        return LinkAddress("udpin" if scheme == "udp" else scheme, host=host, port=port)
 
     @classmethod
     async def _from_address(

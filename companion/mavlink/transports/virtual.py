@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import re
 from typing import Any
 
 from companion.errors import ConfigError
 from companion.mavlink.message import Message
 from companion.mavlink.transports.base import Link, OpenOptions
-from companion.mavlink.urls import LinkAddress
+from companion.mavlink.urls import LinkAddress, bad_url
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +38,9 @@ class VirtualBus:
 class VirtualLink(Link):
     """One end of a :class:`VirtualBus`."""
 
+    schemes = ("virtual",)
+    spelling = "virtual:NAME"
+
     def __init__(
         self,
         ids: tuple[int, int],
@@ -46,6 +50,13 @@ class VirtualLink(Link):
         super().__init__(*ids)
         self._inbox = inbox
         self._outbox = outbox
+
+    @classmethod
+    def parse(cls, url: str, scheme: str, rest: str) -> LinkAddress:
+        """``virtual:NAME`` (letters, digits, ``_``, ``.``, ``-``)."""
+        if not re.fullmatch(r"[\w.-]+", rest):
+            raise bad_url(url, "expected virtual:NAME")
+        return LinkAddress("virtual", name=rest)
 
     @classmethod
     async def open(cls, url: str, address: LinkAddress, options: OpenOptions) -> Link:

@@ -24,9 +24,8 @@ from companion.mavlink.identity import IdentityBook, Rules
 from companion.mavlink.message import Message
 from companion.mavlink.signing import SigningConfig
 from companion.mavlink.tlog import read_tlog
-from companion.mavlink.transports import TRANSPORTS, MavlinkLink, UdpLink, open_link
+from companion.mavlink.transports import TRANSPORTS, MavlinkLink, UdpLink, open_link, parse_url
 from companion.mavlink.transports.base import Link
-from companion.mavlink.urls import parse_url
 
 HB: dict[str, Any] = {"type": 1, "autopilot": 3, "base_mode": 129, "custom_mode": 15,
                       "system_status": 4, "mavlink_version": 3}
