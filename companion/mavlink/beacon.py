@@ -1,6 +1,6 @@
 """The target's GPS beacon over MAVLink: GLOBAL_POSITION_INT or FOLLOW_TARGET from its system.
 
-**Routing** (:meth:`companion.mavlink.vehicle.MavlinkVehicle._route`). The vehicle
+**Routing** (:func:`companion.mavlink.router.route`). The vehicle
 listens to one system, its autopilot's, and rejects every other (``foreign_system``).
 With ``target.source: beacon`` exactly two messages of exactly one other system are
 taken here instead: GLOBAL_POSITION_INT and FOLLOW_TARGET from ``beacon_system_id``

@@ -43,8 +43,8 @@ ADSB_FLAGS_VALID_ALTITUDE = 2
 log = logging.getLogger("companion.mavlink.vehicle")
 
 __all__ = ["ADSB_FLAGS_VALID_ALTITUDE", "OUR_COMMANDS", "VehicleState", "on_adsb",
-           "on_command_ack", "on_fence_status", "on_home", "on_mission", "on_param_value",
-           "on_position", "on_radar", "on_wind", "on_zone", "within_band"]
+           "on_command_ack", "on_fence_status", "on_heartbeat", "on_home", "on_mission",
+           "on_param_value", "on_position", "on_radar", "on_wind", "on_zone", "within_band"]
 
 #: Commands the companion sends: an ACK of any other is not an answer to us.
 OUR_COMMANDS = frozenset({mc.MAV_CMD_SET_MESSAGE_INTERVAL, mc.MAV_CMD_REQUEST_MESSAGE,
@@ -62,6 +62,21 @@ class VehicleState:
     limits_changed: bool = False  # new autopilot limits for the decision step
     refused: bool = False  # the vehicle is one the companion must not fly
     speed_acks: int = 0  # COMMAND_ACKs of MAV_CMD_GUIDED_CHANGE_SPEED received
+
+
+def on_heartbeat(msg: Message, watch: AutopilotWatch, clock: Callable[[], float]) -> bool:
+    """The autopilot's HEARTBEAT (arming, mode, a critical state) into ``watch``; True
+    when the autopilot (re)appeared, else a change is logged."""
+    before = (watch.armed, watch.mode_name, watch.stand_down)
+    custom = int(msg["custom_mode"])
+    appeared = watch.on_heartbeat(
+        armed=bool(int(msg["base_mode"]) & mc.MAV_MODE_FLAG_SAFETY_ARMED),
+        guided=custom == mc.PLANE_MODE_GUIDED,
+        mode_name=mc.PLANE_MODE_NAMES.get(custom, str(custom)), now=clock(),
+        critical=int(msg.get("system_status", 0) or 0) >= mc.MAV_STATE_CRITICAL)
+    if not appeared and before != (watch.armed, watch.mode_name, watch.stand_down):
+        log.info("autopilot: %s", "armed, GUIDED" if watch.may_command else watch.why_not())
+    return appeared
 
 
 def on_position(msg: Message, origin: OriginResolver, autopilot_component: int,

@@ -16,6 +16,7 @@ import math
 from companion.config import MavlinkSection
 from companion.mavlink import constants as mc
 from companion.mavlink.autopilot_limits import AutopilotLimits
+from companion.mavlink.message import Message
 from companion.mavlink.outbox import Outbox
 from companion.mavlink.streams import StreamWatch
 from companion.stats import ServiceStats
@@ -73,6 +74,16 @@ class Requests:
             log.debug("streams asked for again: %s", ", ".join(names))
         if now - self.home_asked >= self.mav.link_timeout_s:
             self._ask_home(now, home_known)
+
+    def seen(self, msg: Message, vehicle_id: int | None, autopilot_t: float | None) -> None:
+        """One arrival of a watched stream: counted when it is the autopilot's, at its
+        own stamp where it has one, else at ``autopilot_t`` (the latest position's)."""
+        if msg.src_system != vehicle_id or msg.src_component != self.mav.autopilot_component:
+            return
+        stamp = msg.get("time_boot_ms")
+        t = stamp * 1e-3 if isinstance(stamp, int) and stamp >= 0 else autopilot_t
+        if t is not None:
+            self.streams.seen(msg.name, t)
 
     def _ask_stream(self, msg_id: int) -> None:
         interval_us = 1e6 / self.mav.stream_rate_hz

@@ -313,7 +313,7 @@ class MavlinkVehicle(VehiclePort):
                 self.state.hold = None  # GUID_ENABLE=0: the forced roll stops at once
             return
         if msg.name in self.streams:
-            self._stream_seen(msg)
+            self.requests.seen(msg, self.vehicle_id, self._autopilot_time())
         handler = self._handlers.get(msg.name)
         if handler is None:
             return
@@ -359,21 +359,11 @@ class MavlinkVehicle(VehiclePort):
         if not reports_autopilot_state(msg, self.config.mavlink.autopilot_component):
             return  # another component of the vehicle (a camera, the radar, a relay)
         first = not self.watch.ever_seen
-        before = (self.watch.armed, self.watch.mode_name, self.watch.stand_down)
-        custom = int(msg["custom_mode"])
-        appeared = self.watch.on_heartbeat(
-            armed=bool(int(msg["base_mode"]) & mc.MAV_MODE_FLAG_SAFETY_ARMED),
-            guided=custom == mc.PLANE_MODE_GUIDED,
-            mode_name=mc.PLANE_MODE_NAMES.get(custom, str(custom)), now=self._clock(),
-            critical=int(msg.get("system_status", 0) or 0) >= mc.MAV_STATE_CRITICAL)
-        if appeared:
+        if handlers.on_heartbeat(msg, self.watch, self._clock):  # the autopilot appeared
             self._link_up(first)
             early, self._early = self._early, deque()
             for m in early:
                 self._route(m)
-        elif before != (self.watch.armed, self.watch.mode_name, self.watch.stand_down):
-            log.info("autopilot: %s", "armed, GUIDED" if self.watch.may_command
-                     else self.watch.why_not())
         if self.watch.stand_down:
             self.state.hold = None  # a failsafe or the fence: the forced roll stops at once
 
@@ -402,18 +392,6 @@ class MavlinkVehicle(VehiclePort):
     def _re_request_streams(self, now: float) -> None:
         """The requests lost on the link, again (the watchdog's)."""
         self.requests.ask_again(now, self._autopilot_time(), self.state.home is not None)
-
-    def _stream_seen(self, msg: Message) -> None:
-        """One arrival of a watched stream from the autopilot, at its autopilot time (its
-        own stamp where it has one; else the latest position's)."""
-        if (msg.src_system != self.vehicle_id
-                or msg.src_component != self.config.mavlink.autopilot_component):
-            return
-        stamp = msg.get("time_boot_ms")
-        t = (stamp * 1e-3 if isinstance(stamp, int) and stamp >= 0
-             else self._autopilot_time())
-        if t is not None:
-            self.streams.seen(msg.name, t)
 
     def _autopilot_time(self) -> float | None:
         last = self.history.latest
