@@ -16,7 +16,7 @@ from typing import Any
 from companion.errors import LinkError
 from companion.mavlink.message import Message
 from companion.mavlink.transports.base import Link
-from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
+from companion.types import RadarMeasurement, TargetEstimate, UAVState, VehicleLimits, Zone
 from companion.vehicle import Authority, RadarFix, Snapshot, StateSample, VehiclePort
 from companion.vehicle.port import Severity
 
@@ -111,6 +111,12 @@ class RecordingPort(VehiclePort):
 
     def report_policy(self, name: str) -> None:
         self.calls.append(("policy", name))
+
+    def within_limits(self, limits: VehicleLimits) -> VehicleLimits:
+        return limits
+
+    def take_limits_changed(self) -> bool:
+        return False
 
     def names(self) -> list[str]:
         """The kinds of the calls, in order."""
