@@ -40,7 +40,7 @@ from companion.frames import LocalFrame
 from companion.maths.angles import wrap_pi
 from companion.maths.exact_step import G
 from companion.maths.models import clamp
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink.messages import f32, from_deg_e7
 from sim_autopilot.autopilot.fence import SimFence
 from sim_autopilot.autopilot.navigation import NavState, Waypoint
@@ -65,9 +65,9 @@ HEADING_TYPE_COURSE_OVER_GROUND = 0
 HEADING_TYPE_HEADING = 1
 HEADING_TYPE_DEFAULT = 2
 #: Commands whose COMMAND_LONG param5/6 are a latitude/longitude (scaled by 1e7 into x/y).
-LOCATION_COMMANDS = frozenset({mav.MAV_CMD_DO_SET_HOME, mav.MAV_CMD_DO_REPOSITION,
+LOCATION_COMMANDS = frozenset({mc.MAV_CMD_DO_SET_HOME, mc.MAV_CMD_DO_REPOSITION,
                                195, 201})  # + DO_SET_ROI_LOCATION, DO_SET_ROI
-_SLEW_COMMANDS = frozenset({mav.MAV_CMD_GUIDED_CHANGE_SPEED, MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+_SLEW_COMMANDS = frozenset({mc.MAV_CMD_GUIDED_CHANGE_SPEED, MAV_CMD_GUIDED_CHANGE_ALTITUDE,
                             MAV_CMD_GUIDED_CHANGE_HEADING})
 #: ``g2.guidedHeading`` P gain: 5000 centidegrees of bank per radian of heading error.
 _HEADING_P = 50.0
@@ -108,9 +108,9 @@ class GuidedCommands:
         """(airspeed, ramp m/s/s) demanded of the airframe now."""
         p = self.params.value
         accel = p("SIM_ACCEL_MAX")
-        if self.mode == mav.PLANE_MODE_GUIDED and self._guided_speed is not None:
+        if self.mode == mc.PLANE_MODE_GUIDED and self._guided_speed is not None:
             target, accel = self._guided_speed
-        elif self.mode in (mav.PLANE_MODE_GUIDED, mav.PLANE_MODE_AUTO) and (
+        elif self.mode in (mc.PLANE_MODE_GUIDED, mc.PLANE_MODE_AUTO) and (
                 self._new_airspeed is not None):
             target = self._new_airspeed
         else:
@@ -156,39 +156,39 @@ class GuidedCommands:
     # -- dispatch ---------------------------------------------------------------------
 
     def command(self, command: int, params: Sequence[float], now: float,
-                frame: int = mav.MAV_FRAME_GLOBAL) -> int:
+                frame: int = mc.MAV_FRAME_GLOBAL) -> int:
         """Handle a command (COMMAND_INT params 1..4, x, y, z); return its MAV_RESULT."""
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         if command in _SLEW_COMMANDS and not self.params.value("SIM_GUIDED_SLEW"):
-            result = mav.MAV_RESULT_UNSUPPORTED  # no AP_PLANE_OFFBOARD_GUIDED_SLEW_ENABLED
-        elif command == mav.MAV_CMD_GUIDED_CHANGE_SPEED:
+            result = mc.MAV_RESULT_UNSUPPORTED  # no AP_PLANE_OFFBOARD_GUIDED_SLEW_ENABLED
+        elif command == mc.MAV_CMD_GUIDED_CHANGE_SPEED:
             result = self._change_speed(p[0], p[1], p[2])
         elif command == MAV_CMD_GUIDED_CHANGE_ALTITUDE:
             result = self._change_altitude(p[6], p[2], frame)
         elif command == MAV_CMD_GUIDED_CHANGE_HEADING:
             result = self._change_heading(p[0], p[1], p[2])
-        elif command == mav.MAV_CMD_DO_REPOSITION:
+        elif command == mc.MAV_CMD_DO_REPOSITION:
             result = self._reposition(p, frame, now)
         elif command == MAV_CMD_DO_CHANGE_ALTITUDE:
             result = self._do_change_altitude(p[0], int(p[1]))
-        elif command == mav.MAV_CMD_DO_CHANGE_SPEED:
+        elif command == mc.MAV_CMD_DO_CHANGE_SPEED:
             result = self._do_change_speed(p[0], p[1], p[2])
-        elif command == mav.MAV_CMD_DO_SET_MODE:
+        elif command == mc.MAV_CMD_DO_SET_MODE:
             result = self._do_set_mode(int(p[0]), int(p[1]), now)
-        elif command == mav.MAV_CMD_NAV_LOITER_UNLIM:
-            result = self._do_set_mode(1, mav.PLANE_MODE_LOITER, now)
+        elif command == mc.MAV_CMD_NAV_LOITER_UNLIM:
+            result = self._do_set_mode(1, mc.PLANE_MODE_LOITER, now)
         elif command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            result = self._do_set_mode(1, mav.PLANE_MODE_RTL, now)
+            result = self._do_set_mode(1, mc.PLANE_MODE_RTL, now)
         elif command == MAV_CMD_MISSION_START:
-            result = (mav.MAV_RESULT_DENIED if p[0] or p[1]
-                      else self._do_set_mode(1, mav.PLANE_MODE_AUTO, now))
-        elif command == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+            result = (mc.MAV_RESULT_DENIED if p[0] or p[1]
+                      else self._do_set_mode(1, mc.PLANE_MODE_AUTO, now))
+        elif command == mc.MAV_CMD_COMPONENT_ARM_DISARM:
             result = self._arm_disarm(p[0], p[1])
         elif command == MAV_CMD_DO_FENCE_ENABLE:
             result = self._fence_enable(p[0])
         else:
-            result = mav.MAV_RESULT_UNSUPPORTED
-        if result != mav.MAV_RESULT_ACCEPTED:
+            result = mc.MAV_RESULT_UNSUPPORTED
+        if result != mc.MAV_RESULT_ACCEPTED:
             self.rejected[f"cmd_{command}_result_{result}"] += 1
         return result
 
@@ -205,42 +205,42 @@ class GuidedCommands:
     # -- guided slew commands -----------------------------------------------------------
 
     def _change_speed(self, speed_type: float, airspeed: float, accel: float) -> int:
-        if self.mode != mav.PLANE_MODE_GUIDED:
-            return mav.MAV_RESULT_FAILED
-        if int(speed_type) != mav.SPEED_TYPE_AIRSPEED:
-            return mav.MAV_RESULT_DENIED
+        if self.mode != mc.PLANE_MODE_GUIDED:
+            return mc.MAV_RESULT_FAILED
+        if int(speed_type) != mc.SPEED_TYPE_AIRSPEED:
+            return mc.MAV_RESULT_DENIED
         if not (math.isfinite(airspeed) and math.isfinite(accel)):
-            return mav.MAV_RESULT_DENIED
+            return mc.MAV_RESULT_DENIED
         lo, hi = f32(self.params.value("AIRSPEED_MIN")), f32(self.params.value("AIRSPEED_MAX"))
         if not lo <= airspeed <= hi:
-            return mav.MAV_RESULT_FAILED
+            return mc.MAV_RESULT_FAILED
         self._guided_speed = (airspeed, INSTANT_ACCEL if accel == 0.0 else abs(accel))
-        return mav.MAV_RESULT_ACCEPTED
+        return mc.MAV_RESULT_ACCEPTED
 
     def _change_altitude(self, z: float, rate: float, frame: int) -> int:
-        if self.mode != mav.PLANE_MODE_GUIDED:
-            return mav.MAV_RESULT_FAILED
+        if self.mode != mc.PLANE_MODE_GUIDED:
+            return mc.MAV_RESULT_FAILED
         if z in (-1.0, 0.0) or not math.isfinite(z):  # "disallow -1 and dangerous zero"
-            return mav.MAV_RESULT_DENIED
+            return mc.MAV_RESULT_DENIED
         altitude = self.altitude_above_home(frame, z)
         if altitude is None:
-            return mav.MAV_RESULT_DENIED
+            return mc.MAV_RESULT_DENIED
         self.guided_altitude = (altitude, INSTANT_ACCEL if rate == 0.0 else abs(rate))
-        return mav.MAV_RESULT_ACCEPTED
+        return mc.MAV_RESULT_ACCEPTED
 
     def _change_heading(self, heading_type: float, heading_deg: float, accel: float) -> int:
-        if self.mode != mav.PLANE_MODE_GUIDED:
-            return mav.MAV_RESULT_FAILED
+        if self.mode != mc.PLANE_MODE_GUIDED:
+            return mc.MAV_RESULT_FAILED
         if not 0.0 <= heading_deg < 360.0:
-            return mav.MAV_RESULT_DENIED
+            return mc.MAV_RESULT_DENIED
         kind = int(heading_type)
         if kind == HEADING_TYPE_DEFAULT:
             self.guided_heading = None
-            return mav.MAV_RESULT_ACCEPTED
+            return mc.MAV_RESULT_ACCEPTED
         if kind not in (HEADING_TYPE_COURSE_OVER_GROUND, HEADING_TYPE_HEADING):
-            return mav.MAV_RESULT_DENIED
+            return mc.MAV_RESULT_DENIED
         self.guided_heading = (kind, wrap_pi(math.radians(heading_deg)), max(accel, 0.05))
-        return mav.MAV_RESULT_ACCEPTED
+        return mc.MAV_RESULT_ACCEPTED
 
     # -- position commands ------------------------------------------------------------
 
@@ -248,9 +248,9 @@ class GuidedCommands:
         """An altitude in a MAVLink frame as metres above home (None: frame unsupported,
         as ``mavlink_coordinate_frame_to_location_alt_frame()``). The terrain is flat at
         home's altitude, so terrain-relative is home-relative."""
-        if frame in (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT):
+        if frame in (mc.MAV_FRAME_GLOBAL, mc.MAV_FRAME_GLOBAL_INT):
             return z - self.frame.alt_m
-        if frame in (mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        if frame in (mc.MAV_FRAME_GLOBAL_RELATIVE_ALT, mc.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                      MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT):
             return z
         return None
@@ -260,78 +260,78 @@ class GuidedCommands:
         x, y, z = int(p[4]), int(p[5]), p[6]
         altitude = self.altitude_above_home(frame, z)
         if altitude is None or not (abs(x) <= 900_000_000 and abs(y) <= 1_800_000_000):
-            return mav.MAV_RESULT_DENIED  # location_from_command_t() failed
-        relative = frame not in (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT)
+            return mc.MAV_RESULT_DENIED  # location_from_command_t() failed
+        relative = frame not in (mc.MAV_FRAME_GLOBAL, mc.MAV_FRAME_GLOBAL_INT)
         if (x == 0 and y == 0) or (relative and z == 0.0) or not math.isfinite(z):
-            return mav.MAV_RESULT_DENIED  # Location::sanitize() had to change it
+            return mc.MAV_RESULT_DENIED  # Location::sanitize() had to change it
         ccw = not (math.isnan(p[3]) or p[3] == 0.0)
         north, east, _ = self.frame.to_ned(from_deg_e7(x), from_deg_e7(y))
         if not self.fence.location_within(north, east, altitude):
-            self.messages.append((mav.MAV_SEVERITY_WARNING, "Destination outside fence"))
-            return mav.MAV_RESULT_FAILED  # LogErrorCode::DEST_OUTSIDE_FENCE
+            self.messages.append((mc.MAV_SEVERITY_WARNING, "Destination outside fence"))
+            return mc.MAV_RESULT_FAILED  # LogErrorCode::DEST_OUTSIDE_FENCE
         if not (int(p[1]) & MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
-                or self.mode == mav.PLANE_MODE_GUIDED):
-            return mav.MAV_RESULT_FAILED
-        self._enter_mode(mav.PLANE_MODE_GUIDED, now, "GCS_COMMAND")
+                or self.mode == mc.PLANE_MODE_GUIDED):
+            return mc.MAV_RESULT_FAILED
+        self._enter_mode(mc.PLANE_MODE_GUIDED, now, "GCS_COMMAND")
         self.guided_heading = None
         self.set_guided_wp(Waypoint(north, east, altitude, ccw))
         if not math.isnan(p[2]) and p[2] > 0.0:  # ModeGuided::set_radius_and_direction()
             self.guided_radius = min(abs(p[2]), 65535.0)
             self.loiter_direction = -1 if ccw else 1
-        return mav.MAV_RESULT_ACCEPTED
+        return mc.MAV_RESULT_ACCEPTED
 
     def _do_change_altitude(self, altitude: float, frame: int) -> int:
         """``handle_command_int_DO_CHANGE_ALTITUDE()`` -> ``handle_change_alt_request()``."""
         above_home = self.altitude_above_home(frame, altitude)
         if above_home is None or not math.isfinite(altitude):
-            return mav.MAV_RESULT_DENIED
+            return mc.MAV_RESULT_DENIED
         wp = self.waypoint
         if wp is not None:
             self.waypoint = Waypoint(wp.north, wp.east, above_home, wp.ccw)
-        return mav.MAV_RESULT_ACCEPTED
+        return mc.MAV_RESULT_ACCEPTED
 
     # -- DO_CHANGE_SPEED, arming ------------------------------------------------------
 
     def _do_change_speed(self, speed_type: float, speed: float, throttle: float) -> int:
         """``handle_command_DO_CHANGE_SPEED()`` and ``Plane::do_change_speed()``."""
-        if self.mode not in (mav.PLANE_MODE_GUIDED, PLANE_MODE_AVOID_ADSB, mav.PLANE_MODE_AUTO):
-            return mav.MAV_RESULT_FAILED  # failsafe and pilot modes ignore it
+        if self.mode not in (mc.PLANE_MODE_GUIDED, PLANE_MODE_AVOID_ADSB, mc.PLANE_MODE_AUTO):
+            return mc.MAV_RESULT_FAILED  # failsafe and pilot modes ignore it
         kind = int(speed_type) if math.isfinite(speed_type) else -1
         p = self.params.value
-        if kind == mav.SPEED_TYPE_AIRSPEED and math.isfinite(speed):
+        if kind == mc.SPEED_TYPE_AIRSPEED and math.isfinite(speed):
             if speed == -2.0:
                 self._new_airspeed = None  # back to AIRSPEED_CRUISE
-                return mav.MAV_RESULT_ACCEPTED
+                return mc.MAV_RESULT_ACCEPTED
             if p("AIRSPEED_MIN") <= speed <= p("AIRSPEED_MAX"):
                 self._new_airspeed = speed
-                self.messages.append((mav.MAV_SEVERITY_INFO, f"Set airspeed {int(speed)} m/s"))
-                return mav.MAV_RESULT_ACCEPTED
-        elif kind == mav.SPEED_TYPE_GROUNDSPEED and math.isfinite(speed):
-            self.messages.append((mav.MAV_SEVERITY_INFO, f"Set groundspeed {int(speed)}"))
+                self.messages.append((mc.MAV_SEVERITY_INFO, f"Set airspeed {int(speed)} m/s"))
+                return mc.MAV_RESULT_ACCEPTED
+        elif kind == mc.SPEED_TYPE_GROUNDSPEED and math.isfinite(speed):
+            self.messages.append((mc.MAV_SEVERITY_INFO, f"Set groundspeed {int(speed)}"))
             self.params.set("MIN_GROUNDSPEED", speed)
-            return mav.MAV_RESULT_ACCEPTED
+            return mc.MAV_RESULT_ACCEPTED
         if 0.0 < throttle <= 100.0:
-            return mav.MAV_RESULT_ACCEPTED  # a throttle change: nothing to model
-        return mav.MAV_RESULT_FAILED
+            return mc.MAV_RESULT_ACCEPTED  # a throttle change: nothing to model
+        return mc.MAV_RESULT_FAILED
 
     def _fence_enable(self, action: float) -> int:
         """``GCS_MAVLINK::handle_command_do_fence_enable()``: 0 disable, 1 enable, 2 the
         floor off. (ArduPilot does not save this to FENCE_ENABLE; the sim sets it.)"""
         if action in (0.0, 1.0):
             self.params.set("FENCE_ENABLE", action)
-            return mav.MAV_RESULT_ACCEPTED
+            return mc.MAV_RESULT_ACCEPTED
         if action == 2.0:
             self.fence.disable_floor()
-            return mav.MAV_RESULT_ACCEPTED
-        return mav.MAV_RESULT_FAILED
+            return mc.MAV_RESULT_ACCEPTED
+        return mc.MAV_RESULT_FAILED
 
     def _arm_disarm(self, arm: float, force: float) -> int:
         if arm == 1.0:
             self.armed = True
-            return mav.MAV_RESULT_ACCEPTED
+            return mc.MAV_RESULT_ACCEPTED
         if arm == 0.0:
             if force != FORCE_DISARM_MAGIC:
-                return mav.MAV_RESULT_FAILED  # flying: ArduPlane refuses an unforced disarm
+                return mc.MAV_RESULT_FAILED  # flying: ArduPlane refuses an unforced disarm
             self.armed = False
-            return mav.MAV_RESULT_ACCEPTED
-        return mav.MAV_RESULT_DENIED
+            return mc.MAV_RESULT_ACCEPTED
+        return mc.MAV_RESULT_DENIED

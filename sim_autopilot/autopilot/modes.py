@@ -52,7 +52,7 @@ from typing import Any
 
 from companion.frames import LocalFrame
 from companion.maths.models import clamp
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink.messages import quaternion_bank
 from sim_autopilot.autopilot.commands import GuidedCommands
 from sim_autopilot.autopilot.fence import SimFence, fence_names
@@ -74,13 +74,13 @@ from sim_autopilot.autopilot.params import (
 )
 
 #: Modes in which the autopilot flies to a point and circles it.
-NAVIGATING_MODES = frozenset({mav.PLANE_MODE_LOITER, mav.PLANE_MODE_RTL, mav.PLANE_MODE_GUIDED})
+NAVIGATING_MODES = frozenset({mc.PLANE_MODE_LOITER, mc.PLANE_MODE_RTL, mc.PLANE_MODE_GUIDED})
 #: Modes in which the sim holds the wings level.
 LEVEL_MODES = frozenset(
-    {mav.PLANE_MODE_MANUAL, mav.PLANE_MODE_STABILIZE, mav.PLANE_MODE_FBWA,
-     mav.PLANE_MODE_FBWB, mav.PLANE_MODE_CRUISE}
+    {mc.PLANE_MODE_MANUAL, mc.PLANE_MODE_STABILIZE, mc.PLANE_MODE_FBWA,
+     mc.PLANE_MODE_FBWB, mc.PLANE_MODE_CRUISE}
 )
-KNOWN_MODES = NAVIGATING_MODES | LEVEL_MODES | {mav.PLANE_MODE_AUTO, mav.PLANE_MODE_CIRCLE}
+KNOWN_MODES = NAVIGATING_MODES | LEVEL_MODES | {mc.PLANE_MODE_AUTO, mc.PLANE_MODE_CIRCLE}
 #: ``ModeReason`` values the machine tells apart (libraries/AP_Vehicle/ModeReason.h).
 REASON_INITIALISED = "INITIALISED"
 REASON_GCS_COMMAND = "GCS_COMMAND"
@@ -149,9 +149,9 @@ class GuidedModeMachine(GuidedCommands):
         self.params = params if params is not None else autopilot_params()
         self.frame = frame if frame is not None else LocalFrame(0.0, 0.0, 0.0)
         self.fence = SimFence(self.params)
-        self.mode = mav.PLANE_MODE_GUIDED
+        self.mode = mc.PLANE_MODE_GUIDED
         self.mode_reason = REASON_INITIALISED
-        self.previous_mode = mav.PLANE_MODE_GUIDED
+        self.previous_mode = mc.PLANE_MODE_GUIDED
         self.armed = True
         self.failsafe: str | None = None  # a failsafe's name while one is active
         self.rejected: Counter[str] = Counter()
@@ -204,7 +204,7 @@ class GuidedModeMachine(GuidedCommands):
 
     def set_attitude_target(self, fields: Any, now: float) -> bool:
         """Apply a SET_ATTITUDE_TARGET; False (and counted) when ArduPlane would ignore it."""
-        if self.mode != mav.PLANE_MODE_GUIDED:
+        if self.mode != mc.PLANE_MODE_GUIDED:
             self.rejected["attitude_not_guided"] += 1
             return False
         if not forces_roll(int(fields.get("type_mask", 0xFF))):
@@ -235,9 +235,9 @@ class GuidedModeMachine(GuidedCommands):
             self._tick(now, state)
         navigating = False
         bank = 0.0
-        if self.mode == mav.PLANE_MODE_GUIDED:
+        if self.mode == mc.PLANE_MODE_GUIDED:
             if self._forced_roll is not None and now - self._forced_roll_time >= (
-                mav.GUIDED_FORCED_ROLL_TIMEOUT_S
+                mc.GUIDED_FORCED_ROLL_TIMEOUT_S
             ):
                 self._forced_roll = None
                 self.guided_timeouts += 1
@@ -248,7 +248,7 @@ class GuidedModeMachine(GuidedCommands):
                 bank, navigating = self._nav_bank, self.guided_heading is None
         elif self.mode in NAVIGATING_MODES:
             bank, navigating = self._nav_bank, True
-        elif self.mode == mav.PLANE_MODE_CIRCLE:
+        elif self.mode == mc.PLANE_MODE_CIRCLE:
             bank = self.limits.roll_limit / 3.0
         lim = self.limits
         bank = clamp(bank, -lim.roll_limit, lim.roll_limit)
@@ -263,19 +263,19 @@ class GuidedModeMachine(GuidedCommands):
         """Sim time at which :meth:`update`'s answer changes by itself: the forced roll's
         expiry, and the 10 Hz navigation and fence ticks while they are running."""
         events = [math.inf]
-        if self.mode == mav.PLANE_MODE_GUIDED and self._forced_roll is not None:
-            events.append(self._forced_roll_time + mav.GUIDED_FORCED_ROLL_TIMEOUT_S)
+        if self.mode == mc.PLANE_MODE_GUIDED and self._forced_roll is not None:
+            events.append(self._forced_roll_time + mc.GUIDED_FORCED_ROLL_TIMEOUT_S)
         if self._next_tick is not None and self._ticking():
             events.append(self._next_tick)
         return min(events)
 
     @property
     def mode_name(self) -> str:
-        return mav.PLANE_MODE_NAMES.get(self.mode, f"MODE{self.mode}")
+        return mc.PLANE_MODE_NAMES.get(self.mode, f"MODE{self.mode}")
 
     @property
     def forced_roll_active(self) -> bool:
-        return self.mode == mav.PLANE_MODE_GUIDED and self._forced_roll is not None
+        return self.mode == mc.PLANE_MODE_GUIDED and self._forced_roll is not None
 
     def loiter_point(self) -> LoiterPoint | None:
         """Where the autopilot's own navigation goes: ``next_WP_loc`` with the radius and
@@ -283,9 +283,9 @@ class GuidedModeMachine(GuidedCommands):
         wp = self.waypoint
         if wp is None:
             return None
-        radius = self.guided_radius if self.mode == mav.PLANE_MODE_GUIDED else 0.0
+        radius = self.guided_radius if self.mode == mc.PLANE_MODE_GUIDED else 0.0
         direction = self.loiter_direction
-        if self.mode == mav.PLANE_MODE_RTL and abs(self.p("RTL_RADIUS")) > 1.0:
+        if self.mode == mc.PLANE_MODE_RTL and abs(self.p("RTL_RADIUS")) > 1.0:
             radius = self.p("RTL_RADIUS")
             direction = -1 if radius < 0 else 1
         if abs(radius) > 1.0:
@@ -300,7 +300,7 @@ class GuidedModeMachine(GuidedCommands):
         """The altitude (m above home) the autopilot is asked to fly at: the guided
         waypoint's, or GUIDED_CHANGE_ALTITUDE's target (the airframe itself holds its
         altitude: model (1) is planar)."""
-        if self.mode == mav.PLANE_MODE_GUIDED and self.guided_altitude is not None:
+        if self.mode == mc.PLANE_MODE_GUIDED and self.guided_altitude is not None:
             return self.guided_altitude[0]
         if self.waypoint is not None:
             return self.waypoint.altitude
@@ -311,15 +311,15 @@ class GuidedModeMachine(GuidedCommands):
         CRITICAL while ``any_failsafe_triggered()`` (RC, GCS, battery, ADS-B failsafes;
         a fence breach is not one of them), ACTIVE while flying, STANDBY disarmed."""
         if self.failsafe is not None:
-            return mav.MAV_STATE_CRITICAL
-        return mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY
+            return mc.MAV_STATE_CRITICAL
+        return mc.MAV_STATE_ACTIVE if self.armed else mc.MAV_STATE_STANDBY
 
     # -- the 10 Hz loop: navigate() and fence_check() ---------------------------------
 
     def _ticking(self) -> bool:
         own_nav = self.mode in NAVIGATING_MODES and not self.forced_roll_active
         return own_nav or bool(self.fence.enabled()) or (
-            self.mode == mav.PLANE_MODE_GUIDED and self.quadplane_guided)
+            self.mode == mc.PLANE_MODE_GUIDED and self.quadplane_guided)
 
     def _tick(self, now: float, state: NavState) -> None:
         """What ArduPlane's 10 Hz tasks do: ``fence_check()`` and ``navigate()``."""
@@ -335,9 +335,9 @@ class GuidedModeMachine(GuidedCommands):
             return
         if not self.loiter_reached and point.distance(state) <= point.radius:
             self.loiter_reached = True  # update_loiter(): reached_loiter_target()
-        if self.loiter_reached and self.mode == mav.PLANE_MODE_GUIDED and self.quadplane_guided:
+        if self.loiter_reached and self.mode == mc.PLANE_MODE_GUIDED and self.quadplane_guided:
             self.vtol_loiter = True
-        heading = self.heading_bank(state) if self.mode == mav.PLANE_MODE_GUIDED else None
+        heading = self.heading_bank(state) if self.mode == mc.PLANE_MODE_GUIDED else None
         self._nav_bank = loiter_bank(state, point) if heading is None else heading
 
     def fence_check(self, now: float, state: NavState) -> None:
@@ -350,24 +350,24 @@ class GuidedModeMachine(GuidedCommands):
         if not fence.enabled():
             if (fence.action in _FENCE_ACTIONS_WITH_MODE
                     and self.mode_reason == REASON_FENCE_BREACHED
-                    and self.mode == mav.PLANE_MODE_GUIDED):
+                    and self.mode == mc.PLANE_MODE_GUIDED):
                 self._enter_mode(self.previous_mode, now, REASON_FENCE_RETURN_PREVIOUS_MODE)
             return
         if not self.armed or self.mode_reason == REASON_FENCE_BREACHED:
             return  # in_fence_recovery(): triggered already
         if new:
-            self.messages.append((mav.MAV_SEVERITY_NOTICE, f"{fence_names(new)} breached"))
+            self.messages.append((mc.MAV_SEVERITY_NOTICE, f"{fence_names(new)} breached"))
             action = fence.action
             if action in (FENCE_ACTION_RTL, FENCE_ACTION_AUTOLAND_OR_RTL):
-                self._enter_mode(mav.PLANE_MODE_RTL, now, REASON_FENCE_BREACHED)
+                self._enter_mode(mc.PLANE_MODE_RTL, now, REASON_FENCE_BREACHED)
             elif action in (FENCE_ACTION_GUIDED, FENCE_ACTION_GUIDED_THR_PASS):
-                self._enter_mode(mav.PLANE_MODE_GUIDED, now, REASON_FENCE_BREACHED)
+                self._enter_mode(mc.PLANE_MODE_GUIDED, now, REASON_FENCE_BREACHED)
                 north, east, alt = fence.return_point()
                 self.set_guided_wp(Waypoint(north, east, alt))
                 self.throttle_passthru = action == FENCE_ACTION_GUIDED_THR_PASS
             # Other values (2-5: Copter's and Rover's actions) are report only on Plane.
         elif orig and not fence.breaches:
-            self.messages.append((mav.MAV_SEVERITY_NOTICE, "Fence breach cleared"))
+            self.messages.append((mc.MAV_SEVERITY_NOTICE, "Fence breach cleared"))
 
     # -- modes ----------------------------------------------------------------------
 
@@ -386,14 +386,14 @@ class GuidedModeMachine(GuidedCommands):
 
     def _do_set_mode(self, base_mode: int, custom_mode: int, now: float) -> int:
         """``GCS_MAVLINK::_set_mode_common()`` then ``Plane::set_mode()``."""
-        if not base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            if base_mode == mav.MAV_MODE_FLAG_SAFETY_ARMED:  # MAV_MODE_FLAG_DECODE_POSITION_SAFETY
-                return mav.MAV_RESULT_ACCEPTED if custom_mode in (0, 1) else mav.MAV_RESULT_DENIED
-            return mav.MAV_RESULT_DENIED
+        if not base_mode & mc.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            if base_mode == mc.MAV_MODE_FLAG_SAFETY_ARMED:  # MAV_MODE_FLAG_DECODE_POSITION_SAFETY
+                return mc.MAV_RESULT_ACCEPTED if custom_mode in (0, 1) else mc.MAV_RESULT_DENIED
+            return mc.MAV_RESULT_DENIED
         if custom_mode not in KNOWN_MODES:
-            return mav.MAV_RESULT_FAILED
+            return mc.MAV_RESULT_FAILED
         self._enter_mode(custom_mode, now, REASON_GCS_COMMAND)
-        return mav.MAV_RESULT_ACCEPTED
+        return mc.MAV_RESULT_ACCEPTED
 
     def _enter_mode(self, mode: int, now: float, reason: str) -> None:
         """``Plane::set_mode()`` + ``Mode::enter()`` + the mode's ``_enter()``."""
@@ -411,13 +411,13 @@ class GuidedModeMachine(GuidedCommands):
         self._reset_demands()
         here = self.state
         if here is not None:
-            if mode in (mav.PLANE_MODE_GUIDED, mav.PLANE_MODE_LOITER):
+            if mode in (mc.PLANE_MODE_GUIDED, mc.PLANE_MODE_LOITER):
                 self.set_guided_wp(Waypoint(here.north, here.east, here.altitude))
-            elif mode == mav.PLANE_MODE_RTL:
+            elif mode == mc.PLANE_MODE_RTL:
                 alt = self.p("RTL_ALTITUDE")
                 self.set_guided_wp(Waypoint(0.0, 0.0, here.altitude if alt < 0 else alt))
-        if mode == mav.PLANE_MODE_AUTO:  # no mission: AP_Mission completes at once
-            self.messages.append((mav.MAV_SEVERITY_INFO, "Mission complete, changing mode to RTL"))
-            self._enter_mode(mav.PLANE_MODE_RTL, now, REASON_MISSION_END)
+        if mode == mc.PLANE_MODE_AUTO:  # no mission: AP_Mission completes at once
+            self.messages.append((mc.MAV_SEVERITY_INFO, "Mission complete, changing mode to RTL"))
+            self._enter_mode(mc.PLANE_MODE_RTL, now, REASON_MISSION_END)
             return
         self._tick_soon()

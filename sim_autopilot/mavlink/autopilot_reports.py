@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink import messages as wire
 from sim_autopilot.autopilot.modes import GuidedModeMachine
 from sim_autopilot.world.world import World
@@ -19,18 +19,18 @@ from sim_autopilot.world.world import World
 #: Version reported in AUTOPILOT_VERSION: 4.5.0 "official" (FIRMWARE_VERSION_TYPE 255).
 FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | 255
 CAPABILITIES = (
-    mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-    | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-    | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    | mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-    | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-    | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    mc.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mc.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mc.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mc.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | mc.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mc.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
 )
 _SENSORS = (
-    mav.MAV_SYS_STATUS_SENSOR_3D_GYRO
-    | mav.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
-    | mav.MAV_SYS_STATUS_SENSOR_GPS
-    | mav.MAV_SYS_STATUS_AHRS
+    mc.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mc.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
+    | mc.MAV_SYS_STATUS_SENSOR_GPS
+    | mc.MAV_SYS_STATUS_AHRS
 )
 
 
@@ -57,7 +57,7 @@ def wind_fields(world: World) -> dict[str, Any]:
 def sys_status(modes: GuidedModeMachine) -> dict[str, Any]:
     """SYS_STATUS; the geofence bit as ``AC_Fence::sys_status_present / _enabled / _failed``."""
     present, enabled, healthy = modes.fence.sys_status()
-    fence_bit = mav.MAV_SYS_STATUS_GEOFENCE
+    fence_bit = mc.MAV_SYS_STATUS_GEOFENCE
     return {
         "onboard_control_sensors_present": _SENSORS | (fence_bit if present else 0),
         "onboard_control_sensors_enabled": _SENSORS | (fence_bit if enabled else 0),
@@ -130,7 +130,7 @@ def nav_controller_output(world: World, modes: GuidedModeMachine,
     demand, bearing and distance to ``next_WP_loc``, altitude error to the demanded
     altitude, cross-track error = distance off the loiter circle. None in MANUAL."""
     point = modes.loiter_point()
-    if modes.mode == mav.PLANE_MODE_MANUAL or point is None:
+    if modes.mode == mc.PLANE_MODE_MANUAL or point is None:
         return None
     uav = world.uav
     dn, de = point.north - uav.north, point.east - uav.east
@@ -150,7 +150,7 @@ def position_target(world: World, modes: GuidedModeMachine, time_boot_ms: int
     """POSITION_TARGET_GLOBAL_INT of ``next_WP_loc``, as
     ``GCS_MAVLINK_Plane::get_target_location()`` gives it."""
     wp = modes.waypoint
-    if modes.mode == mav.PLANE_MODE_MANUAL or wp is None:
+    if modes.mode == mc.PLANE_MODE_MANUAL or wp is None:
         return None
     frame = world.scenario.origin.frame
     lat, lon, alt = frame.to_geodetic(wp.north, wp.east, -wp.altitude)

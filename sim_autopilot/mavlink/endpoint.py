@@ -28,7 +28,7 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink import messages as wire
 from companion.mavlink.message import Message
 from companion.mavlink.transports.base import Link
@@ -119,20 +119,20 @@ class SimEndpoint:
         """HEARTBEAT as ArduPlane fills it (``GCS_MAVLINK_Plane::base_mode()``,
         ``vehicle_system_status()``)."""
         m = self.modes
-        base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if m.mode == mav.PLANE_MODE_MANUAL:
-            base |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-        elif m.mode in (mav.PLANE_MODE_STABILIZE, mav.PLANE_MODE_FBWA, mav.PLANE_MODE_FBWB,
-                        mav.PLANE_MODE_CRUISE):
-            base |= mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+        base = mc.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if m.mode == mc.PLANE_MODE_MANUAL:
+            base |= mc.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        elif m.mode in (mc.PLANE_MODE_STABILIZE, mc.PLANE_MODE_FBWA, mc.PLANE_MODE_FBWB,
+                        mc.PLANE_MODE_CRUISE):
+            base |= mc.MAV_MODE_FLAG_STABILIZE_ENABLED
         else:
-            base |= mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+            base |= mc.MAV_MODE_FLAG_GUIDED_ENABLED | mc.MAV_MODE_FLAG_STABILIZE_ENABLED
         if m.armed:
-            base |= mav.MAV_MODE_FLAG_SAFETY_ARMED
+            base |= mc.MAV_MODE_FLAG_SAFETY_ARMED
         self.link.send(
             "HEARTBEAT",
-            type=mav.MAV_TYPE_FIXED_WING,
-            autopilot=mav.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            type=mc.MAV_TYPE_FIXED_WING,
+            autopilot=mc.MAV_AUTOPILOT_ARDUPILOTMEGA,
             base_mode=base,
             custom_mode=m.mode,
             system_status=m.system_status(),
@@ -163,15 +163,15 @@ class SimEndpoint:
             self._breaches_seen = count
             if self.now - self._last_breach_push >= _BREACH_NOTIFY_S:
                 self._last_breach_push = self.now
-                self.send_message(mav.MSG_ID_FENCE_STATUS)
+                self.send_message(mc.MSG_ID_FENCE_STATUS)
 
     def send_message(self, msg_id: int) -> bool:
         """Send one message by id if this endpoint can produce it (now)."""
         fields: dict[str, Any] | None
-        if msg_id == mav.MSG_ID_GLOBAL_POSITION_INT:
+        if msg_id == mc.MSG_ID_GLOBAL_POSITION_INT:
             self.publish_position()
             return True
-        if msg_id == mav.MSG_ID_HEARTBEAT:
+        if msg_id == mc.MSG_ID_HEARTBEAT:
             self.send_heartbeat()
             return True
         builder = self._builders.get(msg_id)
@@ -192,14 +192,14 @@ class SimEndpoint:
         return wire.vfr_hud(self.world.uav, report.airspeed(self.world), self.altitude)
 
     _builders: ClassVar[dict[int, Callable[[SimEndpoint], dict[str, Any] | None]]] = {
-        mav.MSG_ID_ATTITUDE: _attitude,
-        mav.MSG_ID_VFR_HUD: _vfr_hud,
-        mav.MSG_ID_SYS_STATUS: lambda ep: report.sys_status(ep.modes),
-        mav.MSG_ID_GPS_RAW_INT: lambda ep: report.gps_raw_int(ep.world, ep.now, ep.altitude),
-        mav.MSG_ID_HOME_POSITION: lambda ep: report.home_position(ep.world, ep.now),
-        mav.MSG_ID_AUTOPILOT_VERSION: lambda ep: report.autopilot_version(ep.system_id),
-        mav.MSG_ID_FENCE_STATUS: lambda ep: report.fence_status(ep.modes),
-        mav.MSG_ID_WIND: lambda ep: report.wind_fields(ep.world),
+        mc.MSG_ID_ATTITUDE: _attitude,
+        mc.MSG_ID_VFR_HUD: _vfr_hud,
+        mc.MSG_ID_SYS_STATUS: lambda ep: report.sys_status(ep.modes),
+        mc.MSG_ID_GPS_RAW_INT: lambda ep: report.gps_raw_int(ep.world, ep.now, ep.altitude),
+        mc.MSG_ID_HOME_POSITION: lambda ep: report.home_position(ep.world, ep.now),
+        mc.MSG_ID_AUTOPILOT_VERSION: lambda ep: report.autopilot_version(ep.system_id),
+        mc.MSG_ID_FENCE_STATUS: lambda ep: report.fence_status(ep.modes),
+        mc.MSG_ID_WIND: lambda ep: report.wind_fields(ep.world),
         MSG_ID_NAV_CONTROLLER_OUTPUT:
             lambda ep: report.nav_controller_output(ep.world, ep.modes, ep.altitude),
         MSG_ID_POSITION_TARGET_GLOBAL_INT:
@@ -230,7 +230,7 @@ class SimEndpoint:
         if not self._radar_on:
             return
         self.link.send_as(
-            mav.RADAR_COMPONENT_ID,
+            mc.RADAR_COMPONENT_ID,
             "RADAR_TARGET_MEASUREMENT",
             **wire.radar_target_measurement(measurement),
         )
@@ -239,7 +239,7 @@ class SimEndpoint:
         """NO_FLY_ZONE for each reported zone, from the obstacle-sensor component."""
         for zone in zones:
             self.link.send_as(
-                mav.OBSTACLE_SENSOR_COMPONENT_ID,
+                mc.OBSTACLE_SENSOR_COMPONENT_ID,
                 "NO_FLY_ZONE",
                 **wire.no_fly_zone(zone, self.frame, self.now),
             )
@@ -326,7 +326,7 @@ class SimEndpoint:
             params = [float(msg["param1"]), float(msg["param2"]), float(msg["param3"]),
                       float(msg["param4"]), int(msg["x"]), int(msg["y"]), float(msg["z"])]
         else:  # try_command_long_as_command_int()
-            frame = mav.MAV_FRAME_GLOBAL
+            frame = mc.MAV_FRAME_GLOBAL
             params = [float(msg[f"param{i}"]) for i in range(1, 8)]
             scale = 1e7 if command in LOCATION_COMMANDS else 1.0
             for i in (4, 5):
@@ -338,33 +338,33 @@ class SimEndpoint:
 
     def _command_result(self, command: int, p: list[float], frame: int) -> tuple[int, Any]:
         """MAV_RESULT of a command, and an optional action to run after the ACK."""
-        if command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+        if command == mc.MAV_CMD_SET_MESSAGE_INTERVAL:
             msg_id = int(p[0])
             result = self.streams.set_interval_us(msg_id, p[1])
-            if result != mav.MAV_RESULT_ACCEPTED:
-                self.modes.messages.append((mav.MAV_SEVERITY_INFO, no_ap_message_text(msg_id)))
+            if result != mc.MAV_RESULT_ACCEPTED:
+                self.modes.messages.append((mc.MAV_SEVERITY_INFO, no_ap_message_text(msg_id)))
             return result, None
-        if command == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
+        if command == mc.MAV_CMD_GET_MESSAGE_INTERVAL:
             # handle_command_get_message_interval(): 0 = not available, -1 = not streamed
             msg_id = int(p[0])
             if not 0 <= msg_id < 1 << 16:
-                return mav.MAV_RESULT_FAILED, None  # not a MAVLink message id
+                return mc.MAV_RESULT_FAILED, None  # not a MAVLink message id
             interval = self.streams.intervals.get(msg_id)
             us = -1 if interval is None else round(interval * 1e6)
             if msg_id not in ARDUPILOT_STREAMABLE:
                 us = 0
-            return mav.MAV_RESULT_ACCEPTED, lambda: self.link.send(
+            return mc.MAV_RESULT_ACCEPTED, lambda: self.link.send(
                 "MESSAGE_INTERVAL", message_id=msg_id, interval_us=us
             )
-        if command == mav.MAV_CMD_REQUEST_MESSAGE:  # handle_command_request_message()
+        if command == mc.MAV_CMD_REQUEST_MESSAGE:  # handle_command_request_message()
             msg_id = int(p[0])
             if msg_id not in ARDUPILOT_STREAMABLE:
-                return mav.MAV_RESULT_FAILED, None
-            return mav.MAV_RESULT_ACCEPTED, lambda: self.send_message(msg_id)
-        if command == mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            return mav.MAV_RESULT_ACCEPTED, lambda: self.send_message(mav.MSG_ID_AUTOPILOT_VERSION)
-        if command == mav.MAV_CMD_GET_HOME_POSITION:
-            return mav.MAV_RESULT_ACCEPTED, lambda: self.send_message(mav.MSG_ID_HOME_POSITION)
+                return mc.MAV_RESULT_FAILED, None
+            return mc.MAV_RESULT_ACCEPTED, lambda: self.send_message(msg_id)
+        if command == mc.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            return mc.MAV_RESULT_ACCEPTED, lambda: self.send_message(mc.MSG_ID_AUTOPILOT_VERSION)
+        if command == mc.MAV_CMD_GET_HOME_POSITION:
+            return mc.MAV_RESULT_ACCEPTED, lambda: self.send_message(mc.MSG_ID_HOME_POSITION)
         return self.modes.command(command, p, self.now, frame), None
 
     def _on_request_data_stream(self, msg: Message) -> None:
@@ -373,7 +373,7 @@ class SimEndpoint:
         stream = int(msg["req_stream_id"])
         rate = float(msg["req_message_rate"])
         start = int(msg["start_stop"])
-        groups = DATA_STREAM_GROUPS.values() if stream == mav.MAV_DATA_STREAM_ALL else (
+        groups = DATA_STREAM_GROUPS.values() if stream == mc.MAV_DATA_STREAM_ALL else (
             [DATA_STREAM_GROUPS[stream]] if stream in DATA_STREAM_GROUPS else []
         )
         for group in groups:
@@ -385,7 +385,7 @@ class SimEndpoint:
             return
         result = self.modes.set_mode(int(msg["base_mode"]), int(msg["custom_mode"]), self.now)
         # ArduPilot acknowledges SET_MODE with a COMMAND_ACK whose command is the message id.
-        self._ack(msg, mav.MSG_ID_SET_MODE, result)
+        self._ack(msg, mc.MSG_ID_SET_MODE, result)
 
     # -- parameters -----------------------------------------------------------------
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 from typing import Any
 
 from companion.frames import LocalFrame
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink.fence import POLYGON_VERTEX_EXCLUSION, POLYGON_VERTEX_INCLUSION
 from companion.mavlink.message import Message
 from companion.mavlink.messages import deg_e7, f32, from_deg_e7
@@ -49,7 +49,7 @@ exclusion_circles = fence_shapes
 
 def _item(command: int, lat: float, lon: float, param1: float) -> dict[str, Any]:
     return {
-        "frame": mav.MAV_FRAME_GLOBAL,
+        "frame": mc.MAV_FRAME_GLOBAL,
         "command": command,
         "current": 0,
         "autocontinue": 0,
@@ -69,7 +69,7 @@ def fence_items(zones: list[Zone], frame: LocalFrame) -> list[dict[str, Any]]:
     for zone in static_zones(zones):
         if zone.kind != "polygon":
             lat, lon, _ = frame.to_geodetic(zone.north, zone.east)
-            items.append(_item(mav.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, lat, lon,
+            items.append(_item(mc.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, lat, lon,
                                f32(zone.r_nofly)))
             continue
         command = (POLYGON_VERTEX_INCLUSION if zone.inclusion
@@ -92,9 +92,9 @@ class MissionServer:
         self.items = items
 
     def _list(self, mission_type: int) -> list[dict[str, Any]] | None:
-        if mission_type == mav.MAV_MISSION_TYPE_FENCE:
+        if mission_type == mc.MAV_MISSION_TYPE_FENCE:
             return self.items
-        if mission_type in (mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_RALLY):
+        if mission_type in (mc.MAV_MISSION_TYPE_MISSION, mc.MAV_MISSION_TYPE_RALLY):
             return []
         return None
 
@@ -102,12 +102,12 @@ class MissionServer:
         """One of :data:`HANDLED`, already addressed to this vehicle."""
         mission_type = int(msg.get("mission_type", 0))
         if msg.name in ("MISSION_COUNT", "MISSION_CLEAR_ALL"):
-            self._ack(msg, mav.MAV_MISSION_UNSUPPORTED, mission_type)
+            self._ack(msg, mc.MAV_MISSION_UNSUPPORTED, mission_type)
             return
         items = self._list(mission_type)
         if msg.name == "MISSION_REQUEST_LIST":
             if items is None:
-                self._ack(msg, mav.MAV_MISSION_UNSUPPORTED, mission_type)
+                self._ack(msg, mc.MAV_MISSION_UNSUPPORTED, mission_type)
                 return
             self.link.send("MISSION_COUNT", target_system=msg.src_system,
                            target_component=msg.src_component, count=len(items),
@@ -115,7 +115,7 @@ class MissionServer:
             return
         seq = int(msg["seq"])
         if items is None or not 0 <= seq < len(items):
-            self._ack(msg, mav.MAV_MISSION_INVALID_SEQUENCE, mission_type)
+            self._ack(msg, mc.MAV_MISSION_INVALID_SEQUENCE, mission_type)
             return
         item = dict(items[seq])
         name = "MISSION_ITEM_INT"

@@ -11,7 +11,7 @@ import bisect
 import math
 from collections import deque
 
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink.message import Message
 from companion.mavlink.messages import follow_target_position
 from sim_autopilot.world.world import World
@@ -71,15 +71,15 @@ class CompanionReports:
     def observe(self, msg: Message) -> None:
         if msg.name == "STATUSTEXT":
             text = str(msg.get("text", "")).strip()
-            if text.startswith(mav.STATUSTEXT_POLICY_PREFIX):
-                self.policy = text[len(mav.STATUSTEXT_POLICY_PREFIX):].strip() or None
+            if text.startswith(mc.STATUSTEXT_POLICY_PREFIX):
+                self.policy = text[len(mc.STATUSTEXT_POLICY_PREFIX):].strip() or None
         elif msg.name == "NAMED_VALUE_FLOAT":
             name, value = str(msg.get("name", "")), float(msg.get("value", math.nan))
             if not math.isfinite(value):
                 return
-            if name == mav.NAMED_VALUE_DECISION_TIME:
+            if name == mc.NAMED_VALUE_DECISION_TIME:
                 self._world.metrics.decision_times.append(value)
-            elif name == mav.NAMED_VALUE_INFO_GAIN:
+            elif name == mc.NAMED_VALUE_INFO_GAIN:
                 self.info_gains.append(value)
         elif msg.name == "FOLLOW_TARGET":
             self.estimates_received += 1

@@ -16,33 +16,33 @@
 
 from __future__ import annotations
 
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 
 MSG_ID_NAV_CONTROLLER_OUTPUT = 62
 MSG_ID_POSITION_TARGET_GLOBAL_INT = 87
 
 #: Default stream intervals (s, autopilot time); what ArduPilot SITL streams at 4 Hz / 1 Hz.
 DEFAULT_INTERVALS: dict[int, float] = {
-    mav.MSG_ID_GLOBAL_POSITION_INT: 0.25,
-    mav.MSG_ID_ATTITUDE: 0.25,
-    mav.MSG_ID_VFR_HUD: 0.25,
-    mav.MSG_ID_SYS_STATUS: 1.0,
-    mav.MSG_ID_GPS_RAW_INT: 1.0,
+    mc.MSG_ID_GLOBAL_POSITION_INT: 0.25,
+    mc.MSG_ID_ATTITUDE: 0.25,
+    mc.MSG_ID_VFR_HUD: 0.25,
+    mc.MSG_ID_SYS_STATUS: 1.0,
+    mc.MSG_ID_GPS_RAW_INT: 1.0,
 }
 #: Messages the sim can stream or send on request, by id.
 STREAM_NAMES: dict[int, str] = {
-    mav.MSG_ID_HEARTBEAT: "HEARTBEAT",
-    mav.MSG_ID_SYS_STATUS: "SYS_STATUS",
-    mav.MSG_ID_GPS_RAW_INT: "GPS_RAW_INT",
-    mav.MSG_ID_ATTITUDE: "ATTITUDE",
-    mav.MSG_ID_GLOBAL_POSITION_INT: "GLOBAL_POSITION_INT",
+    mc.MSG_ID_HEARTBEAT: "HEARTBEAT",
+    mc.MSG_ID_SYS_STATUS: "SYS_STATUS",
+    mc.MSG_ID_GPS_RAW_INT: "GPS_RAW_INT",
+    mc.MSG_ID_ATTITUDE: "ATTITUDE",
+    mc.MSG_ID_GLOBAL_POSITION_INT: "GLOBAL_POSITION_INT",
     MSG_ID_NAV_CONTROLLER_OUTPUT: "NAV_CONTROLLER_OUTPUT",
-    mav.MSG_ID_VFR_HUD: "VFR_HUD",
+    mc.MSG_ID_VFR_HUD: "VFR_HUD",
     MSG_ID_POSITION_TARGET_GLOBAL_INT: "POSITION_TARGET_GLOBAL_INT",
-    mav.MSG_ID_AUTOPILOT_VERSION: "AUTOPILOT_VERSION",
-    mav.MSG_ID_FENCE_STATUS: "FENCE_STATUS",
-    mav.MSG_ID_WIND: "WIND",
-    mav.MSG_ID_HOME_POSITION: "HOME_POSITION",
+    mc.MSG_ID_AUTOPILOT_VERSION: "AUTOPILOT_VERSION",
+    mc.MSG_ID_FENCE_STATUS: "FENCE_STATUS",
+    mc.MSG_ID_WIND: "WIND",
+    mc.MSG_ID_HOME_POSITION: "HOME_POSITION",
 }
 #: Every MAVLink id ``mavlink_id_to_ap_message_id()`` maps (its build-dependent entries
 #: included): HEARTBEAT, ATTITUDE, ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, HOME_POSITION,
@@ -66,13 +66,13 @@ ARDUPILOT_STREAMABLE: frozenset[int] = frozenset({
 })
 #: REQUEST_DATA_STREAM groups (ArduPlane's STREAM_*_msgs), what the sim produces of them.
 DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
-    mav.MAV_DATA_STREAM_EXTENDED_STATUS: (
-        mav.MSG_ID_SYS_STATUS, mav.MSG_ID_GPS_RAW_INT, MSG_ID_NAV_CONTROLLER_OUTPUT,
-        mav.MSG_ID_FENCE_STATUS, MSG_ID_POSITION_TARGET_GLOBAL_INT),
-    mav.MAV_DATA_STREAM_POSITION: (mav.MSG_ID_GLOBAL_POSITION_INT,),
-    mav.MAV_DATA_STREAM_EXTRA1: (mav.MSG_ID_ATTITUDE,),
-    mav.MAV_DATA_STREAM_EXTRA2: (mav.MSG_ID_VFR_HUD,),
-    mav.MAV_DATA_STREAM_EXTRA3: (mav.MSG_ID_WIND,),
+    mc.MAV_DATA_STREAM_EXTENDED_STATUS: (
+        mc.MSG_ID_SYS_STATUS, mc.MSG_ID_GPS_RAW_INT, MSG_ID_NAV_CONTROLLER_OUTPUT,
+        mc.MSG_ID_FENCE_STATUS, MSG_ID_POSITION_TARGET_GLOBAL_INT),
+    mc.MAV_DATA_STREAM_POSITION: (mc.MSG_ID_GLOBAL_POSITION_INT,),
+    mc.MAV_DATA_STREAM_EXTRA1: (mc.MSG_ID_ATTITUDE,),
+    mc.MAV_DATA_STREAM_EXTRA2: (mc.MSG_ID_VFR_HUD,),
+    mc.MAV_DATA_STREAM_EXTRA3: (mc.MSG_ID_WIND,),
 }
 
 
@@ -105,7 +105,7 @@ class StreamScheduler:
     def set_interval_us(self, msg_id: int, interval_us: float) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL: ``GCS_MAVLINK::set_message_interval()``'s result."""
         if msg_id not in ARDUPILOT_STREAMABLE:
-            return mav.MAV_RESULT_FAILED
+            return mc.MAV_RESULT_FAILED
         us = int(interval_us)
         if us == 0:
             self.reset(msg_id)
@@ -113,7 +113,7 @@ class StreamScheduler:
             self.set_interval(msg_id, None)
         else:
             self.set_interval(msg_id, min(max(us, 1000), 60_000_000) * 1e-6)
-        return mav.MAV_RESULT_ACCEPTED
+        return mc.MAV_RESULT_ACCEPTED
 
     def due(self, now: float) -> list[int]:
         """Ids due at ``now`` (each at most once per call), in a fixed order."""

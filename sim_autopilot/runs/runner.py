@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.errors import ConfigError, GuidanceError
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink.message import Message
 from companion.mavlink.transports.base import Link
 from companion.types import RadarMeasurement, Zone
@@ -109,7 +109,7 @@ class _LockstepPublisher:
         self._endpoint.publish_zones(zones)
 
     def publish_position(self) -> None:
-        self._endpoint.poll_streams(skip=frozenset({mav.MSG_ID_GLOBAL_POSITION_INT}))
+        self._endpoint.poll_streams(skip=frozenset({mc.MSG_ID_GLOBAL_POSITION_INT}))
         self._runner.await_stamp(self._endpoint.time_boot_ms)
         self._endpoint.publish_position()
 
@@ -264,7 +264,7 @@ class SimRunner:
                 log.warning("link closed: %s", exc)
                 return
             self._heard_companion.set()
-            if msg.name == "COMMAND_INT" and msg.get("command") == mav.MAV_CMD_GUIDED_CHANGE_SPEED:
+            if msg.name == "COMMAND_INT" and msg.get("command") == mc.MAV_CMD_GUIDED_CHANGE_SPEED:
                 self.max_airspeed_cmd = max(self.max_airspeed_cmd, float(msg.get("param2", 0.0)))
             if msg.name == "SET_ATTITUDE_TARGET":
                 self._on_attitude_target(msg)
@@ -336,7 +336,7 @@ async def run_sim(
 
     opts = options or RunOptions()
     scn = scenario if isinstance(scenario, Scenario) else load_scenario(os.fspath(scenario))
-    link = await open_link(url, system_id, mav.MAV_COMP_ID_AUTOPILOT1, signing=signing,
+    link = await open_link(url, system_id, mc.MAV_COMP_ID_AUTOPILOT1, signing=signing,
                            tlog_path=tlog_path)
     try:
         runner = SimRunner(scn, seed, link, opts)

@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 import yaml
 
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink.message import Message
 from companion.mavlink.messages import attitude_target_fields, uav_state_from_global_position
 from companion.mavlink.transports import Link, VirtualBus
@@ -42,11 +42,11 @@ def test_heartbeat_says_fixed_wing_ardupilot_guided_armed(scenario: Scenario) ->
     rig = SimRig(scenario)
     rig.ep.send_heartbeat()
     (hb,) = rig.drain()
-    assert hb["type"] == mav.MAV_TYPE_FIXED_WING
-    assert hb["autopilot"] == mav.MAV_AUTOPILOT_ARDUPILOTMEGA
-    assert hb["custom_mode"] == mav.PLANE_MODE_GUIDED
-    assert hb["base_mode"] & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-    assert hb["base_mode"] & mav.MAV_MODE_FLAG_SAFETY_ARMED
+    assert hb["type"] == mc.MAV_TYPE_FIXED_WING
+    assert hb["autopilot"] == mc.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert hb["custom_mode"] == mc.PLANE_MODE_GUIDED
+    assert hb["base_mode"] & mc.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert hb["base_mode"] & mc.MAV_MODE_FLAG_SAFETY_ARMED
     assert hb.src_system == SYS and hb.src_component == 1
 
 
@@ -64,17 +64,17 @@ def test_default_streams_and_position_near_start(scenario: Scenario) -> None:
 
 def test_set_message_interval_changes_and_stops_streams(scenario: Scenario) -> None:
     rig = SimRig(scenario)
-    command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_GLOBAL_POSITION_INT, 100_000)
-    command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_ATTITUDE, -1)
-    command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 100_000)
+    command(rig, mc.MAV_CMD_SET_MESSAGE_INTERVAL, mc.MSG_ID_GLOBAL_POSITION_INT, 100_000)
+    command(rig, mc.MAV_CMD_SET_MESSAGE_INTERVAL, mc.MSG_ID_ATTITUDE, -1)
+    command(rig, mc.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 100_000)
     acks = [m for m in rig.drain() if m.name == "COMMAND_ACK"]
-    assert [a["result"] for a in acks] == [mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_ACCEPTED,
-                                          mav.MAV_RESULT_FAILED]
-    assert all(a["command"] == mav.MAV_CMD_SET_MESSAGE_INTERVAL for a in acks)
+    assert [a["result"] for a in acks] == [mc.MAV_RESULT_ACCEPTED, mc.MAV_RESULT_ACCEPTED,
+                                          mc.MAV_RESULT_FAILED]
+    assert all(a["command"] == mc.MAV_CMD_SET_MESSAGE_INTERVAL for a in acks)
     assert acks[0]["target_system"] == GCS[0] and acks[0]["target_component"] == GCS[1]
     msgs = names(rig.run_streams(1.0))
     assert msgs.count("GLOBAL_POSITION_INT") == 10 and "ATTITUDE" not in msgs
-    command(rig, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MSG_ID_ATTITUDE, 0)  # back to default
+    command(rig, mc.MAV_CMD_SET_MESSAGE_INTERVAL, mc.MSG_ID_ATTITUDE, 0)  # back to default
     rig.drain()
     assert names(rig.run_streams(1.0)).count("ATTITUDE") == 4
 
@@ -82,9 +82,9 @@ def test_set_message_interval_changes_and_stops_streams(scenario: Scenario) -> N
 def test_request_data_stream(scenario: Scenario) -> None:
     rig = SimRig(scenario)
     rig.tell("REQUEST_DATA_STREAM", target_system=SYS, target_component=1,
-             req_stream_id=mav.MAV_DATA_STREAM_POSITION, req_message_rate=2, start_stop=1)
+             req_stream_id=mc.MAV_DATA_STREAM_POSITION, req_message_rate=2, start_stop=1)
     rig.tell("REQUEST_DATA_STREAM", target_system=SYS, target_component=1,
-             req_stream_id=mav.MAV_DATA_STREAM_EXTRA1, req_message_rate=0, start_stop=0)
+             req_stream_id=mc.MAV_DATA_STREAM_EXTRA1, req_message_rate=0, start_stop=0)
     assert rig.drain() == []  # a message, not a command: no ACK
     msgs = names(rig.run_streams(2.0))
     assert msgs.count("GLOBAL_POSITION_INT") == 4 and "ATTITUDE" not in msgs
@@ -94,7 +94,7 @@ def test_every_command_acked_and_foreign_ones_ignored(scenario: Scenario) -> Non
     rig = SimRig(scenario)
     command(rig, 31337)
     (ack,) = rig.drain()
-    assert ack["command"] == 31337 and ack["result"] == mav.MAV_RESULT_UNSUPPORTED
+    assert ack["command"] == 31337 and ack["result"] == mc.MAV_RESULT_UNSUPPORTED
     command(rig, 31337, target=(SYS + 1, 1))
     command(rig, 31337, target=(SYS, 77))
     assert rig.drain() == []
@@ -102,46 +102,46 @@ def test_every_command_acked_and_foreign_ones_ignored(scenario: Scenario) -> Non
 
 def test_autopilot_version_and_home_on_request(scenario: Scenario) -> None:
     rig = SimRig(scenario)
-    command(rig, mav.MAV_CMD_REQUEST_MESSAGE, mav.MSG_ID_AUTOPILOT_VERSION)
-    command(rig, mav.MAV_CMD_REQUEST_MESSAGE, mav.MSG_ID_HOME_POSITION)
-    command(rig, mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1)
-    command(rig, mav.MAV_CMD_GET_HOME_POSITION)
+    command(rig, mc.MAV_CMD_REQUEST_MESSAGE, mc.MSG_ID_AUTOPILOT_VERSION)
+    command(rig, mc.MAV_CMD_REQUEST_MESSAGE, mc.MSG_ID_HOME_POSITION)
+    command(rig, mc.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1)
+    command(rig, mc.MAV_CMD_GET_HOME_POSITION)
     msgs = rig.drain()
     assert names(msgs) == ["COMMAND_ACK", "AUTOPILOT_VERSION", "COMMAND_ACK", "HOME_POSITION",
                            "COMMAND_ACK", "AUTOPILOT_VERSION", "COMMAND_ACK", "HOME_POSITION"]
-    assert all(m["result"] == mav.MAV_RESULT_ACCEPTED for m in msgs if m.name == "COMMAND_ACK")
+    assert all(m["result"] == mc.MAV_RESULT_ACCEPTED for m in msgs if m.name == "COMMAND_ACK")
     version = msgs[1]
-    assert version["capabilities"] & mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-    assert version["capabilities"] & mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    assert version["capabilities"] & mc.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    assert version["capabilities"] & mc.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
     home = msgs[3]
     assert home["latitude"] == round(scenario.origin.lat_deg * 1e7)
 
 
 def test_mode_change_by_command_and_set_mode(scenario: Scenario) -> None:
     rig = SimRig(scenario)
-    command(rig, mav.MAV_CMD_DO_SET_MODE, 0, mav.PLANE_MODE_LOITER)  # no custom-mode flag
+    command(rig, mc.MAV_CMD_DO_SET_MODE, 0, mc.PLANE_MODE_LOITER)  # no custom-mode flag
     (ack,) = rig.drain()
-    assert ack["result"] == mav.MAV_RESULT_DENIED and rig.modes.mode == mav.PLANE_MODE_GUIDED
-    command(rig, mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-            mav.PLANE_MODE_LOITER)
+    assert ack["result"] == mc.MAV_RESULT_DENIED and rig.modes.mode == mc.PLANE_MODE_GUIDED
+    command(rig, mc.MAV_CMD_DO_SET_MODE, mc.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            mc.PLANE_MODE_LOITER)
     rig.ep.send_heartbeat()
     ack, hb = rig.drain()
-    assert ack["result"] == mav.MAV_RESULT_ACCEPTED and hb["custom_mode"] == mav.PLANE_MODE_LOITER
-    rig.tell("SET_MODE", target_system=SYS, base_mode=1, custom_mode=mav.PLANE_MODE_GUIDED)
+    assert ack["result"] == mc.MAV_RESULT_ACCEPTED and hb["custom_mode"] == mc.PLANE_MODE_LOITER
+    rig.tell("SET_MODE", target_system=SYS, base_mode=1, custom_mode=mc.PLANE_MODE_GUIDED)
     (ack,) = rig.drain()
-    assert ack["command"] == mav.MSG_ID_SET_MODE and ack["result"] == mav.MAV_RESULT_ACCEPTED
-    assert rig.modes.mode == mav.PLANE_MODE_GUIDED
+    assert ack["command"] == mc.MSG_ID_SET_MODE and ack["result"] == mc.MAV_RESULT_ACCEPTED
+    assert rig.modes.mode == mc.PLANE_MODE_GUIDED
 
 
 def test_guided_change_speed_via_command_int(scenario: Scenario) -> None:
     rig = SimRig(scenario)
     base = {"target_system": SYS, "target_component": 1, "frame": 0, "command":
-            mav.MAV_CMD_GUIDED_CHANGE_SPEED, "current": 0, "autocontinue": 0,
+            mc.MAV_CMD_GUIDED_CHANGE_SPEED, "current": 0, "autocontinue": 0,
             "param4": 0.0, "x": 0, "y": 0, "z": 0.0}
     rig.tell("COMMAND_INT", **base, param1=0.0, param2=25.0, param3=2.0)
     rig.tell("COMMAND_INT", **base, param1=1.0, param2=25.0, param3=2.0)
     ok, denied = rig.drain()
-    assert ok["result"] == mav.MAV_RESULT_ACCEPTED and denied["result"] == mav.MAV_RESULT_DENIED
+    assert ok["result"] == mc.MAV_RESULT_ACCEPTED and denied["result"] == mc.MAV_RESULT_DENIED
     assert rig.modes.update(0.0, nav_state(rig.world)).airspeed == 25.0
 
 
@@ -176,36 +176,36 @@ def test_parameter_protocol(scenario: Scenario) -> None:
     assert by_name["param_id"] == "AIRSPEED_MAX" and by_index["param_index"] == 0
 
     rig.tell("PARAM_SET", target_system=SYS, target_component=1, param_id="ROLL_LIMIT_DEG",
-             param_value=20.0, param_type=mav.MAV_PARAM_TYPE_REAL32)
+             param_value=20.0, param_type=mc.MAV_PARAM_TYPE_REAL32)
     (echo,) = rig.drain()
     assert echo["param_id"] == "ROLL_LIMIT_DEG" and echo["param_value"] == 20.0
     assert rig.modes.limits.roll_limit == pytest.approx(math.radians(20))
     rig.tell("PARAM_SET", target_system=SYS, target_component=1, param_id="NO_SUCH_PARAM",
-             param_value=1.0, param_type=mav.MAV_PARAM_TYPE_REAL32)
+             param_value=1.0, param_type=mc.MAV_PARAM_TYPE_REAL32)
     assert rig.drain() == []
 
 
 def test_fence_download_and_empty_mission(scenario: Scenario) -> None:
     rig = SimRig(scenario)
     fence = {"target_system": SYS, "target_component": 1,
-             "mission_type": mav.MAV_MISSION_TYPE_FENCE}
+             "mission_type": mc.MAV_MISSION_TYPE_FENCE}
     rig.tell("MISSION_REQUEST_LIST", **fence)
     (count,) = rig.drain()
-    assert count["count"] == 1 and count["mission_type"] == mav.MAV_MISSION_TYPE_FENCE
+    assert count["count"] == 1 and count["mission_type"] == mc.MAV_MISSION_TYPE_FENCE
     rig.tell("MISSION_REQUEST_INT", **fence, seq=0)
     (item,) = rig.drain()
     assert item.name == "MISSION_ITEM_INT"
-    assert item["command"] == mav.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+    assert item["command"] == mc.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
     assert item["param1"] == pytest.approx(80.0) and item["seq"] == 0
     zone = rig.world.zones[0]
     lat, lon, _ = scenario.origin.frame.to_geodetic(zone.north, zone.east)
     assert item["x"] == round(lat * 1e7) and item["y"] == round(lon * 1e7)
     rig.tell("MISSION_REQUEST_INT", **fence, seq=1)
     (nack,) = rig.drain()
-    assert nack.name == "MISSION_ACK" and nack["type"] == mav.MAV_MISSION_INVALID_SEQUENCE
+    assert nack.name == "MISSION_ACK" and nack["type"] == mc.MAV_MISSION_INVALID_SEQUENCE
     rig.tell("MISSION_ACK", **fence, type=0)
     rig.tell("MISSION_REQUEST_LIST", target_system=SYS, target_component=1,
-             mission_type=mav.MAV_MISSION_TYPE_MISSION)
+             mission_type=mc.MAV_MISSION_TYPE_MISSION)
     (count,) = rig.drain()
     assert count["count"] == 0
 
@@ -224,9 +224,9 @@ def test_radar_and_sensor_are_separate_components(scenario: Scenario) -> None:
     rig.ep.publish_zones(rig.world.zones)
     radar, zone = rig.drain()
     assert (radar.name, radar.src_system, radar.src_component) == (
-        "RADAR_TARGET_MEASUREMENT", SYS, mav.RADAR_COMPONENT_ID)
+        "RADAR_TARGET_MEASUREMENT", SYS, mc.RADAR_COMPONENT_ID)
     assert (zone.name, zone.src_system, zone.src_component) == (
-        "NO_FLY_ZONE", SYS, mav.OBSTACLE_SENSOR_COMPONENT_ID)
+        "NO_FLY_ZONE", SYS, mc.OBSTACLE_SENSOR_COMPONENT_ID)
     assert rig.sim.component_id == 1  # send_as restored the identity
 
 
@@ -244,10 +244,10 @@ class FakeCompanion:
         self.frame = load_scenario("reference").origin.frame
 
     async def run(self) -> None:
-        self.link.send("HEARTBEAT", type=mav.MAV_TYPE_ONBOARD_CONTROLLER,
-                       autopilot=mav.MAV_AUTOPILOT_INVALID, base_mode=0, custom_mode=0,
-                       system_status=mav.MAV_STATE_ACTIVE, mavlink_version=3)
-        self.link.send("STATUSTEXT", severity=mav.MAV_SEVERITY_INFO, text="policy=fake")
+        self.link.send("HEARTBEAT", type=mc.MAV_TYPE_ONBOARD_CONTROLLER,
+                       autopilot=mc.MAV_AUTOPILOT_INVALID, base_mode=0, custom_mode=0,
+                       system_status=mc.MAV_STATE_ACTIVE, mavlink_version=3)
+        self.link.send("STATUSTEXT", severity=mc.MAV_SEVERITY_INFO, text="policy=fake")
         while True:
             msg = await self.link.recv()
             if msg.name != "GLOBAL_POSITION_INT":
@@ -262,7 +262,7 @@ class FakeCompanion:
                            acc=[0, 0, 0], attitude_q=[1, 0, 0, 0], rates=[0, 0, 0],
                            position_cov=[0, 0, 0], custom_state=0)
             self.link.send("COMMAND_INT", target_system=SYS, target_component=1, frame=0,
-                           command=mav.MAV_CMD_GUIDED_CHANGE_SPEED, current=0,
+                           command=mc.MAV_CMD_GUIDED_CHANGE_SPEED, current=0,
                            autocontinue=0, param1=0.0, param2=22.0, param3=1.0, param4=0.0,
                            x=0, y=0, z=0.0)
             self.link.send("SET_ATTITUDE_TARGET", target_system=SYS, target_component=1,
@@ -275,7 +275,7 @@ def short(scenario: Scenario, seconds: float) -> Scenario:
 
 async def fly(scenario: Scenario, options: RunOptions, companion_kw: dict[str, Any] | None = None
               ) -> tuple[dict[str, Any], FakeCompanion]:
-    bus = VirtualBus((SYS, 1), (SYS, mav.MAV_COMP_ID_ONBOARD_COMPUTER))
+    bus = VirtualBus((SYS, 1), (SYS, mc.MAV_COMP_ID_ONBOARD_COMPUTER))
     fake = FakeCompanion(bus.b, **(companion_kw or {}))
     task = asyncio.create_task(fake.run())
     try:
@@ -316,7 +316,7 @@ async def test_lockstep_counts_missed_decisions_and_timeout(scenario: Scenario) 
 
 async def test_lockstep_matches_turn_rate_of_model(scenario: Scenario) -> None:
     """Holding the bank for one period turns the course by g tan(phi) / v * T."""
-    bus = VirtualBus((SYS, 1), (SYS, mav.MAV_COMP_ID_ONBOARD_COMPUTER))
+    bus = VirtualBus((SYS, 1), (SYS, mc.MAV_COMP_ID_ONBOARD_COMPUTER))
     fake = FakeCompanion(bus.b, bank=0.3)
     runner = SimRunner(short(scenario, 1), 3, bus.a, RunOptions(lockstep=True))
     course0, speed = runner.world.uav.course, runner.world.uav.speed
@@ -364,7 +364,7 @@ async def test_lockstep_over_signed_udp(scenario: Scenario, tmp_path: Path) -> N
     from sim_autopilot.runs.runner import run_sim
 
     signing = SigningConfig(bytes(range(32)), require=True)
-    companion = await open_link("udpin:127.0.0.1:0", SYS, mav.MAV_COMP_ID_ONBOARD_COMPUTER,
+    companion = await open_link("udpin:127.0.0.1:0", SYS, mc.MAV_COMP_ID_ONBOARD_COMPUTER,
                                 signing=signing)
     assert isinstance(companion, MavlinkLink)
     port = companion.local_address[1]  # type: ignore[attr-defined]

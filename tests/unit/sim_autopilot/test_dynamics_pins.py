@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink.messages import attitude_target_fields, change_speed_params
 from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
 from sim_autopilot.world.scenario import load_scenario
@@ -29,7 +29,7 @@ def scripted_flight(name: str, seed: int = 3) -> tuple[float, ...]:
         modes.set_attitude_target(attitude_target_fields(bank, k * 1000), world.time)
         if k in (0, 6):
             target = lim.speed_max if k == 0 else lim.speed_min
-            modes.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED,
+            modes.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED,
                           change_speed_params(target, 0.5 * lim.accel_max), world.time)
         airframe.advance_to(k + 1.0)
     airframe.advance_to(16.0)  # the forced roll lapses at 12 s: the autopilot's loiter

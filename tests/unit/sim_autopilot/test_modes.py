@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from companion.frames import LocalFrame
 from companion.maths.exact_step import G
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink.messages import do_reposition_fields, quaternion_bank
 from companion.testing.site import PAPER_LIMITS
 from companion.types import UAVState, VehicleLimits
@@ -87,7 +87,7 @@ class Flight:
 
 def test_starts_in_guided_with_the_entry_waypoint_and_circles_it() -> None:
     m = machine()
-    assert m.mode == mav.PLANE_MODE_GUIDED and m.armed and m.mode_name == "GUIDED"
+    assert m.mode == mc.PLANE_MODE_GUIDED and m.armed and m.mode_name == "GUIDED"
     sp = m.update(0.0, at(100.0, -50.0))
     assert m.waypoint is not None and (m.waypoint.north, m.waypoint.east) == (100.0, -50.0)
     assert m.waypoint.altitude == ALT and m.demanded_altitude == ALT
@@ -117,24 +117,24 @@ def test_attitude_target_accepted_in_guided_and_held() -> None:
     assert m.next_event() == pytest.approx(13.0)
 
 
-@pytest.mark.parametrize("mode", [mav.PLANE_MODE_LOITER, mav.PLANE_MODE_AUTO,
-                                  mav.PLANE_MODE_RTL, mav.PLANE_MODE_FBWA])
+@pytest.mark.parametrize("mode", [mc.PLANE_MODE_LOITER, mc.PLANE_MODE_AUTO,
+                                  mc.PLANE_MODE_RTL, mc.PLANE_MODE_FBWA])
 def test_attitude_target_ignored_outside_guided(mode: int) -> None:
     m = machine()
     m.update(0.0, at())
-    assert m.command(mav.MAV_CMD_DO_SET_MODE, [1, mode], now=0.0) == mav.MAV_RESULT_ACCEPTED
+    assert m.command(mc.MAV_CMD_DO_SET_MODE, [1, mode], now=0.0) == mc.MAV_RESULT_ACCEPTED
     assert not m.set_attitude_target(roll_target(0.3), now=1.0)
     assert m.rejected["attitude_not_guided"] == 1
     # ArduPlane answers a message with no COMMAND_ACK; the guided-only command is FAILED
-    assert m.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 22, 1], 1.0) == mav.MAV_RESULT_FAILED
+    assert m.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 22, 1], 1.0) == mc.MAV_RESULT_FAILED
 
 
 def test_auto_without_a_mission_completes_into_rtl() -> None:
     m = machine()
     m.update(0.0, at(500.0, 0.0))
-    assert m.command(mav.MAV_CMD_DO_SET_MODE, [1, mav.PLANE_MODE_AUTO], 0.0) == 0
-    assert m.mode == mav.PLANE_MODE_RTL
-    assert (mav.MAV_SEVERITY_INFO, "Mission complete, changing mode to RTL") in m.messages
+    assert m.command(mc.MAV_CMD_DO_SET_MODE, [1, mc.PLANE_MODE_AUTO], 0.0) == 0
+    assert m.mode == mc.PLANE_MODE_RTL
+    assert (mc.MAV_SEVERITY_INFO, "Mission complete, changing mode to RTL") in m.messages
 
 
 def test_mask_without_roll_and_bad_quaternion_are_ignored() -> None:
@@ -226,36 +226,36 @@ def test_arduplane_defaults_stall_prevention_on_and_45_deg() -> None:
 
 def test_airspeed_change_ramps_and_groundspeed_is_denied() -> None:
     m = machine()
-    ok = m.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [mav.SPEED_TYPE_AIRSPEED, 25.0, 1.5], 0.0)
-    assert ok == mav.MAV_RESULT_ACCEPTED
+    ok = m.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, [mc.SPEED_TYPE_AIRSPEED, 25.0, 1.5], 0.0)
+    assert ok == mc.MAV_RESULT_ACCEPTED
     sp = m.update(0.0, at())
     assert (sp.airspeed, sp.accel) == (25.0, 1.5)
-    denied = m.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [mav.SPEED_TYPE_GROUNDSPEED, 22, 1], 0.0)
-    assert denied == mav.MAV_RESULT_DENIED
+    denied = m.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, [mc.SPEED_TYPE_GROUNDSPEED, 22, 1], 0.0)
+    assert denied == mc.MAV_RESULT_DENIED
     assert m.update(0.0, at()).airspeed == 25.0  # unchanged
-    assert m.rejected[f"cmd_{mav.MAV_CMD_GUIDED_CHANGE_SPEED}_result_{mav.MAV_RESULT_DENIED}"] == 1
+    assert m.rejected[f"cmd_{mc.MAV_CMD_GUIDED_CHANGE_SPEED}_result_{mc.MAV_RESULT_DENIED}"] == 1
 
 
 def test_airspeed_outside_envelope_fails_and_zero_rate_is_instant() -> None:
     m = machine()
-    assert m.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 31.0, 1], 0.0) == mav.MAV_RESULT_FAILED
-    assert m.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 11.0, 1], 0.0) == mav.MAV_RESULT_FAILED
-    assert m.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 30.0, 0], 0.0) == mav.MAV_RESULT_ACCEPTED
+    assert m.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 31.0, 1], 0.0) == mc.MAV_RESULT_FAILED
+    assert m.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 11.0, 1], 0.0) == mc.MAV_RESULT_FAILED
+    assert m.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 30.0, 0], 0.0) == mc.MAV_RESULT_ACCEPTED
     assert m.update(0.0, at()).accel == 1000.0  # ArduPlane: param3 = 0 -> at once
 
 
 def test_arduplane_default_airspeed_max_22_refuses_the_paper_speeds() -> None:
     m = GuidedModeMachine(frame=FRAME)
-    assert m.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 25.0, 1], 0.0) == mav.MAV_RESULT_FAILED
-    assert m.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 22.0, 1], 0.0) == mav.MAV_RESULT_ACCEPTED
+    assert m.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 25.0, 1], 0.0) == mc.MAV_RESULT_FAILED
+    assert m.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 22.0, 1], 0.0) == mc.MAV_RESULT_ACCEPTED
 
 
 def test_firmware_without_guided_slew_answers_unsupported() -> None:
     m = machine(SIM_GUIDED_SLEW=0)
-    for cmd in (mav.MAV_CMD_GUIDED_CHANGE_SPEED, MAV_CMD_GUIDED_CHANGE_ALTITUDE):
-        assert m.command(cmd, [0, 20.0, 1, 0, 0, 0, 100.0], 0.0) == mav.MAV_RESULT_UNSUPPORTED
+    for cmd in (mc.MAV_CMD_GUIDED_CHANGE_SPEED, MAV_CMD_GUIDED_CHANGE_ALTITUDE):
+        assert m.command(cmd, [0, 20.0, 1, 0, 0, 0, 100.0], 0.0) == mc.MAV_RESULT_UNSUPPORTED
     # ... and the fallback a companion would use, DO_CHANGE_SPEED, still works
-    assert m.command(mav.MAV_CMD_DO_CHANGE_SPEED, [0, 25.0, -1], 0.0) == mav.MAV_RESULT_ACCEPTED
+    assert m.command(mc.MAV_CMD_DO_CHANGE_SPEED, [0, 25.0, -1], 0.0) == mc.MAV_RESULT_ACCEPTED
     assert m.update(0.0, at()).airspeed == 25.0
 
 
@@ -263,7 +263,7 @@ def test_airspeed_ramp_through_dynamics() -> None:
     """The demand, applied by the vehicle dynamics, ramps at the commanded rate."""
     m = machine()
     veh = KinematicDynamics(UAVState(0, 0, 20, 0), PAPER_LIMITS)
-    m.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 24.0, 2.0], 0.0)
+    m.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, [0, 24.0, 2.0], 0.0)
     for i in range(100):  # 1 s at 100 Hz
         sp = m.update(i * 0.01, at(veh.north, veh.east, veh.course, veh.speed))
         veh.command_speed(sp.airspeed, sp.accel)
@@ -274,20 +274,20 @@ def test_airspeed_ramp_through_dynamics() -> None:
 def test_do_change_speed_as_arduplane() -> None:
     m = machine()
     m.update(0.0, at())
-    r = m.command(mav.MAV_CMD_DO_CHANGE_SPEED, [0, 26.0, -1], 0.0)
-    assert r == mav.MAV_RESULT_ACCEPTED and m.update(0.0, at()).airspeed == 26.0
-    assert (mav.MAV_SEVERITY_INFO, "Set airspeed 26 m/s") in m.messages
-    assert m.command(mav.MAV_CMD_DO_CHANGE_SPEED, [0, 31.0, -1], 0.0) == mav.MAV_RESULT_FAILED
-    assert m.command(mav.MAV_CMD_DO_CHANGE_SPEED, [0, -1.0, -1], 0.0) == mav.MAV_RESULT_FAILED
-    assert m.command(mav.MAV_CMD_DO_CHANGE_SPEED, [0, -2.0, -1], 0.0) == mav.MAV_RESULT_ACCEPTED
+    r = m.command(mc.MAV_CMD_DO_CHANGE_SPEED, [0, 26.0, -1], 0.0)
+    assert r == mc.MAV_RESULT_ACCEPTED and m.update(0.0, at()).airspeed == 26.0
+    assert (mc.MAV_SEVERITY_INFO, "Set airspeed 26 m/s") in m.messages
+    assert m.command(mc.MAV_CMD_DO_CHANGE_SPEED, [0, 31.0, -1], 0.0) == mc.MAV_RESULT_FAILED
+    assert m.command(mc.MAV_CMD_DO_CHANGE_SPEED, [0, -1.0, -1], 0.0) == mc.MAV_RESULT_FAILED
+    assert m.command(mc.MAV_CMD_DO_CHANGE_SPEED, [0, -2.0, -1], 0.0) == mc.MAV_RESULT_ACCEPTED
     assert m.update(0.0, at()).airspeed == 20.0  # -2: back to AIRSPEED_CRUISE
     # a ground speed is accepted, as the minimum ground speed (no wind: the airspeed)
-    assert m.command(mav.MAV_CMD_DO_CHANGE_SPEED, [1, 24.0, -1], 0.0) == mav.MAV_RESULT_ACCEPTED
+    assert m.command(mc.MAV_CMD_DO_CHANGE_SPEED, [1, 24.0, -1], 0.0) == mc.MAV_RESULT_ACCEPTED
     assert m.params.value("MIN_GROUNDSPEED") == 24.0 and m.update(0.0, at()).airspeed == 24.0
-    assert m.command(mav.MAV_CMD_DO_CHANGE_SPEED, [0, 99.0, 50], 0.0) == mav.MAV_RESULT_ACCEPTED
+    assert m.command(mc.MAV_CMD_DO_CHANGE_SPEED, [0, 99.0, 50], 0.0) == mc.MAV_RESULT_ACCEPTED
     # outside GUIDED / AUTO / AVOID_ADSB it is FAILED
-    m.command(mav.MAV_CMD_DO_SET_MODE, [1, mav.PLANE_MODE_LOITER], 0.0)
-    assert m.command(mav.MAV_CMD_DO_CHANGE_SPEED, [0, 22.0, -1], 0.0) == mav.MAV_RESULT_FAILED
+    m.command(mc.MAV_CMD_DO_SET_MODE, [1, mc.PLANE_MODE_LOITER], 0.0)
+    assert m.command(mc.MAV_CMD_DO_CHANGE_SPEED, [0, 22.0, -1], 0.0) == mc.MAV_RESULT_FAILED
 
 
 # -- modes --------------------------------------------------------------------------
@@ -296,14 +296,14 @@ def test_do_change_speed_as_arduplane() -> None:
 def test_mode_changes_and_acks() -> None:
     m = machine()
     m.update(0.0, at())
-    assert m.command(mav.MAV_CMD_DO_SET_MODE, [0, mav.PLANE_MODE_LOITER], 0.0) == (
-        mav.MAV_RESULT_DENIED)  # no custom-mode flag: _set_mode_common() DENIES
-    assert m.command(mav.MAV_CMD_DO_SET_MODE, [1, 99], 0.0) == mav.MAV_RESULT_FAILED
-    assert m.set_mode(1, mav.PLANE_MODE_LOITER, 0.0) == mav.MAV_RESULT_ACCEPTED
-    assert m.mode == mav.PLANE_MODE_LOITER and m.update(0.0, at()).loitering
-    assert m.set_mode(1, mav.PLANE_MODE_MANUAL, 0.0) == mav.MAV_RESULT_ACCEPTED
+    assert m.command(mc.MAV_CMD_DO_SET_MODE, [0, mc.PLANE_MODE_LOITER], 0.0) == (
+        mc.MAV_RESULT_DENIED)  # no custom-mode flag: _set_mode_common() DENIES
+    assert m.command(mc.MAV_CMD_DO_SET_MODE, [1, 99], 0.0) == mc.MAV_RESULT_FAILED
+    assert m.set_mode(1, mc.PLANE_MODE_LOITER, 0.0) == mc.MAV_RESULT_ACCEPTED
+    assert m.mode == mc.PLANE_MODE_LOITER and m.update(0.0, at()).loitering
+    assert m.set_mode(1, mc.PLANE_MODE_MANUAL, 0.0) == mc.MAV_RESULT_ACCEPTED
     assert m.update(0.0, at()).bank == 0.0
-    assert m.set_mode(1, mav.PLANE_MODE_GUIDED, 0.0) == mav.MAV_RESULT_ACCEPTED
+    assert m.set_mode(1, mc.PLANE_MODE_GUIDED, 0.0) == mc.MAV_RESULT_ACCEPTED
     assert m.set_attitude_target(roll_target(0.1), now=1.0)
     assert m.mode_changes == 3
 
@@ -311,17 +311,17 @@ def test_mode_changes_and_acks() -> None:
 def test_reentering_guided_sets_a_new_waypoint_where_it_is_entered() -> None:
     m = machine()
     m.update(0.0, at(0.0, 0.0))
-    m.set_mode(1, mav.PLANE_MODE_FBWA, 1.0)
+    m.set_mode(1, mc.PLANE_MODE_FBWA, 1.0)
     m.update(50.0, at(800.0, 300.0))
-    m.set_mode(1, mav.PLANE_MODE_GUIDED, 50.0)
+    m.set_mode(1, mc.PLANE_MODE_GUIDED, 50.0)
     assert m.waypoint is not None and (m.waypoint.north, m.waypoint.east) == (800.0, 300.0)
-    m.set_mode(1, mav.PLANE_MODE_GUIDED, 51.0)  # the current mode: a no-op
+    m.set_mode(1, mc.PLANE_MODE_GUIDED, 51.0)  # the current mode: a no-op
     assert m.mode_changes == 2
 
 
 def test_rtl_flies_home_and_circles_it() -> None:
     f = Flight(machine(), north=1500.0, east=0.0)
-    f.m.set_mode(1, mav.PLANE_MODE_RTL, 0.0)
+    f.m.set_mode(1, mc.PLANE_MODE_RTL, 0.0)
     assert f.m.waypoint is not None and f.m.waypoint.altitude == 100.0  # RTL_ALTITUDE
     f.fly(150.0)
     lo, hi = f.radius_range(0.0, 0.0, 60.0)
@@ -330,10 +330,10 @@ def test_rtl_flies_home_and_circles_it() -> None:
 
 def test_unknown_command_unsupported_and_disarm_needs_force() -> None:
     m = machine()
-    assert m.command(12345, [], 0.0) == mav.MAV_RESULT_UNSUPPORTED
-    assert m.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, [0, 0], 0.0) == mav.MAV_RESULT_FAILED
+    assert m.command(12345, [], 0.0) == mc.MAV_RESULT_UNSUPPORTED
+    assert m.command(mc.MAV_CMD_COMPONENT_ARM_DISARM, [0, 0], 0.0) == mc.MAV_RESULT_FAILED
     assert m.armed
-    assert m.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, [0, 21196], 0.0) == mav.MAV_RESULT_ACCEPTED
+    assert m.command(mc.MAV_CMD_COMPONENT_ARM_DISARM, [0, 21196], 0.0) == mc.MAV_RESULT_ACCEPTED
     assert not m.armed
 
 
@@ -344,7 +344,7 @@ def reposition(m: GuidedModeMachine, north: float, east: float, alt_amsl: float,
                now: float = 0.0, **kw: Any) -> int:
     f = do_reposition_fields(FRAME, north, east, alt_amsl, **kw)
     params = [f["param1"], f["param2"], f["param3"], f["param4"], f["x"], f["y"], f["z"]]
-    return m.command(mav.MAV_CMD_DO_REPOSITION, params, now, f["frame"])
+    return m.command(mc.MAV_CMD_DO_REPOSITION, params, now, f["frame"])
 
 
 def test_do_reposition_moves_the_guided_waypoint_and_the_fallback_follows() -> None:
@@ -364,35 +364,35 @@ def test_do_reposition_result_codes() -> None:
     m = machine()
     m.update(0.0, at())
     alt = FRAME.alt_m + 120.0
-    assert m.command(mav.MAV_CMD_DO_REPOSITION, [-1, 0, 0, 0, 0, 0, alt], 0.0,
-                     mav.MAV_FRAME_GLOBAL_INT) == mav.MAV_RESULT_DENIED  # lat = lon = 0
+    assert m.command(mc.MAV_CMD_DO_REPOSITION, [-1, 0, 0, 0, 0, 0, alt], 0.0,
+                     mc.MAV_FRAME_GLOBAL_INT) == mc.MAV_RESULT_DENIED  # lat = lon = 0
     f = do_reposition_fields(FRAME, 100.0, 0.0, 120.0)
     bad_frame = [f["param1"], 0, 0, 0, f["x"], f["y"], 120.0]
-    assert m.command(mav.MAV_CMD_DO_REPOSITION, bad_frame, 0.0, mav.MAV_FRAME_LOCAL_NED) == (
-        mav.MAV_RESULT_DENIED)
-    m.set_mode(1, mav.PLANE_MODE_LOITER, 0.0)
-    assert reposition(m, 100.0, 0.0, alt) == mav.MAV_RESULT_FAILED  # not GUIDED, no flag
-    assert reposition(m, 100.0, 0.0, alt, change_mode=True) == mav.MAV_RESULT_ACCEPTED
-    assert m.mode == mav.PLANE_MODE_GUIDED
+    assert m.command(mc.MAV_CMD_DO_REPOSITION, bad_frame, 0.0, mc.MAV_FRAME_LOCAL_NED) == (
+        mc.MAV_RESULT_DENIED)
+    m.set_mode(1, mc.PLANE_MODE_LOITER, 0.0)
+    assert reposition(m, 100.0, 0.0, alt) == mc.MAV_RESULT_FAILED  # not GUIDED, no flag
+    assert reposition(m, 100.0, 0.0, alt, change_mode=True) == mc.MAV_RESULT_ACCEPTED
+    assert m.mode == mc.PLANE_MODE_GUIDED
 
 
 def test_guided_change_altitude_is_tracked_and_reported() -> None:
     m = machine()
     m.update(0.0, at())
     cmd = MAV_CMD_GUIDED_CHANGE_ALTITUDE
-    assert m.command(cmd, [0, 0, 2.0, 0, 0, 0, 0.0], 0.0, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT) == (
-        mav.MAV_RESULT_DENIED)  # 0 (and -1) refused
-    assert m.command(cmd, [0, 0, 2.0, 0, 0, 0, 150.0], 0.0, mav.MAV_FRAME_LOCAL_NED) == (
-        mav.MAV_RESULT_DENIED)
+    assert m.command(cmd, [0, 0, 2.0, 0, 0, 0, 0.0], 0.0, mc.MAV_FRAME_GLOBAL_RELATIVE_ALT) == (
+        mc.MAV_RESULT_DENIED)  # 0 (and -1) refused
+    assert m.command(cmd, [0, 0, 2.0, 0, 0, 0, 150.0], 0.0, mc.MAV_FRAME_LOCAL_NED) == (
+        mc.MAV_RESULT_DENIED)
     assert m.command(cmd, [0, 0, 2.0, 0, 0, 0, 150.0], 0.0,
-                     mav.MAV_FRAME_GLOBAL_RELATIVE_ALT) == mav.MAV_RESULT_ACCEPTED
+                     mc.MAV_FRAME_GLOBAL_RELATIVE_ALT) == mc.MAV_RESULT_ACCEPTED
     assert m.demanded_altitude == 150.0 and m.guided_altitude == (150.0, 2.0)
     assert m.command(cmd, [0, 0, 0, 0, 0, 0, FRAME.alt_m + 90.0], 0.0,
-                     mav.MAV_FRAME_GLOBAL) == mav.MAV_RESULT_ACCEPTED
+                     mc.MAV_FRAME_GLOBAL) == mc.MAV_RESULT_ACCEPTED
     assert m.demanded_altitude == pytest.approx(90.0)
-    m.set_mode(1, mav.PLANE_MODE_FBWA, 1.0)
+    m.set_mode(1, mc.PLANE_MODE_FBWA, 1.0)
     assert m.command(cmd, [0, 0, 0, 0, 0, 0, 150.0], 1.0,
-                     mav.MAV_FRAME_GLOBAL_RELATIVE_ALT) == mav.MAV_RESULT_FAILED
+                     mc.MAV_FRAME_GLOBAL_RELATIVE_ALT) == mc.MAV_RESULT_FAILED
 
 
 # -- QuadPlane ----------------------------------------------------------------------

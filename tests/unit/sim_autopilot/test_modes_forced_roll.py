@@ -10,7 +10,7 @@ import math
 import pytest
 
 from companion.frames import LocalFrame
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from sim_autopilot.autopilot.modes import GuidedModeMachine
 from sim_autopilot.autopilot.navigation import NavState
 from sim_autopilot.autopilot.params import autopilot_params
@@ -31,8 +31,8 @@ def test_a_forced_roll_is_dropped_by_a_mode_change_and_not_revived_in_guided() -
     m.update(0.0, HERE)
     assert m.set_attitude_target(roll(0.5), now=1.0)
     assert m.update(1.0, HERE).bank == pytest.approx(0.5)
-    m.set_mode(1, mav.PLANE_MODE_FBWA, 1.5)  # the pilot takes over...
-    m.set_mode(1, mav.PLANE_MODE_GUIDED, 2.0)  # ...and hands back within the 3 s
+    m.set_mode(1, mc.PLANE_MODE_FBWA, 1.5)  # the pilot takes over...
+    m.set_mode(1, mc.PLANE_MODE_GUIDED, 2.0)  # ...and hands back within the 3 s
     assert not m.forced_roll_active
     sp = m.update(2.0, HERE)
     assert sp.bank != pytest.approx(0.5)  # its own navigation, not the old setpoint

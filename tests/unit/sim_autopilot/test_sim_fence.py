@@ -7,7 +7,7 @@ import math
 import pytest
 
 from companion.frames import LocalFrame
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink.messages import do_reposition_fields
 from sim_autopilot.autopilot.fence import ExclusionCircle, SimFence, fence_names
 from sim_autopilot.autopilot.modes import GuidedModeMachine
@@ -37,7 +37,7 @@ def at(north: float = 0.0, east: float = 0.0, altitude: float = ALT) -> NavState
 def reposition(m: GuidedModeMachine, north: float, east: float, alt_amsl: float) -> int:
     f = do_reposition_fields(FRAME, north, east, alt_amsl)
     params = [f["param1"], f["param2"], f["param3"], f["param4"], f["x"], f["y"], f["z"]]
-    return m.command(mav.MAV_CMD_DO_REPOSITION, params, 0.0, f["frame"])
+    return m.command(mc.MAV_CMD_DO_REPOSITION, params, 0.0, f["frame"])
 
 
 def test_fence_types_enabled_only_when_present() -> None:
@@ -66,12 +66,12 @@ def test_do_reposition_refused_outside_the_fence() -> None:
     m.fence.load([ExclusionCircle(0.0, 1200.0, 80.0), ExclusionCircle(400.0, 0.0, 100.0)])
     m.update(0.0, at())
     alt = FRAME.alt_m + 120.0
-    assert reposition(m, 0.0, 900.0, alt) == mav.MAV_RESULT_FAILED  # beyond FENCE_RADIUS
-    assert reposition(m, 420.0, 10.0, alt) == mav.MAV_RESULT_FAILED  # inside an exclusion
+    assert reposition(m, 0.0, 900.0, alt) == mc.MAV_RESULT_FAILED  # beyond FENCE_RADIUS
+    assert reposition(m, 420.0, 10.0, alt) == mc.MAV_RESULT_FAILED  # inside an exclusion
     assert ("Destination outside fence" in {t for _, t in m.messages})
-    assert reposition(m, 200.0, 200.0, alt) == mav.MAV_RESULT_ACCEPTED
+    assert reposition(m, 200.0, 200.0, alt) == mc.MAV_RESULT_ACCEPTED
     m.params.set("FENCE_ENABLE", 0)
-    assert reposition(m, 420.0, 10.0, alt) == mav.MAV_RESULT_ACCEPTED  # fence off: no check
+    assert reposition(m, 420.0, 10.0, alt) == mc.MAV_RESULT_ACCEPTED  # fence off: no check
 
 
 def fenced(action: int, **kw: float) -> GuidedModeMachine:
@@ -81,20 +81,20 @@ def fenced(action: int, **kw: float) -> GuidedModeMachine:
 def test_fence_breach_with_action_guided_switches_to_guided_towards_the_return_point() -> None:
     m = fenced(6)
     m.update(0.0, at(0.0, 0.0))
-    m.set_mode(1, mav.PLANE_MODE_FBWA, 0.0)
+    m.set_mode(1, mc.PLANE_MODE_FBWA, 0.0)
     m.update(10.0, at(290.0, 0.0))
-    assert m.mode == mav.PLANE_MODE_FBWA and not m.fence.breaches
+    assert m.mode == mc.PLANE_MODE_FBWA and not m.fence.breaches
     m.update(20.0, at(310.0, 0.0))
-    assert m.mode == mav.PLANE_MODE_GUIDED and m.mode_reason == "FENCE_BREACHED"
+    assert m.mode == mc.PLANE_MODE_GUIDED and m.mode_reason == "FENCE_BREACHED"
     assert m.fence.breaches == 2 and m.fence.breach_count == 1
     assert m.next_event() == pytest.approx(20.1)  # navigating (and fencing) at 10 Hz
     wp = m.waypoint
     # no inclusion polygon, no return point: home, half way between the safe altitudes
     assert wp is not None and (wp.north, wp.east) == (0.0, 0.0) and wp.altitude == 45.0
-    assert (mav.MAV_SEVERITY_NOTICE, "Circle fence breached") in m.messages
-    assert m.system_status() == mav.MAV_STATE_ACTIVE  # a breach is not a failsafe
+    assert (mc.MAV_SEVERITY_NOTICE, "Circle fence breached") in m.messages
+    assert m.system_status() == mc.MAV_STATE_ACTIVE  # a breach is not a failsafe
     m.update(20.1, at(100.0, 0.0))
-    assert not m.fence.breaches and m.mode == mav.PLANE_MODE_GUIDED
+    assert not m.fence.breaches and m.mode == mc.PLANE_MODE_GUIDED
 
 
 def test_fence_guided_action_while_the_companion_flies_moves_the_waypoint_only() -> None:
@@ -104,42 +104,42 @@ def test_fence_guided_action_while_the_companion_flies_moves_the_waypoint_only()
     m.update(0.0, at(0.0, 0.0))
     m.set_attitude_target(roll_target(0.2), now=19.9)
     sp = m.update(20.0, at(310.0, 0.0))
-    assert m.mode == mav.PLANE_MODE_GUIDED and m.mode_reason != "FENCE_BREACHED"
+    assert m.mode == mc.PLANE_MODE_GUIDED and m.mode_reason != "FENCE_BREACHED"
     assert m.waypoint is not None and m.waypoint.altitude == 80.0
     assert sp.bank == pytest.approx(0.2)
 
 
-@pytest.mark.parametrize(("action", "mode"), [(0, mav.PLANE_MODE_FBWA),
-                                              (1, mav.PLANE_MODE_RTL),
-                                              (4, mav.PLANE_MODE_FBWA),  # BRAKE: Copter's
-                                              (7, mav.PLANE_MODE_GUIDED),
-                                              (8, mav.PLANE_MODE_RTL)])
+@pytest.mark.parametrize(("action", "mode"), [(0, mc.PLANE_MODE_FBWA),
+                                              (1, mc.PLANE_MODE_RTL),
+                                              (4, mc.PLANE_MODE_FBWA),  # BRAKE: Copter's
+                                              (7, mc.PLANE_MODE_GUIDED),
+                                              (8, mc.PLANE_MODE_RTL)])
 def test_fence_actions(action: int, mode: int) -> None:
     m = fenced(0)
     m.params.set("FENCE_ACTION", action)
     m.update(0.0, at(0.0, 0.0))
-    m.set_mode(1, mav.PLANE_MODE_FBWA, 0.0)
+    m.set_mode(1, mc.PLANE_MODE_FBWA, 0.0)
     m.update(20.0, at(310.0, 0.0))
     assert m.mode == mode and m.fence.breaches
     assert m.throttle_passthru == (action == 7)
     m.update(20.1, at(200.0, 0.0))
-    cleared = (mav.MAV_SEVERITY_NOTICE, "Fence breach cleared") in m.messages
-    assert cleared == (mode == mav.PLANE_MODE_FBWA)  # not reported during a fence recovery
+    cleared = (mc.MAV_SEVERITY_NOTICE, "Fence breach cleared") in m.messages
+    assert cleared == (mode == mc.PLANE_MODE_FBWA)  # not reported during a fence recovery
 
 
 def test_fence_disabled_in_fence_guided_returns_to_the_previous_mode() -> None:
     m = fenced(6)
     m.update(0.0, at(0.0, 0.0))
-    m.set_mode(1, mav.PLANE_MODE_LOITER, 0.0)
+    m.set_mode(1, mc.PLANE_MODE_LOITER, 0.0)
     m.update(20.0, at(310.0, 0.0))
-    assert m.mode == mav.PLANE_MODE_GUIDED
+    assert m.mode == mc.PLANE_MODE_GUIDED
     m.params.set("FENCE_ENABLE", 0)
     m.update(20.2, at(305.0, 0.0))
-    assert m.mode == mav.PLANE_MODE_LOITER
+    assert m.mode == mc.PLANE_MODE_LOITER
 
 
 def test_failsafe_makes_the_heartbeat_critical() -> None:
     m = machine()
-    assert m.system_status() == mav.MAV_STATE_ACTIVE
+    assert m.system_status() == mc.MAV_STATE_ACTIVE
     m.failsafe = "gcs"
-    assert m.system_status() == mav.MAV_STATE_CRITICAL
+    assert m.system_status() == mc.MAV_STATE_CRITICAL

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from companion.errors import ConfigError
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink.messages import wind_vector as decode_wind
 from companion.testing.site import PAPER_LIMITS as LIMITS
 from companion.types import UAVState
@@ -136,7 +136,7 @@ def test_airspeed_demand_is_an_airspeed_in_wind() -> None:
     world = World(with_wind(speed_mps=8.0, from_deg=90.0), 1)  # across the start heading
     modes = mode_machine_for(world, 20.0)
     airframe = GuidedAirframe(world, modes)
-    modes.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [0.0, 16.0, 0.0], 0.0)
+    modes.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, [0.0, 16.0, 0.0], 0.0)
     airframe.advance_to(5.0)
     assert world.vehicle.airspeed == pytest.approx(16.0)
     assert world.uav.speed != pytest.approx(16.0, abs=0.5)
@@ -179,7 +179,7 @@ def test_min_groundspeed_uses_the_forward_ground_speed() -> None:
 def test_guided_heading_type_picks_yaw_or_course(kind: int, expected_sign: float) -> None:
     m = GuidedModeMachine(autopilot_params(PAPER))
     m.update(0.0, headwind_state(20.0))
-    assert m.command(43002, [float(kind), 10.0, 5.0], 0.0) == mav.MAV_RESULT_ACCEPTED
+    assert m.command(43002, [float(kind), 10.0, 5.0], 0.0) == mc.MAV_RESULT_ACCEPTED
     # yaw 0, course 20 deg (a crab): target 10 deg is right of the yaw, left of the course
     s = NavState(0.0, 0.0, math.radians(20.0), 20.0, 120.0, airspeed=20.0, heading=0.0)
     bank = m.heading_bank(s)
