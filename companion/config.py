@@ -167,9 +167,21 @@ class ObstaclesSection:
                                                   "reports are taken besides the vehicle's own "
                                                   "(a receiver with its own system id); "
                                                   "anything else from them is still refused.")
-    zone_timeout_s: float = Field(default=5.0, gt=0, description="A NO_FLY_ZONE or ADS-B zone "
-                                  "not refreshed for this long (autopilot clock) is forgotten; "
-                                  "fence zones stay.")
+    zone_timeout_s: float = Field(default=5.0, gt=0, description="s: a NO_FLY_ZONE or ADS-B "
+                                  "zone not refreshed for this long (autopilot clock) is "
+                                  "unseen: its centre predicted from its last velocity, its "
+                                  "boundaries grown by `unseen_growth_mps`; it is dropped only "
+                                  "out of reach (farther than `guidance.sensor_range_m` + "
+                                  "(`vehicle.speed_max` + its speed + the growth) x (H+1) T), "
+                                  "reported inactive, or (ADS-B) outside the vertical band. "
+                                  "Fence zones stay.")
+    unseen_growth_mps: float = Field(default=3.0, ge=0, le=50, description="m/s: how fast an "
+                                     "unseen zone's no-fly and danger boundaries grow, counted "
+                                     "from its last report: the position error of a "
+                                     "constant-velocity prediction whose velocity is off by "
+                                     "this much. 3 m/s is ADS-B's velocity accuracy category "
+                                     "NACv 2 (95 % bound < 3 m/s); set it from the obstacle "
+                                     "sensor's velocity accuracy.")
 
     _danger_outside = not_below("adsb_danger_radius_m", "adsb_protection_radius_m")
 

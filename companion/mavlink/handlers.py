@@ -133,7 +133,8 @@ def on_mission(msg: Message, fence: FenceDownloader, clock: Callable[[], float],
 
 def on_zone(msg: Message, zones: ZoneBook, frame: LocalFrame | None, now: float,
             stats: ServiceStats) -> None:
-    """NO_FLY_ZONE: a zone put (active) or dropped, at autopilot time ``now``."""
+    """NO_FLY_ZONE: a zone put (active) or dropped (flags bit 0 clear: the sensor's word
+    that it is inactive), at autopilot time ``now``."""
     if frame is None:
         stats.reject("waiting_for_origin")
         return
@@ -156,7 +157,7 @@ def on_adsb(msg: Message, zones: ZoneBook, frame: LocalFrame | None, now: float,
     zone = adsb_zone(msg.fields, frame, now, obs.adsb_protection_radius_m,
                      obs.adsb_danger_radius_m)
     if not within_band(msg, latest, obs.adsb_vertical_band_m):
-        zones.drop("adsb", zone.zone_id)  # above or below us: no threat in the plane
+        zones.drop("adsb", zone.zone_id, "outside the vertical band")  # no threat in the plane
         return
     if not zones.put("adsb", zone.zone_id, zone, now):
         stats.reject("zone_overflow")

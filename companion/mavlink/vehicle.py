@@ -46,7 +46,7 @@ from companion.vehicle.port import Authority, Severity, Snapshot, VehiclePort
 from companion.vehicle.radar import RadarQueue
 from companion.vehicle.trigger import DecisionTrigger
 from companion.vehicle.watch import AutopilotWatch
-from companion.vehicle.zones import ZoneBook
+from companion.vehicle.zones import ZoneBook, ZoneReach
 
 log = logging.getLogger(__name__)
 
@@ -73,7 +73,9 @@ class MavlinkVehicle(VehiclePort):
         self.watch = AutopilotWatch(mav.link_timeout_s)
         self.origin = OriginResolver(
             config.origin.frame() if config.origin is not None else None, mav.home_wait_s)
-        self.zones = ZoneBook(config.obstacles.zone_timeout_s)
+        g, obs = config.guidance, config.obstacles
+        self.zones = ZoneBook(obs.zone_timeout_s, obs.unseen_growth_mps, ZoneReach(
+            g.sensor_range_m, config.vehicle.speed_max, (g.horizon + 1) * g.decision_period_s))
         self.history = StateHistory()
         # Slant ranges need the height above home: altitudes here are above sea level.
         self.radar = RadarQueue(self.history, stats, lambda: None if self.origin.frame is None
@@ -139,7 +141,8 @@ class MavlinkVehicle(VehiclePort):
         return Authority(not why, why)
 
     def snapshot(self, sample: StateSample) -> Snapshot:
-        return Snapshot(sample, self.zones.in_view(sample.t_ms * 1e-3), self.state.wind,
+        here = (sample.state.north, sample.state.east)
+        return Snapshot(sample, self.zones.in_view(sample.t_ms * 1e-3, here), self.state.wind,
                         self.authority())
 
     def take_radar(self, t_us: int) -> list[Fix]:
