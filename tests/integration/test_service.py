@@ -260,7 +260,7 @@ async def test_link_loss_stops_commanding_and_recovers() -> None:
 # -- obstacles ----------------------------------------------------------------------
 
 
-async def test_zones_kept_dropped_and_expired() -> None:
+async def test_zones_kept_dropped_and_predicted_once_unseen() -> None:
     cfg = make_config(**{"obstacles.zone_timeout_s": 2.5})
     async with running(cfg) as (service, ap):
         ap.heartbeat()
@@ -280,7 +280,10 @@ async def test_zones_kept_dropped_and_expired() -> None:
         for k in (2, 3, 4):
             ap.step(k * 1000, fly(UAV0, k))
             await ap.expect(attitude(k * 1000))
-        assert service.last_record.zones == ()  # type: ignore[union-attr]
+        (z3,) = service.last_record.zones  # type: ignore[union-attr]
+        growth = cfg.obstacles.unseen_growth_mps * 4.0  # unseen 2.5 s after its report at 0
+        assert (z3.zone_id, z3.r_nofly, z3.r_danger) == (
+            3, pytest.approx(80.0 + growth), pytest.approx(150.0 + growth))
 
 
 async def test_adsb_traffic_becomes_a_moving_zone() -> None:
