@@ -86,7 +86,8 @@ obstacles:
   adsb_vertical_band_m: null # m: ignore ADS-B traffic further above/below us (null: all)
   adsb_receiver_sysids: []   # system ids of ADS-B receivers taken besides the vehicle's
   zone_timeout_s: 5.0        # a reported zone (NO_FLY_ZONE, ADS-B) not refreshed this long
-                             # is forgotten (autopilot clock)
+                             # is unseen: predicted, grown, dropped only out of reach
+  unseen_growth_mps: 3.0     # m/s an unseen zone's boundaries grow since its last report
 
 setpoints:
   bank_resend_hz: 10.0       # re-send the bank setpoint this often between decisions (>= 5;
