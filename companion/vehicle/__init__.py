@@ -17,7 +17,7 @@ from companion.vehicle.port import (
 )
 from companion.vehicle.radar import RadarCadence, RadarFix, RadarQueue
 from companion.vehicle.watch import AutopilotWatch
-from companion.vehicle.zones import MAX_LIVE_ZONES, ZoneBook
+from companion.vehicle.zones import MAX_LIVE_ZONES, ZoneBook, ZoneReach
 
 __all__ = [
     "MAX_LIVE_ZONES",
@@ -37,4 +37,5 @@ __all__ = [
     "StateSample",
     "VehiclePort",
     "ZoneBook",
+    "ZoneReach",
 ]

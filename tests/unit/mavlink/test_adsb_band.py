@@ -49,7 +49,7 @@ def adsb(alt_amsl_m: float, *, icao: int = 0xABCDEF, sysid: int = 1, flags: int 
 
 
 def adsb_ids(v: MavlinkVehicle) -> list[int]:
-    return [z.zone_id - ADSB_ZONE_BASE for z in v.zones.in_view(v.autopilot_now())]
+    return [z.zone_id - ADSB_ZONE_BASE for z in v.zones.in_view(v.autopilot_now(), (0.0, 0.0))]
 
 
 def test_traffic_outside_the_band_is_ignored_and_its_zone_dropped() -> None:
