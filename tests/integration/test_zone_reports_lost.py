@@ -36,8 +36,10 @@ def flown(uav: UAVState, bank: float, dt: float) -> UAVState:
                     uav.east + uav.speed * dt * math.sin(mid), uav.speed, course)
 
 
-async def test_a_zone_whose_reports_stop_beside_the_aircraft_is_still_avoided() -> None:
-    cfg = make_config(**{"guidance.policy": "hierarchical"})
+@pytest.mark.parametrize("policy", ["hierarchical", "penalty", "constrained"])
+async def test_a_zone_whose_reports_stop_beside_the_aircraft_is_still_avoided(policy: str
+                                                                             ) -> None:
+    cfg = make_config(**{"guidance.policy": policy})
     uav = UAVState(-400.0, -60.0, 20.0, 0.0)  # west of the zone, heading north past it
     nofly: list[float] = []
     danger: list[float] = []
