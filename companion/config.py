@@ -33,7 +33,6 @@ from companion.estimation import RadarModel, TrackerConfig
 from companion.frames import LocalFrame
 from companion.guidance import GuidanceConfig, GuidanceSection
 from companion.guidance.fallback import FallbackSettings
-from companion.mavlink.streams import MAX_ASKS, WINDOW_S
 from companion.types import VehicleSection, not_below, one_of, section
 from companion.vehicle.beacon import TargetSection
 
@@ -125,9 +124,8 @@ class MavlinkSection:
     stream_rate_hz: float = Field(default=10.0, gt=0, le=50, description="Rate requested with "
                                   "`MAV_CMD_SET_MESSAGE_INTERVAL` for GLOBAL_POSITION_INT, "
                                   "ATTITUDE, VFR_HUD and WIND (HEARTBEAT at 1 Hz), on every "
-                                  "(re)connection; one found at less than half this rate over "
-                                  f"{WINDOW_S:g} s of autopilot time (its request lost) is "
-                                  f"asked for again, up to {MAX_ASKS} times in a row.")
+                                  "(re)connection; one found short of it (its request lost) is "
+                                  "asked for again (docs/mavlink.md, the stream watch).")
     link_timeout_s: float = Field(default=3.0, gt=0, le=60, description="No autopilot HEARTBEAT "
                                   "for this long (wall clock): the link is lost, nothing is "
                                   "commanded until a heartbeat arrives again.")

@@ -205,14 +205,23 @@ class Row:
         return max((len(n) for n in self.names if _within(module, n)), default=0)
 
 
+#: A table name ending so names a package's own ``__init__`` module, not what lies in it.
+INIT = ".__init__"
+
+
 def _within(module: str, package: str) -> bool:
+    if package.endswith(INIT):
+        return module == package.removesuffix(INIT)
     return module == package or module.startswith(package + ".")
 
 
 def _resolve(name: str, root: str) -> str | None:
     """A name of the table as a package or module of ours, or None for a third party."""
     for candidate in (name, f"{root}.{name}"):
-        if any(_within(m, candidate) for m in modules()):
+        if any(_within(m, candidate) for m in modules()) and (
+            not candidate.endswith(INIT) or (ROOT / candidate.replace(".", "/")).with_suffix(
+                ".py").exists()
+        ):
             return candidate
     return None
 
