@@ -49,7 +49,8 @@ async def test_a_zone_whose_reports_stop_beside_the_aircraft_is_still_avoided(po
             if k < REPORTED_S:
                 ap.zone(t_ms, ZONE)
             ap.step(t_ms, uav)
-            bank = quaternion_bank((await ap.expect(attitude(t_ms)))["q"])
+            # generous: a first decision may compile the kernels (not a timing test)
+            bank = quaternion_bank((await ap.expect(attitude(t_ms), 60.0))["q"])
             for _ in range(SUBSTEPS):
                 uav = flown(uav, bank, 1.0 / SUBSTEPS)
                 d = math.hypot(uav.north - ZONE.north, uav.east - ZONE.east)
