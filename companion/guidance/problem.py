@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import get_args
+from typing import TYPE_CHECKING, TypedDict, get_args
 
 import numpy as np
 
@@ -38,6 +38,9 @@ from companion.maths.trajectory import NO_WIND, Model, Rollout, Wind, rollout
 from companion.types import FloatArray, TargetEstimate, UAVState, VehicleLimits, Zone
 from companion.zones import ZoneShape, danger_shape
 from companion.zones.ellipse import Ellipse
+
+if TYPE_CHECKING:
+    from typing_extensions import NotRequired, Unpack
 
 _NO_GRAD = np.zeros(0)
 _NO_PENALTY = (0.0, 0.0, 0.0, 1.0)  # alpha, c1, c2, scale
@@ -209,6 +212,19 @@ def ellipse_maps(zones: Sequence[ZoneTrack]) -> FloatArray | None:
     return np.array(rows, dtype=np.float64).reshape(len(rows), 6)
 
 
+class PlanKeywords(TypedDict):
+    """The keywords of :func:`build_avoidance`, which :func:`build_problem` passes on
+    (their defaults are there)."""
+
+    dt: float
+    horizon: int
+    limits: VehicleLimits
+    sensor_range: NotRequired[float]
+    margin: NotRequired[float]
+    model: NotRequired[Model]
+    wind: NotRequired[Wind]
+
+
 def build_avoidance(
     time: float,
     uav: UAVState,
@@ -259,32 +275,26 @@ def build_problem(
     target: TargetEstimate,
     zones: Sequence[Zone],
     *,
-    dt: float,
-    horizon: int,
-    limits: VehicleLimits,
     radar: RadarModel,
-    sensor_range: float = math.inf,
-    margin: float = 0.0,
     objective: Objective = "d-optimal",
-    model: Model = "paper",
-    wind: Wind = NO_WIND,
     height: float = 0.0,
     compiled: bool = False,
+    **plan: Unpack[PlanKeywords],
 ) -> DecisionProblem:
-    """:func:`build_avoidance` plus the target mean predicted over the horizon and the
-    tracking objective (for ``belief``, ``G_0`` from the target's covariance; slant
-    geometry from a radar ``height`` m above the target's ground; ``compiled``: evaluate
-    by the compiled kernels, where numba is installed)."""
+    """:func:`build_avoidance` (its keywords, ``plan``, as there) plus the target mean
+    predicted over the horizon and the tracking objective (for ``belief``, ``G_0`` from
+    the target's covariance; slant geometry from a radar ``height`` m above the target's
+    ground; ``compiled``: evaluate by the compiled kernels, where numba is installed)."""
     if objective not in get_args(Objective):
         raise ConfigError(f"unknown objective {objective!r}", key="objective")
-    if model not in get_args(Model):
-        raise ConfigError(f"unknown planner model {model!r}", key="model")
+    base = build_avoidance(time, uav, zones, **plan)
+    if base.model not in get_args(Model):
+        raise ConfigError(f"unknown planner model {base.model!r}", key="model")
     height = height if math.isfinite(height) and height > 0.0 else 0.0
-    base = build_avoidance(time, uav, zones, dt=dt, horizon=horizon, limits=limits,
-                           sensor_range=sensor_range, margin=margin, model=model, wind=wind)
-    steps = np.arange(horizon + 2) * dt
+    steps = np.arange(base.horizon + 2) * base.dt
     tgt = target.mean[:2] + np.outer(steps + (time - target.time), target.mean[2:])
     prior = belief_information(target) if objective == "belief" else (0.0, 0.0, 0.0)
-    return DecisionProblem(time, uav, base.zones, dt, horizon, limits, margin, tgt, radar,
-                           objective, prior, model=model, wind=base.wind, height=height,
+    return DecisionProblem(time, uav, base.zones, base.dt, base.horizon, base.limits,
+                           base.margin, tgt, radar, objective, prior, model=base.model,
+                           wind=base.wind, height=height,
                            compiled=compiled and kernels.AVAILABLE)
