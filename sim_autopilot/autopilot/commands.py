@@ -159,14 +159,8 @@ class GuidedCommands:
                 frame: int = mc.MAV_FRAME_GLOBAL) -> int:
         """Handle a command (COMMAND_INT params 1..4, x, y, z); return its MAV_RESULT."""
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
-        if command in _SLEW_COMMANDS and not self.params.value("SIM_GUIDED_SLEW"):
-            result = mc.MAV_RESULT_UNSUPPORTED  # no AP_PLANE_OFFBOARD_GUIDED_SLEW_ENABLED
-        elif command == mc.MAV_CMD_GUIDED_CHANGE_SPEED:
-            result = self._change_speed(p[0], p[1], p[2])
-        elif command == MAV_CMD_GUIDED_CHANGE_ALTITUDE:
-            result = self._change_altitude(p[6], p[2], frame)
-        elif command == MAV_CMD_GUIDED_CHANGE_HEADING:
-            result = self._change_heading(p[0], p[1], p[2])
+        if command in _SLEW_COMMANDS:
+            result = self._guided_slew(command, p, frame)
         elif command == mc.MAV_CMD_DO_REPOSITION:
             result = self._reposition(p, frame, now)
         elif command == MAV_CMD_DO_CHANGE_ALTITUDE:
@@ -204,9 +198,21 @@ class GuidedCommands:
 
     # -- guided slew commands -----------------------------------------------------------
 
-    def _change_speed(self, speed_type: float, airspeed: float, accel: float) -> int:
+    def _guided_slew(self, command: int, p: list[float], frame: int) -> int:
+        """``GCS_MAVLINK_Plane::handle_command_int_guided_slew_commands()``: UNSUPPORTED
+        without AP_PLANE_OFFBOARD_GUIDED_SLEW_ENABLED; every case FAILS outside GUIDED
+        ("command is only valid in guided mode") before it reads its params."""
+        if not self.params.value("SIM_GUIDED_SLEW"):
+            return mc.MAV_RESULT_UNSUPPORTED
         if self.mode != mc.PLANE_MODE_GUIDED:
             return mc.MAV_RESULT_FAILED
+        if command == mc.MAV_CMD_GUIDED_CHANGE_SPEED:
+            return self._change_speed(p[0], p[1], p[2])
+        if command == MAV_CMD_GUIDED_CHANGE_ALTITUDE:
+            return self._change_altitude(p[6], p[2], frame)
+        return self._change_heading(p[0], p[1], p[2])
+
+    def _change_speed(self, speed_type: float, airspeed: float, accel: float) -> int:
         if int(speed_type) != mc.SPEED_TYPE_AIRSPEED:
             return mc.MAV_RESULT_DENIED
         if not (math.isfinite(airspeed) and math.isfinite(accel)):
@@ -218,8 +224,6 @@ class GuidedCommands:
         return mc.MAV_RESULT_ACCEPTED
 
     def _change_altitude(self, z: float, rate: float, frame: int) -> int:
-        if self.mode != mc.PLANE_MODE_GUIDED:
-            return mc.MAV_RESULT_FAILED
         if z in (-1.0, 0.0) or not math.isfinite(z):  # "disallow -1 and dangerous zero"
             return mc.MAV_RESULT_DENIED
         altitude = self.altitude_above_home(frame, z)
@@ -229,8 +233,6 @@ class GuidedCommands:
         return mc.MAV_RESULT_ACCEPTED
 
     def _change_heading(self, heading_type: float, heading_deg: float, accel: float) -> int:
-        if self.mode != mc.PLANE_MODE_GUIDED:
-            return mc.MAV_RESULT_FAILED
         if not 0.0 <= heading_deg < 360.0:
             return mc.MAV_RESULT_DENIED
         kind = int(heading_type)
