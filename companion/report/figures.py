@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -358,52 +358,47 @@ def _decision_ms(log: FlightLog) -> tuple[np.ndarray, np.ndarray]:
     return t[ok], ms[ok]
 
 
-def _decision_ms_or_note(log: FlightLog, key: str,
-                         title: str) -> tuple[np.ndarray, np.ndarray] | Plot:
-    """The decision times (ms) with their times, or the plot that says they are missing."""
+def _decision_time_plot(log: FlightLog, key: str, title: str, size: tuple[float, float],
+                        draw: Callable[[Any, np.ndarray, np.ndarray], str]) -> Plot:
+    """The plot ``draw(ax, times, ms)`` makes of the decision times (it returns the
+    caption), or the plot that says they are missing."""
     if not log.decisions:
         return _no_decisions(key, title)
     t, ms = _decision_ms(log)
     if ms.size == 0:
         return Plot(key, title, None, notes=["Not in this log: no decision times."])
-    return t, ms
-
-
-def decision_time_histogram(log: FlightLog) -> Plot:
-    key, title = "decision_time_hist", "Decision time: histogram"
-    found = _decision_ms_or_note(log, key, title)
-    if isinstance(found, Plot):
-        return found
-    _, ms = found
-    fig = new_figure(6.5, 3.4)
-    ax = fig.add_subplot()
-    ax.hist(ms, bins=min(50, max(5, ms.size // 4)), color="tab:blue", alpha=0.8)
-    p99 = float(np.percentile(ms, 99))
-    ax.axvline(p99, color="tab:red", ls="--", lw=1, label=f"p99 {p99:.2f} ms")
-    ax.set_xlabel("decision time (ms)")
-    ax.set_ylabel("decisions")
-    ax.legend(fontsize=8)
-    ax.grid(True, alpha=0.3)
-    caption = (f"Mean {ms.mean():.2f} ms, median {np.median(ms):.2f} ms, max {ms.max():.2f} ms "
-               f"over {ms.size} decisions.")
+    fig = new_figure(*size)
+    caption = draw(fig.add_subplot(), t, ms)
     return Plot(key, title, to_png(fig), caption)
 
 
+def decision_time_histogram(log: FlightLog) -> Plot:
+    def draw(ax: Any, _: np.ndarray, ms: np.ndarray) -> str:
+        ax.hist(ms, bins=min(50, max(5, ms.size // 4)), color="tab:blue", alpha=0.8)
+        p99 = float(np.percentile(ms, 99))
+        ax.axvline(p99, color="tab:red", ls="--", lw=1, label=f"p99 {p99:.2f} ms")
+        ax.set_xlabel("decision time (ms)")
+        ax.set_ylabel("decisions")
+        ax.legend(fontsize=8)
+        ax.grid(True, alpha=0.3)
+        return (f"Mean {ms.mean():.2f} ms, median {np.median(ms):.2f} ms, "
+                f"max {ms.max():.2f} ms over {ms.size} decisions.")
+
+    return _decision_time_plot(log, "decision_time_hist", "Decision time: histogram",
+                               (6.5, 3.4), draw)
+
+
 def decision_time_series(log: FlightLog) -> Plot:
-    key, title = "decision_time_series", "Decision time: series"
-    found = _decision_ms_or_note(log, key, title)
-    if isinstance(found, Plot):
-        return found
-    t, ms = found
-    fig = new_figure(9.0, 3.0)
-    ax = fig.add_subplot()
-    colours = [MODE_COLOURS[mode_of(d)] for d in log.decisions
-               if math.isfinite(get(d, "decision_time_s"))]
-    ax.plot(t, ms, color="tab:gray", lw=0.6)
-    ax.scatter(t, ms, c=colours, s=8, zorder=3)
-    ax.set_xlabel("autopilot time (s)")
-    ax.set_ylabel("decision time (ms)")
-    ax.grid(True, alpha=0.3)
-    _mode_legend(ax, [mode_of(d) for d in log.decisions])
-    return Plot(key, title, to_png(fig), "Wall time of each decision's policy computation, "
-                "coloured by mode.")
+    def draw(ax: Any, t: np.ndarray, ms: np.ndarray) -> str:
+        colours = [MODE_COLOURS[mode_of(d)] for d in log.decisions
+                   if math.isfinite(get(d, "decision_time_s"))]
+        ax.plot(t, ms, color="tab:gray", lw=0.6)
+        ax.scatter(t, ms, c=colours, s=8, zorder=3)
+        ax.set_xlabel("autopilot time (s)")
+        ax.set_ylabel("decision time (ms)")
+        ax.grid(True, alpha=0.3)
+        _mode_legend(ax, [mode_of(d) for d in log.decisions])
+        return "Wall time of each decision's policy computation, coloured by mode."
+
+    return _decision_time_plot(log, "decision_time_series", "Decision time: series",
+                               (9.0, 3.0), draw)
