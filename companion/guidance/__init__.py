@@ -1,27 +1,16 @@
 """Guidance: decision problems, the policies (found by name in ``POLICIES``), and the
-core that drives them."""
+core that drives them. The policies' names are re-exported as
+:mod:`companion.guidance.policies` lists them (its ``__all__``), not listed again here."""
 
 from companion.estimation import RadarModel
+from companion.guidance import policies
 from companion.guidance.core import (
     GuidanceConfig,
     GuidanceCore,
     default_params,
     make_policy,
 )
-from companion.guidance.policies import (
-    ESCAPES,
-    POLICIES,
-    ConstrainedParams,
-    ConstrainedPolicy,
-    GuidanceSection,
-    HierarchicalParams,
-    HierarchicalPolicy,
-    PenaltyParams,
-    PenaltyPolicy,
-    Policy,
-    TrackingPolicy,
-    escape_control,
-)
+from companion.guidance.policies import *  # noqa: F403 - the policies' own __all__
 from companion.guidance.problem import (
     AvoidanceProblem,
     DecisionProblem,
@@ -32,27 +21,16 @@ from companion.guidance.problem import (
 from companion.guidance.settings import GuidanceFields
 
 __all__ = [
-    "ESCAPES",
-    "POLICIES",
     "AvoidanceProblem",
-    "ConstrainedParams",
-    "ConstrainedPolicy",
     "DecisionProblem",
     "GuidanceConfig",
     "GuidanceCore",
     "GuidanceFields",
-    "GuidanceSection",
-    "HierarchicalParams",
-    "HierarchicalPolicy",
-    "PenaltyParams",
-    "PenaltyPolicy",
-    "Policy",
     "RadarModel",
-    "TrackingPolicy",
     "ZoneTrack",
     "build_avoidance",
     "build_problem",
     "default_params",
-    "escape_control",
     "make_policy",
 ]
+__all__ += policies.__all__
