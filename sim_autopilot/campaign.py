@@ -3,7 +3,9 @@ in-process.
 
 Run ``i`` uses seed ``S + i`` for every policy (common random numbers), so policies
 are compared run by run (:mod:`sim_autopilot.statistics`: paired differences, their
-bootstrap interval and a Wilcoxon signed-rank p-value). Runs are independent, so they
+bootstrap-t interval and p-value, Holm-adjusted over the campaign). Safety leads with
+the runs whose flown path entered a zone (continuous clearance below 0) and the
+Clopper-Pearson bound on that per-run probability. Runs are independent, so they
 spread over K local processes (``--workers``) or a dask.distributed cluster
 (``--executor dask --scheduler ADDRESS``); results are keyed by (policy, run) and do
 not depend on where they ran.
@@ -28,7 +30,7 @@ from companion import limit_blas_threads
 from companion.guidance import GuidanceConfig
 from sim_autopilot.inprocess import RunResult, guidance_config_for, run_one
 from sim_autopilot.scenario import Scenario
-from sim_autopilot.statistics import compare_policies
+from sim_autopilot.statistics import clopper_pearson_upper, compare_policies
 
 log = logging.getLogger(__name__)
 
@@ -36,9 +38,10 @@ PER_RUN_KEYS = ("mean_distance_error_m", "mean_decision_time_s", "danger_waypoin
                 "nofly_waypoints", "fence_waypoints", "min_nofly_clearance_m",
                 "min_danger_clearance_m", "mode_switches", "bank_reversals",
                 "position_nees_mean")
-#: The per-run metrics every pair of policies is compared on (``comparisons``).
+#: The per-run metrics every pair of policies is compared on (``comparisons``); the
+#: clearances per run, paired, never as the smallest of the runs.
 COMPARED_METRICS = ("mean_distance_error_m", "danger_waypoints", "nofly_waypoints",
-                    "min_danger_clearance_m")
+                    "min_danger_clearance_m", "min_nofly_clearance_m")
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,6 +113,20 @@ def _finite_mean(values: Iterable[float]) -> float:
     return float(np.mean(arr)) if arr.size else math.nan
 
 
+def safety(per_run: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The runs whose flown path entered a danger (no-fly) zone, i.e. whose continuous
+    clearance, sampled at every physics step (:meth:`sim_autopilot.world.World.advance`),
+    went below 0, and the one-sided 95 % Clopper-Pearson upper bound on the per-run
+    probability of that (:func:`~sim_autopilot.statistics.clopper_pearson_upper`)."""
+    n = len(per_run)
+    danger = sum(1 for p in per_run if p["min_danger_clearance_m"] < 0.0)
+    nofly = sum(1 for p in per_run if p["min_nofly_clearance_m"] < 0.0)
+    return {"runs_entering_danger": danger,
+            "p_enter_danger_upper95": clopper_pearson_upper(danger, n),
+            "runs_entering_nofly": nofly,
+            "p_enter_nofly_upper95": clopper_pearson_upper(nofly, n)}
+
+
 def guidance_margin(config: GuidanceConfig) -> float:
     """The safety margin (m) every avoidance policy plans with (``guidance.margin_m``)."""
     return float(config.guidance.margin_m)
@@ -125,6 +142,7 @@ def summarise(scenario: Scenario, results: Sequence[RunResult], runs: int, seed:
                    for r in rs]
         all_times = [t for r in rs for t in r.decision_times]
         policies[name] = {
+            **safety(per_run),
             "mean_distance_error_m": float(np.mean([p["mean_distance_error_m"] for p in per_run])),
             "mean_decision_time_s": float(np.mean([p["mean_decision_time_s"] for p in per_run])),
             "p99_decision_time_s": _p99(all_times),
@@ -181,7 +199,8 @@ def table_markdown(summary: dict[str, Any]) -> str:
     sep = "|---|" + "---|" * (len(groups) * len(pols))
     lines = [f"Scenario `{summary['scenario']}`: {summary['runs']} runs from seed "
              f"{summary['seed']}, H = {summary['horizon']}, T = "
-             f"{summary['decision_period_s']} s.", "", head1, sep]
+             f"{summary['decision_period_s']} s.", "", *safety_markdown(summary), "",
+             head1, sep]
     per = {p: summary["policies"][p]["per_run"] for p in pols}
     for i in range(summary["runs"]):
         cells = []
@@ -206,9 +225,9 @@ def table_markdown(summary: dict[str, Any]) -> str:
                   f"fixes' mean error {summary['beacon_fix_error_m']:.2f} m). Mean distance "
                   f"error / beacon std: {ratios}."]
     lines.append("")
-    lines.append("| policy | runs with no-fly waypoints | min no-fly clearance (m) | "
-                 "min danger clearance (m) | mode switches / run | bank reversals / run | "
-                 "position NEES | p99 decision time (s) |")
+    lines.append("| policy | runs with no-fly waypoints | min no-fly clearance, smallest run "
+                 "(m) | min danger clearance, smallest run (m) | mode switches / run | bank "
+                 "reversals / run | position NEES | p99 decision time (s) |")
     lines.append("|---|---|---|---|---|---|---|---|")
     for p in pols:
         s = summary["policies"][p]
@@ -222,17 +241,53 @@ def table_markdown(summary: dict[str, Any]) -> str:
     comps = summary.get("comparisons") or []
     if comps:
         lines.append("")
-        lines.append("Paired by run (a - b): mean difference, 95 % bootstrap interval (BCa), "
-                     "Wilcoxon signed-rank p-value.")
+        lines.append(f"Paired by run (a - b): the mean difference, its 95 % bootstrap-t "
+                     f"interval and the p-value of the same test (mean 0), and p Holm-adjusted "
+                     f"over these {len(comps)} comparisons. Clearances are compared run by "
+                     f"run, not as the smallest of the runs.")
         lines.append("")
-        lines.append("| a - b | metric | n | mean difference | 95 % CI | p |")
-        lines.append("|---|---|---|---|---|---|")
+        lines.append("| a - b | metric | n | mean difference | 95 % CI | p | p (Holm) |")
+        lines.append("|---|---|---|---|---|---|---|")
         for c in comps:
             lines.append(f"| {c['a']} - {c['b']} | {c['metric']} | {c['n']} "
-                         f"| {_num(c['mean_diff'], '.4g')} "
-                         f"| [{_num(c['ci_low'], '.4g')}, {_num(c['ci_high'], '.4g')}] "
-                         f"| {_num(c['p_value'], '.3g')} |")
+                         f"| {_num(c['mean_diff'], '.4g')} | {_interval(c)} "
+                         f"| {_num(c['p_value'], '.3g')} | {_num(c['p_holm'], '.3g')} |")
     return "\n".join(lines) + "\n"
+
+
+def safety_markdown(summary: dict[str, Any]) -> list[str]:
+    """The table that leads table.md: per policy, the runs whose flown path entered a
+    zone (k/n) and the 95 % upper bound on the per-run probability, then the paper's
+    waypoint counts."""
+    n = summary["runs"]
+    lines = ["Safety from the flown path (clearance sampled at every physics step): a run "
+             "enters a zone when its clearance goes below 0. k/n runs, and the one-sided "
+             "95 % Clopper-Pearson upper bound on the per-run probability of entering.",
+             "",
+             "| policy | runs entering danger | P(enter danger) <= | runs entering no-fly "
+             "| P(enter no-fly) <= | danger waypoints / run | no-fly waypoints / run |",
+             "|---|---|---|---|---|---|---|"]
+    for p, s in summary["policies"].items():
+        lines.append(f"| {p} | {s['runs_entering_danger']}/{n} "
+                     f"| {_num(s['p_enter_danger_upper95'], '.3g')} "
+                     f"| {s['runs_entering_nofly']}/{n} "
+                     f"| {_num(s['p_enter_nofly_upper95'], '.3g')} "
+                     f"| {_num(s['danger_waypoints_mean'], '.2f')} "
+                     f"| {_num(s['nofly_waypoints_total'] / n if n else math.nan, '.2f')} |")
+    return lines
+
+
+def _interval(c: dict[str, Any]) -> str:
+    """A comparison's interval. One with no difference in any run says so (not
+    "[0, 0]", which reads as a measured certainty); an unbounded end (infinite, or
+    null in summary.json, with n >= 2) is -inf / inf; fewer than 2 runs have none."""
+    if c["n"] < 2 and c["mean_diff"] != 0.0:
+        return "-"
+    if c["mean_diff"] == 0.0 and c["ci_low"] == 0.0 and c["ci_high"] == 0.0:
+        return f"no difference in {c['n']} runs"
+    low, high = (_num(v, ".4g") if v is not None and math.isfinite(float(v)) else inf
+                 for v, inf in ((c["ci_low"], "-inf"), (c["ci_high"], "inf")))
+    return f"[{low}, {high}]"
 
 
 def _num(value: Any, fmt: str) -> str:
@@ -275,7 +330,8 @@ def run_campaign(
     progress: bool = True,
     plots: bool = True,
 ) -> dict[str, Any]:
-    """Run the campaign and write summary.json, table.md, runs.csv and the plots to ``out``."""
+    """Run the campaign and write summary.json, table.md, runs.csv and the plots to
+    ``out``; returns summary.json's document (NaN and infinity as None)."""
     out.mkdir(parents=True, exist_ok=True)
     tasks = tasks_for(scenario, policies, runs, seed, config)
     bar = None
@@ -295,9 +351,8 @@ def run_campaign(
         bar.close()
     wall = time.perf_counter() - t0
     cfg = guidance_config_for(scenario, policies[0], config)
-    summary = summarise(scenario, results, runs, seed, cfg)
-    (out / "summary.json").write_text(json.dumps(_finite_or_null(summary), indent=2,
-                                                 allow_nan=False) + "\n")
+    summary = _finite_or_null(summarise(scenario, results, runs, seed, cfg))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     (out / "table.md").write_text(table_markdown(summary))
     write_runs_csv(out / "runs.csv", results)
     if plots:

@@ -84,9 +84,12 @@ def run_campaign_cli(argv: Sequence[str]) -> int:
         progress=sys.stderr.isatty(), plots=not args.no_plots,
     )
     for name, s in summary["policies"].items():
-        log.info("%-12s error %.3f m  time %.4f s  danger %d  no-fly %d (runs %d)", name,
+        log.info("%-12s error %.3f m  time %.4f s  entering danger %d/%d (p <= %.3g)  "
+                 "no-fly %d/%d (p <= %.3g)  waypoints danger %d  no-fly %d", name,
                  s["mean_distance_error_m"], s["mean_decision_time_s"],
-                 s["danger_waypoints_total"], s["nofly_waypoints_total"], s["runs_with_nofly"])
+                 s["runs_entering_danger"], args.runs, s["p_enter_danger_upper95"],
+                 s["runs_entering_nofly"], args.runs, s["p_enter_nofly_upper95"],
+                 s["danger_waypoints_total"], s["nofly_waypoints_total"])
     log.info("wrote %s", args.out)
     return 0
 

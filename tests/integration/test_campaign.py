@@ -26,6 +26,7 @@ from sim_autopilot.campaign import (
 from sim_autopilot.inprocess import RunResult, guidance_config_for, metrics_close, run_one
 from sim_autopilot.nav_error import radar_model_for
 from sim_autopilot.scenario import Scenario, load_scenario, parse_scenario
+from sim_autopilot.statistics import clopper_pearson_upper, holm
 from sim_autopilot.world import bank_reversals
 
 # A 25 s scenario in which the UAV's natural track crosses a small zone (the
@@ -195,6 +196,11 @@ def _is_float(x: Any) -> bool:
     return isinstance(x, float)
 
 
+def _float_or_null(x: Any) -> bool:
+    """An interval's end: null when unbounded (with 2 runs, always)."""
+    return x is None or isinstance(x, float)
+
+
 TOP = {"scenario": str, "runs": _is_int, "seed": _is_int, "horizon": _is_int,
        "decision_period_s": _is_float, "margin_m": _is_float, "policies": dict,
        "comparisons": list}
@@ -205,6 +211,8 @@ POLICY_KEYS = {"mean_distance_error_m": _is_float, "mean_decision_time_s": _is_f
                "min_nofly_clearance_m": _is_float,
                "min_danger_clearance_m": _is_float, "mode_switches_mean": _is_float,
                "bank_reversals_mean": _is_float, "position_nees_mean": _is_float,
+               "runs_entering_danger": _is_int, "p_enter_danger_upper95": _is_float,
+               "runs_entering_nofly": _is_int, "p_enter_nofly_upper95": _is_float,
                "per_run": list}
 PER_RUN = {"run": _is_int, "seed": _is_int, "mean_distance_error_m": _is_float,
            "mean_decision_time_s": _is_float, "danger_waypoints": _is_int,
@@ -213,7 +221,8 @@ PER_RUN = {"run": _is_int, "seed": _is_int, "mean_distance_error_m": _is_float,
            "min_danger_clearance_m": _is_float, "mode_switches": _is_int,
            "bank_reversals": _is_int, "position_nees_mean": _is_float}
 COMPARISON = {"a": str, "b": str, "metric": str, "n": _is_int, "mean_diff": _is_float,
-              "ci_low": _is_float, "ci_high": _is_float, "p_value": _is_float}
+              "ci_low": _float_or_null, "ci_high": _float_or_null, "p_value": _is_float,
+              "p_holm": _is_float}
 
 
 def _check(obj: dict[str, Any], spec: dict[str, Any], where: str) -> None:
@@ -254,8 +263,12 @@ def test_comparisons_are_paired_by_run(campaign: tuple[Path, dict[str, Any]]) ->
         d = [x[c["metric"]] - y[c["metric"]] for x, y in zip(a, b, strict=True)]
         assert c["n"] == RUNS
         assert c["mean_diff"] == pytest.approx(np.mean(d))
-        assert c["ci_low"] <= c["mean_diff"] <= c["ci_high"]
-        assert 0.0 <= c["p_value"] <= 1.0
+        low = -math.inf if c["ci_low"] is None else c["ci_low"]
+        high = math.inf if c["ci_high"] is None else c["ci_high"]
+        assert low <= c["mean_diff"] <= high
+        assert 0.0 <= c["p_value"] <= c["p_holm"] <= 1.0
+    assert [c["p_holm"] for c in doc["comparisons"]] == pytest.approx(
+        holm([c["p_value"] for c in doc["comparisons"]]))
 
 
 def test_summary_aggregates_agree_with_the_per_run_entries(
@@ -273,6 +286,12 @@ def test_summary_aggregates_agree_with_the_per_run_entries(
         assert pol["runs_with_nofly"] == sum(p["nofly_waypoints"] > 0 for p in per)
         assert pol["min_nofly_clearance_m"] == min(p["min_nofly_clearance_m"] for p in per)
         assert pol["min_danger_clearance_m"] == min(p["min_danger_clearance_m"] for p in per)
+        entering = sum(p["min_danger_clearance_m"] < 0 for p in per)
+        assert pol["runs_entering_danger"] == entering
+        assert pol["p_enter_danger_upper95"] == clopper_pearson_upper(entering, RUNS)
+        entering = sum(p["min_nofly_clearance_m"] < 0 for p in per)
+        assert pol["runs_entering_nofly"] == entering
+        assert pol["p_enter_nofly_upper95"] == clopper_pearson_upper(entering, RUNS)
         assert pol["mode_switches_mean"] == pytest.approx(
             np.mean([p["mode_switches"] for p in per]))
         assert pol["bank_reversals_mean"] == pytest.approx(
@@ -282,6 +301,7 @@ def test_summary_aggregates_agree_with_the_per_run_entries(
         assert pol["p99_decision_time_s"] >= min(p["mean_decision_time_s"] for p in per)
     assert doc["policies"]["none"]["danger_waypoints_total"] > 0
     assert doc["policies"]["none"]["runs_with_nofly"] >= 1
+    assert doc["policies"]["none"]["runs_entering_danger"] >= 1
 
 
 def test_run_i_uses_seed_s_plus_i_for_every_policy(
@@ -310,6 +330,14 @@ def test_table_md_has_a_row_per_run_plus_mean_and_std(
     text = (out / "table.md").read_text()
     assert text == table_markdown(doc)
     rows = [ln for ln in text.splitlines() if ln.startswith("|")]
+    # the safety table leads: k/n runs entering and the bound, per policy
+    assert rows[0].startswith("| policy | runs entering danger | P(enter danger) <= |")
+    for p in POLICIES:
+        s = doc["policies"][p]
+        assert (f"| {p} | {s['runs_entering_danger']}/{RUNS} "
+                f"| {s['p_enter_danger_upper95']:.3g} | {s['runs_entering_nofly']}/{RUNS} "
+                f"| {s['p_enter_nofly_upper95']:.3g} |") in rows[2 + POLICIES.index(p)]
+    rows = rows[2 + len(POLICIES):]
     header = [c.strip() for c in rows[0].strip("|").split("|")]
     n_cols = 1 + 4 * len(POLICIES)
     assert len(header) == n_cols
@@ -331,7 +359,7 @@ def test_table_md_has_a_row_per_run_plus_mean_and_std(
         assert float(body["1"][col]) == pytest.approx(per[0]["mean_distance_error_m"], abs=1e-4)
     for p in POLICIES:  # the per-policy footer
         assert any(ln.startswith(f"| {p} |") for ln in rows)
-    assert "min danger clearance (m)" in text and "bank reversals / run" in text
+    assert "min danger clearance, smallest run (m)" in text and "bank reversals / run" in text
     assert f"Safety margin of the avoidance policies: {doc['margin_m']:.1f} m." in text
     paired = [r for r in rows if r.startswith("| none - hierarchical |")]
     assert len(paired) == len(COMPARED_METRICS)
@@ -434,13 +462,23 @@ def test_summarise_aggregates_by_hand() -> None:
     assert comps["mean_distance_error_m"]["ci_low"] == comps["mean_distance_error_m"][
         "ci_high"] == -1.0  # the same difference in both runs
     assert comps["danger_waypoints"]["mean_diff"] == 3.0
-    assert comps["danger_waypoints"]["p_value"] == pytest.approx(0.5)  # 2 / 2^2, exact
+    # differences (2, 4): a quarter of the resamples are (4, 4), t* = +inf >= t = 3,
+    # a quarter (2, 2), t* = -inf, and the rest have t* = 0: p = 2 / 4, no bounded end
+    assert comps["danger_waypoints"]["p_value"] == pytest.approx(0.5, abs=0.03)
     assert comps["nofly_waypoints"]["mean_diff"] == 0.5
     assert comps["min_danger_clearance_m"]["mean_diff"] == pytest.approx(
         ((-15.0 - 20.0) + (2.0 - 15.0)) / 2)
     md = table_markdown(doc)
     assert "| 1 |" in md and "| 2 |" in md and "| **mean** |" in md and "| **std** |" in md
-    assert "| penalty - constrained | danger_waypoints | 2 | 3 | [2, 4] | 0.5 |" in md
+    assert "| penalty - constrained | danger_waypoints | 2 | 3 | [-inf, inf] |" in md
+    assert "| penalty - constrained | nofly_waypoints | 2 | 0.5 | [-inf, inf] |" in md
+    # run 0 of penalty dips to -5 m (no-fly) and -15 m (danger), run 1 keeps 12 and 2 m
+    assert (pen["runs_entering_danger"], pen["runs_entering_nofly"]) == (1, 1)
+    assert pen["p_enter_danger_upper95"] == pytest.approx(0.95 ** 0.5)  # 1 of 2
+    assert (con["runs_entering_danger"], con["runs_entering_nofly"]) == (0, 0)
+    assert con["p_enter_danger_upper95"] == pytest.approx(1 - 0.05 ** 0.5)  # 0 of 2
+    assert "| constrained | 0/2 | 0.776 | 0/2 | 0.776 | 0.00 | 0.00 |" in md
+    assert "| penalty | 1/2 | 0.975 | 1/2 | 0.975 | 3.00 | 0.50 |" in md
 
 
 def test_guidance_margin_reads_the_configured_margin() -> None:
