@@ -1,4 +1,4 @@
-"""Paired comparisons, Holm and Clopper-Pearson (sim_autopilot.statistics) against
+"""Paired comparisons, Holm and Clopper-Pearson (sim_autopilot.runs.statistics) against
 hand-computed cases and, for the interval's coverage, simulation on known distributions."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sim_autopilot.statistics import (
+from sim_autopilot.runs.statistics import (
     N_RESAMPLES,
     PairedComparison,
     clopper_pearson_upper,

@@ -14,18 +14,18 @@ from companion.mavlink import constants as mav
 from companion.mavlink.messages import wind_vector as decode_wind
 from companion.testing.site import PAPER_LIMITS as LIMITS
 from companion.types import UAVState
-from sim_autopilot import autopilot_reports as report
-from sim_autopilot import noise
-from sim_autopilot.airframe import GuidedAirframe, mode_machine_for, nav_state
-from sim_autopilot.commands import HEADING_TYPE_COURSE_OVER_GROUND, HEADING_TYPE_HEADING
-from sim_autopilot.dynamics import VehicleDynamics
-from sim_autopilot.inprocess import SimVehicle
-from sim_autopilot.modes import GuidedModeMachine
-from sim_autopilot.navigation import NavState
-from sim_autopilot.params import autopilot_params
-from sim_autopilot.scenario import Scenario, Wind, load_scenario, parse_scenario
-from sim_autopilot.wind import WindField, dryden_scale_length, wind_rng, wind_vector
-from sim_autopilot.world import World
+from sim_autopilot.autopilot.commands import HEADING_TYPE_COURSE_OVER_GROUND, HEADING_TYPE_HEADING
+from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.autopilot.navigation import NavState
+from sim_autopilot.autopilot.params import autopilot_params
+from sim_autopilot.mavlink import autopilot_reports as report
+from sim_autopilot.runs.inprocess import SimVehicle
+from sim_autopilot.vehicle.kinematic import KinematicDynamics
+from sim_autopilot.world import noise
+from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for, nav_state
+from sim_autopilot.world.scenario import Scenario, Wind, load_scenario, parse_scenario
+from sim_autopilot.world.wind import WindField, dryden_scale_length, wind_rng, wind_vector
+from sim_autopilot.world.world import World
 
 
 def with_wind(name: str = "reference", **wind: Any) -> Scenario:
@@ -33,15 +33,15 @@ def with_wind(name: str = "reference", **wind: Any) -> Scenario:
     return s.model_copy(update={"wind": Wind(**wind) if wind else None})
 
 
-def fly(v: VehicleDynamics, seconds: float, dt: float = 0.02) -> None:
+def fly(v: KinematicDynamics, seconds: float, dt: float = 0.02) -> None:
     for k in range(round(seconds / dt)):
         v.command_bank(math.radians(20.0 if k * dt < 5.0 else -10.0))
         v.step(dt)
 
 
 def test_ground_track_is_air_track_plus_wind_times_t() -> None:
-    calm = VehicleDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
-    windy = VehicleDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
+    calm = KinematicDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
+    windy = KinematicDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
     windy.set_wind(3.0, -4.0)
     for v in (calm, windy):
         v.command_speed(24.0, 1.0)
@@ -58,7 +58,7 @@ def test_ground_track_is_air_track_plus_wind_times_t() -> None:
 
 
 def test_calm_state_is_the_air_state() -> None:
-    v = VehicleDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
+    v = KinematicDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
     fly(v, 3.0)
     assert (v.speed, v.course) == (v.airspeed, v.heading)
 

@@ -8,7 +8,7 @@ fence) items, one per vertex, each with param1 = the vertex count
 (``AC_PolyFence_loader::write_fence()``), downloadable with MISSION_REQUEST_LIST /
 MISSION_REQUEST(_INT) (mission_type FENCE) as ``MissionItemProtocol_Fence`` serves it,
 and the same shapes are what the vehicle's own fence checks
-(:class:`sim_autopilot.fence.SimFence`). Missions and rally points are empty; uploads are
+(:class:`sim_autopilot.autopilot.fence.SimFence`). Missions and rally points are empty; uploads are
 refused (MAV_MISSION_UNSUPPORTED).
 
 Without ``--fence`` the fence list is empty: a fenced zone is known to the companion from
@@ -25,10 +25,10 @@ from typing import Any
 from companion.frames import LocalFrame
 from companion.mavlink import constants as mav
 from companion.mavlink.fence import POLYGON_VERTEX_EXCLUSION, POLYGON_VERTEX_INCLUSION
-from companion.mavlink.messages import f32
+from companion.mavlink.messages import deg_e7, f32, from_deg_e7
 from companion.mavlink.transports.base import Link, Message
 from companion.types import Zone
-from sim_autopilot.fence import ExclusionCircle, FencePolygon, FenceShape
+from sim_autopilot.autopilot.fence import ExclusionCircle, FencePolygon, FenceShape
 
 
 def static_zones(zones: list[Zone]) -> list[Zone]:
@@ -42,7 +42,7 @@ def fence_shapes(zones: list[Zone]) -> list[FenceShape]:
             else FencePolygon(z.outline(), z.inclusion) for z in static_zones(zones)]
 
 
-#: The fence shapes under the name :mod:`sim_autopilot.endpoint` loads them by.
+#: The fence shapes under the name :mod:`sim_autopilot.mavlink.endpoint` loads them by.
 exclusion_circles = fence_shapes
 
 
@@ -56,8 +56,8 @@ def _item(command: int, lat: float, lon: float, param1: float) -> dict[str, Any]
         "param2": 0.0,  # inclusion group (all inclusions in group 0)
         "param3": 0.0,
         "param4": 0.0,
-        "x": round(lat * 1e7),
-        "y": round(lon * 1e7),
+        "x": deg_e7(lat),
+        "y": deg_e7(lon),
         "z": 0.0,
     }
 
@@ -120,8 +120,8 @@ class MissionServer:
         name = "MISSION_ITEM_INT"
         if msg.name == "MISSION_REQUEST":  # the deprecated float form asks for MISSION_ITEM
             name = "MISSION_ITEM"
-            item["x"] = item["x"] * 1e-7
-            item["y"] = item["y"] * 1e-7
+            item["x"] = from_deg_e7(item["x"])
+            item["y"] = from_deg_e7(item["y"])
         self.link.send(name, target_system=msg.src_system, target_component=msg.src_component,
                        seq=seq, mission_type=mission_type, **item)
 

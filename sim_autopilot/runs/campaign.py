@@ -2,7 +2,7 @@
 in-process.
 
 Run ``i`` uses seed ``S + i`` for every policy (common random numbers), so policies
-are compared run by run (:mod:`sim_autopilot.statistics`: paired differences, their
+are compared run by run (:mod:`sim_autopilot.runs.statistics`: paired differences, their
 bootstrap-t interval and p-value, Holm-adjusted over the campaign). Safety leads with
 the runs whose flown path entered a zone (continuous clearance below 0) and the
 Clopper-Pearson bound on that per-run probability. Runs are independent, so they
@@ -28,9 +28,9 @@ import numpy as np
 
 from companion import limit_blas_threads
 from companion.guidance import GuidanceConfig
-from sim_autopilot.inprocess import RunResult, guidance_config_for, run_one
-from sim_autopilot.scenario import Scenario
-from sim_autopilot.statistics import clopper_pearson_upper, compare_policies
+from sim_autopilot.runs.inprocess import RunResult, guidance_config_for, run_one
+from sim_autopilot.runs.statistics import clopper_pearson_upper, compare_policies
+from sim_autopilot.world.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
@@ -115,9 +115,10 @@ def _finite_mean(values: Iterable[float]) -> float:
 
 def safety(per_run: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The runs whose flown path entered a danger (no-fly) zone, i.e. whose continuous
-    clearance, sampled at every physics step (:meth:`sim_autopilot.world.World.advance`),
-    went below 0, and the one-sided 95 % Clopper-Pearson upper bound on the per-run
-    probability of that (:func:`~sim_autopilot.statistics.clopper_pearson_upper`)."""
+    clearance, sampled at every physics step
+    (:meth:`sim_autopilot.world.world.World.advance`), went below 0, and the one-sided
+    95 % Clopper-Pearson upper bound on the per-run probability of that
+    (:func:`~sim_autopilot.runs.statistics.clopper_pearson_upper`)."""
     n = len(per_run)
     danger = sum(1 for p in per_run if p["min_danger_clearance_m"] < 0.0)
     nofly = sum(1 for p in per_run if p["min_nofly_clearance_m"] < 0.0)
@@ -356,7 +357,7 @@ def run_campaign(
     (out / "table.md").write_text(table_markdown(summary))
     write_runs_csv(out / "runs.csv", results)
     if plots:
-        from sim_autopilot import plots as plotting
+        from sim_autopilot.runs import plots as plotting
 
         plotting.write_campaign_plots(out, scenario, results)
     log.info("campaign %s: %d runs x %d policies in %.1f s wall", scenario.name, runs,

@@ -13,8 +13,8 @@ from typing import Any
 
 from companion.mavlink import constants as mav
 from companion.mavlink import messages as wire
-from sim_autopilot.modes import GuidedModeMachine
-from sim_autopilot.world import World
+from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.world.world import World
 
 #: Version reported in AUTOPILOT_VERSION: 4.5.0 "official" (FIRMWARE_VERSION_TYPE 255).
 FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | 255
@@ -36,7 +36,7 @@ _SENSORS = (
 
 def world_wind(world: World) -> tuple[float, float, float]:
     """The air's velocity (m/s, NED, where it blows to) at the vehicle: the scenario's
-    wind and gust (:class:`sim_autopilot.wind.WindField`; zero in calm air). WIND,
+    wind and gust (:class:`sim_autopilot.world.wind.WindField`; zero in calm air). WIND,
     VFR_HUD's airspeed and NAV_CONTROLLER_OUTPUT's airspeed error follow from it; the
     sim reports the true wind, where ArduPlane reports its EKF's estimate of it."""
     wn, we = world.wind.velocity
@@ -88,25 +88,14 @@ def fence_status(modes: GuidedModeMachine) -> dict[str, Any] | None:
 def gps_raw_int(world: World, now: float, altitude: float) -> dict[str, Any]:
     uav = world.reported_uav  # the GNSS fix, with the scenario's navigation error
     lat, lon, alt = world.scenario.origin.frame.to_geodetic(uav.north, uav.east, -altitude)
-    return {
-        "time_usec": round(now * 1e6),
-        "fix_type": mav.GPS_FIX_TYPE_3D_FIX,
-        "lat": round(lat * 1e7),
-        "lon": round(lon * 1e7),
-        "alt": round(alt * 1000.0),
-        "eph": 100,
-        "epv": 150,
-        "vel": min(65534, round(uav.speed * 100.0)),
-        "cog": round(math.degrees(uav.course) % 360.0 * 100.0) % 36000,
-        "satellites_visible": 12,
-    }
+    return wire.gps_raw_int(now, lat, lon, alt, uav.speed, uav.course)
 
 
 def home_position(world: World, now: float) -> dict[str, Any]:
     origin = world.scenario.origin
     return {
-        "latitude": round(origin.lat_deg * 1e7),
-        "longitude": round(origin.lon_deg * 1e7),
+        "latitude": wire.deg_e7(origin.lat_deg),
+        "longitude": wire.deg_e7(origin.lon_deg),
         "altitude": round(origin.alt_m * 1000.0),
         "x": 0.0,
         "y": 0.0,

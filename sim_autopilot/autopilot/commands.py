@@ -1,6 +1,6 @@
 """The simulated ArduPlane's commands (COMMAND_LONG / COMMAND_INT) and speed demands.
 
-A mixin of :class:`sim_autopilot.modes.GuidedModeMachine`. ArduPilot turns every
+A mixin of :class:`sim_autopilot.autopilot.modes.GuidedModeMachine`. ArduPilot turns every
 COMMAND_LONG into a COMMAND_INT first (``GCS_MAVLINK::try_command_long_as_command_int()``:
 param5/6 scaled by 1e7 for the commands that store a location, frame GLOBAL), so
 :meth:`GuidedCommands.command` takes COMMAND_INT's params ``[p1, p2, p3, p4, x, y, z]``
@@ -41,10 +41,10 @@ from companion.maths.angles import wrap_pi
 from companion.maths.exact_step import G
 from companion.maths.models import clamp
 from companion.mavlink import constants as mav
-from companion.mavlink.messages import f32
-from sim_autopilot.fence import SimFence
-from sim_autopilot.navigation import NavState, Waypoint
-from sim_autopilot.params import ParamTable
+from companion.mavlink.messages import f32, from_deg_e7
+from sim_autopilot.autopilot.fence import SimFence
+from sim_autopilot.autopilot.navigation import NavState, Waypoint
+from sim_autopilot.autopilot.params import ParamTable
 
 #: ArduPlane's acceleration for GUIDED_CHANGE_SPEED with param3 = 0 ("at once").
 INSTANT_ACCEL = 1000.0
@@ -265,7 +265,7 @@ class GuidedCommands:
         if (x == 0 and y == 0) or (relative and z == 0.0) or not math.isfinite(z):
             return mav.MAV_RESULT_DENIED  # Location::sanitize() had to change it
         ccw = not (math.isnan(p[3]) or p[3] == 0.0)
-        north, east, _ = self.frame.to_ned(x * 1e-7, y * 1e-7)
+        north, east, _ = self.frame.to_ned(from_deg_e7(x), from_deg_e7(y))
         if not self.fence.location_within(north, east, altitude):
             self.messages.append((mav.MAV_SEVERITY_WARNING, "Destination outside fence"))
             return mav.MAV_RESULT_FAILED  # LogErrorCode::DEST_OUTSIDE_FENCE
