@@ -38,10 +38,12 @@ PER_RUN_KEYS = ("mean_distance_error_m", "mean_decision_time_s", "danger_waypoin
                 "nofly_waypoints", "fence_waypoints", "min_nofly_clearance_m",
                 "min_danger_clearance_m", "mode_switches", "bank_reversals",
                 "position_nees_mean")
-#: The per-run metrics every pair of policies is compared on (``comparisons``); the
-#: clearances per run, paired, never as the smallest of the runs.
+#: The per-run metrics every pair of policies is compared on (``comparisons``): the
+#: danger clearance run by run, paired, never as the smallest of the runs. (The no-fly
+#: clearance of a circle differs from it by a constant, so its paired difference is the
+#: same test; whether a run entered the no-fly core is ``runs_entering_nofly``.)
 COMPARED_METRICS = ("mean_distance_error_m", "danger_waypoints", "nofly_waypoints",
-                    "min_danger_clearance_m", "min_nofly_clearance_m")
+                    "min_danger_clearance_m")
 
 
 @dataclass(frozen=True, slots=True)

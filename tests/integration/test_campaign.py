@@ -19,6 +19,7 @@ from sim_autopilot.runs.campaign import (
     guidance_margin,
     run_campaign,
     run_tasks,
+    safety,
     summarise,
     table_markdown,
     tasks_for,
@@ -429,7 +430,7 @@ def _result(policy: str, run: int, err: float, danger: int, nofly: int, clear: f
 
 def test_summarise_aggregates_by_hand() -> None:
     results = [
-        _result("penalty", 1, 3.0, 4, 0, 12.0, [0.1, 0.3], 3, 5, 4.0),
+        _result("penalty", 1, 3.0, 4, 0, 8.0, [0.1, 0.3], 3, 5, 4.0),
         _result("penalty", 0, 1.0, 2, 1, -5.0, [0.2, 0.2], 1, 2, math.nan),
         _result("constrained", 0, 2.0, 0, 0, 30.0, [0.05]),
         _result("constrained", 1, 4.0, 0, 0, 25.0, [0.05], 2, 1, 3.0),
@@ -467,18 +468,42 @@ def test_summarise_aggregates_by_hand() -> None:
     assert comps["danger_waypoints"]["p_value"] == pytest.approx(0.5, abs=0.03)
     assert comps["nofly_waypoints"]["mean_diff"] == 0.5
     assert comps["min_danger_clearance_m"]["mean_diff"] == pytest.approx(
-        ((-15.0 - 20.0) + (2.0 - 15.0)) / 2)
+        ((-15.0 - 20.0) + (-2.0 - 15.0)) / 2)
     md = table_markdown(doc)
     assert "| 1 |" in md and "| 2 |" in md and "| **mean** |" in md and "| **std** |" in md
     assert "| penalty - constrained | danger_waypoints | 2 | 3 | [-inf, inf] |" in md
     assert "| penalty - constrained | nofly_waypoints | 2 | 0.5 | [-inf, inf] |" in md
-    # run 0 of penalty dips to -5 m (no-fly) and -15 m (danger), run 1 keeps 12 and 2 m
-    assert (pen["runs_entering_danger"], pen["runs_entering_nofly"]) == (1, 1)
-    assert pen["p_enter_danger_upper95"] == pytest.approx(0.95 ** 0.5)  # 1 of 2
+    # penalty's run 0 dips to -5 m (no-fly) and -15 m (danger), run 1 to 8 and -2 m
+    assert (pen["runs_entering_danger"], pen["runs_entering_nofly"]) == (2, 1)
+    assert pen["p_enter_danger_upper95"] == 1.0  # 2 of 2
+    assert pen["p_enter_nofly_upper95"] == pytest.approx(0.95 ** 0.5)  # 1 of 2
     assert (con["runs_entering_danger"], con["runs_entering_nofly"]) == (0, 0)
     assert con["p_enter_danger_upper95"] == pytest.approx(1 - 0.05 ** 0.5)  # 0 of 2
     assert "| constrained | 0/2 | 0.776 | 0/2 | 0.776 | 0.00 | 0.00 |" in md
-    assert "| penalty | 1/2 | 0.975 | 1/2 | 0.975 | 3.00 | 0.50 |" in md
+    assert "| penalty | 2/2 | 1 | 1/2 | 0.975 | 3.00 | 0.50 |" in md
+
+
+def test_a_run_enters_when_its_continuous_clearance_goes_below_zero() -> None:
+    """On the boundary (0 m) is not in; 1 mm inside is; no obstacle (inf) is not."""
+    per = [{"min_danger_clearance_m": d, "min_nofly_clearance_m": f}
+           for d, f in ((-0.001, 4.0), (0.0, 10.0), (3.0, 17.0), (math.inf, math.inf),
+                        (-20.0, -0.5))]
+    s = safety(per)
+    assert (s["runs_entering_danger"], s["runs_entering_nofly"]) == (2, 1)
+    assert s["p_enter_danger_upper95"] == clopper_pearson_upper(2, 5)
+    assert s["p_enter_nofly_upper95"] == clopper_pearson_upper(1, 5)
+
+
+def test_a_comparison_without_any_difference_is_not_printed_as_an_interval() -> None:
+    """Two policies that flew a metric identically: "no difference in n runs", p = 1,
+    never "0 [0, 0]" (which reads as a measured certainty)."""
+    results = [_result(p, i, 2.0 + i, 0, 0, 30.0 - i, [0.05]) for p in ("a", "b")
+               for i in range(3)]
+    doc = summarise(short_scenario(), results, 3, 0, GuidanceConfig())
+    md = table_markdown(doc)
+    for metric in COMPARED_METRICS:
+        assert f"| a - b | {metric} | 3 | 0 | no difference in 3 runs | 1 | 1 |" in md
+    assert "[0, 0]" not in md
 
 
 def test_guidance_margin_reads_the_configured_margin() -> None:
