@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -254,6 +255,14 @@ def test_summary_json_matches_the_documented_schema_exactly(
         ("none", "hierarchical", m) for m in COMPARED_METRICS]
     for i, c in enumerate(doc["comparisons"]):
         _check(c, COMPARISON, f"comparisons.{i}")
+
+
+def test_the_documented_schema_names_every_key() -> None:
+    """docs/conventions.md's summary.json block lists the keys the schema test checks."""
+    text = (Path(__file__).resolve().parents[2] / "docs" / "conventions.md").read_text()
+    block = text.split("**Campaign `summary.json`:**", 1)[1].split("```")[1]
+    documented = set(re.findall(r'"(\w+)"', block))
+    assert documented == set(TOP) | set(POLICY_KEYS) | set(PER_RUN) | set(COMPARISON)
 
 
 def test_comparisons_are_paired_by_run(campaign: tuple[Path, dict[str, Any]]) -> None:
