@@ -1,9 +1,10 @@
-"""The link contract: messages as plain records, the async :class:`Link`, its byte base.
+"""The link contract: the async :class:`Link` and its byte base.
 
-Messages cross a link as :class:`Message` records (name + field dict), so nothing
-outside :mod:`companion.mavlink` touches pymavlink's objects or its global dialect
-state. :class:`MavlinkLink` is the base of the byte transports (udp, tcp, serial):
-a :class:`~companion.mavlink.codec.Codec` and an optional tlog over ``_write``.
+Messages cross a link as :class:`~companion.mavlink.message.Message` records (name +
+field dict), so nothing outside :mod:`companion.mavlink` touches pymavlink's objects
+or its global dialect state. :class:`MavlinkLink` is the base of the byte transports
+(udp, tcp, serial): a :class:`~companion.mavlink.codec.Codec` and an optional tlog over
+``_write``.
 """
 
 from __future__ import annotations
@@ -12,57 +13,23 @@ import asyncio
 import logging
 import os
 from abc import ABC, abstractmethod
-from collections import Counter
-from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from companion.errors import LinkError
+from companion.mavlink.codec import Codec
+from companion.mavlink.identity import Identity, IdentityBook
+from companion.mavlink.message import LinkStats, Message
 from companion.mavlink.signing import SigningConfig
-from companion.mavlink.urls import LinkAddress
+from companion.mavlink.tlog import TlogWriter
+from companion.mavlink.urls import LinkAddress, bad_url
 
 if TYPE_CHECKING:
     from typing import Self
 
-    from companion.mavlink.codec import Codec
-    from companion.mavlink.tlog import TlogWriter
-
 log = logging.getLogger(__name__)
 
-__all__ = ["Link", "LinkStats", "MavlinkLink", "Message"]
-
-
-@dataclass(frozen=True, slots=True)
-class Message:
-    """One MAVLink message: ``name`` as in the XML (``"GLOBAL_POSITION_INT"``) and its fields.
-
-    Field values are the wire values (ints as sent, floats as float32 rounded by the
-    codec when the message went through one); arrays (``q``) are lists.
-    """
-
-    name: str
-    fields: Mapping[str, Any]
-    src_system: int = 0
-    src_component: int = 0
-    signed: bool = False
-
-    def __getitem__(self, key: str) -> Any:
-        return self.fields[key]
-
-    def get(self, key: str, default: Any = None) -> Any:
-        return self.fields.get(key, default)
-
-
-@dataclass(slots=True)
-class LinkStats:
-    """Counters a link keeps: what it accepted, sent, and rejected by reason."""
-
-    received: int = 0
-    sent: int = 0
-    rejected: Counter[str] = field(default_factory=Counter)
-
-    def reject(self, reason: str) -> None:
-        self.rejected[reason] += 1
+__all__ = ["Link", "MavlinkLink", "OpenOptions"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,7 +43,24 @@ class OpenOptions:
 
 
 class Link(ABC):
-    """An async MAVLink endpoint with a fixed own identity (system, component)."""
+    """An async MAVLink endpoint with a fixed own identity (system, component).
+
+    A transport is one subclass: it declares the URL ``schemes`` it opens and parses
+    the rest of its URLs (:meth:`parse`); the registry
+    (:mod:`companion.mavlink.transports`) collects them. Its capabilities are
+    attributes: ``multi_peer`` when it hears several peers and answers one (a listening
+    UDP socket), which an :class:`IdentityBook` then chooses (:meth:`use_identity`,
+    :meth:`pin_peer`, :meth:`current_identity`).
+    """
+
+    #: The URL schemes (before the first ``:``) this transport opens.
+    schemes: ClassVar[tuple[str, ...]] = ()
+    #: How its URLs are spelled, for the error naming every accepted spelling.
+    spelling: ClassVar[str] = ""
+    #: It hears several peers and answers one, chosen by an identity book.
+    multi_peer: bool = False
+    #: Silence (s) after which a multi-peer link accepts a new peer.
+    relock_after_s: float = 3.0
 
     def __init__(self, system_id: int, component_id: int) -> None:
         self.system_id = system_id
@@ -103,6 +87,30 @@ class Link(ABC):
     def set_system_id(self, system_id: int) -> None:
         """Speak as ``system_id`` from now on (a companion adopts its vehicle's id)."""
         self.system_id = system_id
+
+    @classmethod
+    def parse(cls, url: str, scheme: str, rest: str) -> LinkAddress:
+        """The address of ``url`` (``scheme:rest``, ``scheme`` one of :attr:`schemes`,
+        lower-cased); raise :class:`~companion.errors.ConfigError` when malformed."""
+        raise bad_url(url, f"{cls.__name__} opens no URL")
+
+    @classmethod
+    def parse_bare(cls, url: str, text: str) -> LinkAddress | None:
+        """The address of a URL without a scheme (a serial device), if it is this
+        transport's."""
+        return None
+
+    def use_identity(self, book: IdentityBook) -> None:
+        """Let ``book`` choose the peer of a ``multi_peer`` link."""
+        raise LinkError(f"{type(self).__name__} has one peer: no identity book needed")
+
+    def pin_peer(self, host: str, port: int) -> None:
+        """Answer and listen to ``host:port`` only (a ``multi_peer`` link)."""
+        raise LinkError(f"{type(self).__name__} has one peer: nothing to pin")
+
+    def current_identity(self) -> Identity:
+        """The identity book's decision now (a ``multi_peer`` link follows it)."""
+        raise LinkError(f"{type(self).__name__} has no identity book")
 
     @classmethod
     async def open(cls, url: str, address: LinkAddress, options: OpenOptions) -> Link:
@@ -142,10 +150,6 @@ class MavlinkLink(Link):
     async def open(cls, url: str, address: LinkAddress, options: OpenOptions) -> Self:
         """A codec for (system, component) with ``signing``, a tlog if asked, and the
         transport opened by the subclass's ``_from_address``."""
-        # Imported here: the codec and the tlog import Message from this package.
-        from companion.mavlink.codec import Codec
-        from companion.mavlink.tlog import TlogWriter
-
         codec = Codec(options.system_id, options.component_id, options.signing)
         tlog = TlogWriter(options.tlog_path) if options.tlog_path is not None else None
         try:
