@@ -2,6 +2,7 @@
 
     sim-autopilot --mavlink URL [--scenario FILE] [--seed N] [--lockstep] ...
     sim-autopilot campaign --scenario FILE --runs N --seed S --policies a,b,c --out DIR
+                           [--silence-at START:STOP:STEP]
 
 Exit codes: 0 success, 2 bad input (one line naming the file and key), 1 runtime failure.
 """
@@ -37,6 +38,15 @@ def _policies(text: str) -> list[str]:
     return names
 
 
+def _silence_at(text: str) -> list[float]:
+    from sim_autopilot.runs.silence import parse_silence_at
+
+    try:
+        return parse_silence_at(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
 def campaign_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="sim-autopilot campaign",
@@ -53,6 +63,9 @@ def campaign_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", help="dask.distributed scheduler address (with --executor dask)")
     p.add_argument("--horizon", type=int, help="override the horizon H")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--silence-at", type=_silence_at, default=[], metavar="START:STOP:STEP",
+                   help="also repeat each run with the companion falling silent at each "
+                        "instant START, START+STEP, ... STOP (s of sim time; silence.csv)")
     p.add_argument("--out", required=True, type=Path, help="output directory")
     _add_common(p)
     return p
@@ -72,6 +85,9 @@ def run_campaign_cli(argv: Sequence[str]) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise ConfigError("exists and is not a directory", source=str(args.out), key="--out")
     scenario = load_scenario(args.scenario)
+    if args.silence_at and args.silence_at[-1] >= scenario.duration_s:
+        raise ConfigError(f"instants must be before the scenario's end "
+                          f"({scenario.duration_s:g} s)", key="--silence-at")
     config = None
     if args.config:
         from companion.config import load_config
@@ -85,12 +101,17 @@ def run_campaign_cli(argv: Sequence[str]) -> int:
     summary = run_campaign(
         scenario, args.policies, args.runs, args.seed, args.out, config=config,
         workers=args.workers, executor=args.executor, scheduler=args.scheduler,
-        progress=sys.stderr.isatty(), plots=not args.no_plots,
+        progress=sys.stderr.isatty(), plots=not args.no_plots, silence_at=args.silence_at,
     )
     for name, s in summary["policies"].items():
         log.info("%-12s error %.3f m  time %.4f s  danger %d  no-fly %d (runs %d)", name,
                  s["mean_distance_error_m"], s["mean_decision_time_s"],
                  s["danger_waypoints_total"], s["nofly_waypoints_total"], s["runs_with_nofly"])
+        if "silence" in s:
+            q = s["silence"]
+            log.info("%-12s silent: %d of %d runs enter danger, %d no-fly; min danger "
+                     "clearance %.1f m", name, q["runs_entering_danger"], q["runs"],
+                     q["runs_entering_nofly"], q["min_danger_clearance_m"])
     log.info("wrote %s", args.out)
     return 0
 

@@ -27,6 +27,12 @@ import numpy as np
 from companion import limit_blas_threads
 from companion.guidance import GuidanceConfig
 from sim_autopilot.runs.inprocess import RunResult, guidance_config_for, run_one
+from sim_autopilot.runs.silence import (
+    SilenceRow,
+    pre_silence_matches,
+    silence_summary,
+    write_silence_csv,
+)
 from sim_autopilot.runs.statistics import compare_policies
 from sim_autopilot.world.scenario import Scenario
 
@@ -48,16 +54,42 @@ class Task:
     run: int
     seed: int
     config: GuidanceConfig | None
+    silence_at: float | None = None  # the companion falls silent here (s; None: never)
 
 
 def _execute(task: Task) -> RunResult:
     limit_blas_threads()  # a worker may have loaded numpy before the package's cap
-    return run_one(task.scenario, task.policy, task.seed, task.config, run=task.run)
+    return run_one(task.scenario, task.policy, task.seed, task.config, run=task.run,
+                   silence_at=task.silence_at)
 
 
 def tasks_for(scenario: Scenario, policies: Sequence[str], runs: int, seed: int,
-              config: GuidanceConfig | None) -> list[Task]:
-    return [Task(scenario, p, i, seed + i, config) for i in range(runs) for p in policies]
+              config: GuidanceConfig | None,
+              silence_at: Sequence[float] = ()) -> list[Task]:
+    """The normal runs, then (with ``silence_at``) each repeated silent at each instant,
+    from the same seed."""
+    normal = [Task(scenario, p, i, seed + i, config) for i in range(runs) for p in policies]
+    silent = [Task(scenario, p, i, seed + i, config, s) for i in range(runs)
+              for p in policies for s in silence_at]
+    return normal + silent
+
+
+def silence_rows(results: Sequence[RunResult]) -> list[SilenceRow]:
+    """The silent runs among ``results``, each checked against the normal run of its
+    policy and seed (:func:`~sim_autopilot.runs.silence.pre_silence_matches`)."""
+    normal = {(r.policy, r.run): r for r in results if r.silence is None}
+    rows = []
+    for r in results:
+        if r.silence is None:
+            continue
+        ref = normal.get((r.policy, r.run))
+        same = ref is not None and pre_silence_matches(r.waypoints, r.banks, ref.waypoints,
+                                                       ref.banks)
+        if not same:
+            log.warning("silent run %s seed %d at %.1f s differs from its normal run "
+                        "before the silence", r.policy, r.seed, r.silence.silence_at_s)
+        rows.append(SilenceRow(r.policy, r.run, r.seed, r.silence, same))
+    return rows
 
 
 def run_tasks(
@@ -274,10 +306,13 @@ def run_campaign(
     scheduler: str | None = None,
     progress: bool = True,
     plots: bool = True,
+    silence_at: Sequence[float] = (),
 ) -> dict[str, Any]:
-    """Run the campaign and write summary.json, table.md, runs.csv and the plots to ``out``."""
+    """Run the campaign and write summary.json, table.md, runs.csv and the plots to ``out``;
+    with ``silence_at``, also the silence sweep (each run repeated silent at each
+    instant): a ``silence`` block per policy in summary.json, and silence.csv."""
     out.mkdir(parents=True, exist_ok=True)
-    tasks = tasks_for(scenario, policies, runs, seed, config)
+    tasks = tasks_for(scenario, policies, runs, seed, config, silence_at)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -295,7 +330,13 @@ def run_campaign(
         bar.close()
     wall = time.perf_counter() - t0
     cfg = guidance_config_for(scenario, policies[0], config)
+    silent = silence_rows(results)
+    results = [r for r in results if r.silence is None]
     summary = summarise(scenario, results, runs, seed, cfg)
+    if silence_at:
+        for name, pol in summary["policies"].items():
+            pol["silence"] = silence_summary([r for r in silent if r.policy == name])
+        write_silence_csv(out / "silence.csv", silent)
     (out / "summary.json").write_text(json.dumps(_finite_or_null(summary), indent=2,
                                                  allow_nan=False) + "\n")
     (out / "table.md").write_text(table_markdown(summary))
@@ -304,6 +345,6 @@ def run_campaign(
         from sim_autopilot.runs import plots as plotting
 
         plotting.write_campaign_plots(out, scenario, results)
-    log.info("campaign %s: %d runs x %d policies in %.1f s wall", scenario.name, runs,
-             len(policies), wall)
+    log.info("campaign %s: %d runs x %d policies (%d silent) in %.1f s wall", scenario.name,
+             runs, len(policies), len(silent), wall)
     return summary

@@ -47,6 +47,7 @@ from companion.vehicle.radar import RadarFix
 from sim_autopilot.autopilot.modes import GuidedModeMachine
 from sim_autopilot.mavlink.autopilot_reports import wind_fields
 from sim_autopilot.runs.schedule import DecisionSchedule
+from sim_autopilot.runs.silence import SilenceOutcome, fly_silent
 from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
 from sim_autopilot.world.beacon import BeaconPlayer, target_settings
 from sim_autopilot.world.nav_error import radar_model_for
@@ -90,6 +91,8 @@ class SimVehicle(VehiclePort):
         self._zones: tuple[Zone, ...] = ()
         self._sample: StateSample | None = None
         self.estimates: list[tuple[float, float, float]] = []  # (t, north, east) reported
+        #: (sim time, message) of every command the autopilot received from the companion.
+        self.commands: list[tuple[float, str]] = []
         self.status: list[str] = []
         spec = world.scenario.target.beacon
         self._beacon = None if spec is None else (BeaconPlayer(world, spec),
@@ -178,10 +181,12 @@ class SimVehicle(VehiclePort):
     # -- the port: commands -----------------------------------------------------------
 
     def set_airspeed(self, airspeed: float, ramp: float) -> None:
+        self.commands.append((self.world.time, "GUIDED_CHANGE_SPEED"))
         self.modes.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, change_speed_params(airspeed, ramp),
                            self.world.time)
 
     def set_bank(self, bank: float, stamp_ms: int) -> None:
+        self.commands.append((self.world.time, "SET_ATTITUDE_TARGET"))
         self.modes.set_attitude_target(attitude_target_fields(bank, stamp_ms), self.world.time)
 
     def release(self) -> None:
@@ -190,6 +195,7 @@ class SimVehicle(VehiclePort):
     def reposition(self, north: float, east: float, altitude_m: float) -> None:
         """MAV_CMD_DO_REPOSITION as the companion's COMMAND_INT carries it (degE7, GLOBAL_INT
         altitude AMSL, the fallback's loiter radius)."""
+        self.commands.append((self.world.time, "DO_REPOSITION"))
         self.modes.command(mc.MAV_CMD_DO_REPOSITION,
                            reposition_params(north, east, altitude_m + self.frame.alt_m,
                                              self.frame,
@@ -241,6 +247,8 @@ class RunResult:
     modes: list[str] = field(default_factory=list)
     banks: list[float] = field(default_factory=list)  # commanded, rad; nan = none sent
     zones: list[dict[str, Any]] = field(default_factory=list)
+    commands: list[tuple[float, str]] = field(default_factory=list)  # SimVehicle.commands
+    silence: SilenceOutcome | None = None  # a silent run's fallback flight
 
 
 def run_one(
@@ -251,8 +259,14 @@ def run_one(
     *,
     run: int = 0,
     physics_rate_hz: float = 50.0,
+    silence_at: float | None = None,
 ) -> RunResult:
-    """Fly one run of ``scenario`` with ``policy`` from ``seed``."""
+    """Fly one run of ``scenario`` with ``policy`` from ``seed``.
+
+    With ``silence_at`` (s), the companion decides at every instant before it and never
+    again: the run then flies ArduPlane's fallback (:func:`~sim_autopilot.runs.silence.
+    fly_silent`) and its result carries the :class:`~sim_autopilot.runs.silence.
+    SilenceOutcome`."""
     cfg = guidance_config_for(scenario, policy, config)
     world = World(scenario, seed, physics_rate_hz)
     modes = mode_machine_for(world, scenario.uav.speed)
@@ -265,12 +279,23 @@ def run_one(
     vehicle.report_policy(step.policy_name)
     nees: list[float] = []
     for t in schedule.instants():
+        if silence_at is not None and t >= silence_at - 1e-9:
+            break
         schedule.publish(t, vehicle)
         record = loop.cycle(vehicle.sample)
         est = record.estimate
         if est is not None and record.time >= NEES_AFTER_S - 1e-9:
             nees.append(position_nees(est.mean, est.cov, world.target.position))
-        airframe.advance_to(round(t + schedule.period, 9))
+        t_next = round(t + schedule.period, 9)
+        if silence_at is not None and t < silence_at < t_next:
+            t_next = silence_at  # the companion dies between two decisions
+        airframe.advance_to(t_next)
+    silence = None
+    if silence_at is not None:
+        if world.time < silence_at - 1e-9:
+            airframe.advance_to(silence_at)
+        last = vehicle.commands[-1][0] if vehicle.commands else float("nan")
+        silence = fly_silent(world, airframe, modes, silence_at, last)
     m = world.metrics
     banks = [r.control.bank if r.commanded else float("nan") for r in records]
     metrics = {
@@ -291,6 +316,8 @@ def run_one(
         modes=[r.policy_mode for r in records],
         banks=banks,
         zones=[zone_to_json(z) for z in world.zones],
+        commands=list(vehicle.commands),
+        silence=silence,
     )
 
 

@@ -125,6 +125,16 @@ class World:
             if d_danger < m.min_danger_clearance:
                 m.min_danger_clearance = d_danger
 
+    def restart_clearance(self) -> tuple[float, float]:
+        """Start the continuous clearance minima afresh from the position now (a silence
+        sweep scores the path after the silence alone); returns the (danger, no-fly)
+        minima up to now."""
+        m = self.metrics
+        before = m.min_danger_clearance, m.min_nofly_clearance
+        m.min_danger_clearance = m.min_nofly_clearance = math.inf
+        self._sample_clearance()
+        return before
+
     def _update_detection(self) -> None:
         p = self.vehicle.state.position
         r_d = self.scenario.obstacle_detection_range_m
