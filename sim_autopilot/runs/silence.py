@@ -13,8 +13,9 @@ DO_REPOSITION point, ``GCS_MAVLINK_Plane::handle_command_int_do_reposition()``).
 It flies until the scenario's end or until one full orbit of that loiter after capture,
 whichever is later (:func:`fly_silent`). Capture is the first closest approach to the
 loiter centre after the forced roll has lapsed (the distance, having shrunk, stops
-shrinking: the aircraft has arrived and circles); the orbit is 2 pi of bearing swept
-about the centre from there. The clearances are the continuous ones (every physics
+shrinking: the aircraft has arrived and circles); the orbit is a net winding of 2 pi
+about the centre from there (an aircraft that swings through the centre and out again
+has not orbited). The clearances are the continuous ones (every physics
 step) along the path flown after ``t_s``.
 
 The per-policy summary counts a (seed, instant) pair as a run; those pairs are not
@@ -37,7 +38,6 @@ import numpy as np
 from scipy import stats
 
 from companion.maths.angles import wrap_pi
-from companion.mavlink import constants as mc
 from sim_autopilot.autopilot.modes import GuidedModeMachine
 from sim_autopilot.autopilot.navigation import NAV_PERIOD_S
 from sim_autopilot.world.airframe import GuidedAirframe
@@ -120,19 +120,18 @@ def fly_silent(world: World, airframe: GuidedAirframe, modes: GuidedModeMachine,
     orbit = False
     while world.time < stop - _EPS:
         airframe.advance_to(round(world.time + NAV_PERIOD_S, 9))
-        lapsed = world.time - silence_at >= mc.GUIDED_FORCED_ROLL_TIMEOUT_S - _EPS
         point = modes.loiter_point()
-        if lapsed and point is not None and not modes.forced_roll_active:
+        if point is not None and not modes.forced_roll_active:
             dn, de = world.vehicle.north - point.north, world.vehicle.east - point.east
             dist, bearing = math.hypot(dn, de), math.atan2(de, dn)
             if math.isnan(capture):
                 if approaching and dist >= last_dist:  # the closest approach: arrived
                     capture = world.time
-                approaching = dist < last_dist
+                approaching = math.isfinite(last_dist) and dist < last_dist
                 last_dist = dist
             else:
-                swept += abs(wrap_pi(bearing - last_bearing))
-                orbit = orbit or swept >= 2.0 * math.pi
+                swept += wrap_pi(bearing - last_bearing)  # the net winding about it
+                orbit = orbit or abs(swept) >= 2.0 * math.pi
             last_bearing = bearing
         if orbit and world.time >= duration - _EPS:
             break
