@@ -6,7 +6,8 @@ are compared run by run (:mod:`sim_autopilot.runs.statistics`: paired difference
 bootstrap interval and a Wilcoxon signed-rank p-value). Runs are independent, so they
 spread over K local processes (``--workers``) or a dask.distributed cluster
 (``--executor dask --scheduler ADDRESS``); results are keyed by (policy, run) and do
-not depend on where they ran.
+not depend on where they ran. With ``silence_at`` every run is also flown silent from each
+instant (:mod:`sim_autopilot.runs.silence`), as tasks of the same pool.
 """
 
 from __future__ import annotations
