@@ -27,11 +27,12 @@ from typing import Any
 from companion.config import FieldConfig
 from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
+from companion.mavlink.message import Message
 from companion.mavlink.messages import quaternion_bank
 from companion.mavlink.params import param_id
 from companion.mavlink.signing import SigningConfig
-from companion.mavlink.transports import Message, VirtualBus
-from companion.service import CompanionService
+from companion.mavlink.transports import VirtualBus
+from companion.service import CompanionService, mavlink_service
 from companion.testing.fake_autopilot import WAIT, FakeAutopilot
 from companion.testing.memory_link import MemoryLink
 from companion.testing.site import COMPANION_COMP, SYS, field_config
@@ -56,7 +57,7 @@ async def on_bus(config: FieldConfig, *, sinks: tuple[Any, ...] = (), acks: bool
     """A running companion on one end of a :class:`VirtualBus`, a fake on the other
     (which has sent an armed GUIDED heartbeat if ``heartbeat``)."""
     bus = VirtualBus((SYS, COMPANION_COMP), (SYS, mc.MAV_COMP_ID_AUTOPILOT1))
-    service = CompanionService(config, bus.a, sinks=sinks)
+    service = mavlink_service(config, bus.a, sinks=sinks)
     task = asyncio.create_task(service.run())
     fake = FakeAutopilot(bus.b, acks=acks)
     if heartbeat:
@@ -236,7 +237,7 @@ class Harness:
         self.checker = CommandChecker(self.config, signing)
         self.link = MemoryLink(Codec(SYS, COMPANION_COMP, signing), on_send=self._sent,
                                keep=10_000)
-        self.service = CompanionService(self.config, self.link)
+        self.service = mavlink_service(self.config, self.link)
         self.stamps: set[int] = set()
         dispatch = self.service.vehicle.dispatch
 

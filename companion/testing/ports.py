@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from companion.types import RadarMeasurement, TargetEstimate, UAVState, Zone
+from companion.types import RadarMeasurement, TargetEstimate, UAVState, VehicleLimits, Zone
 from companion.vehicle import Authority, RadarFix, Snapshot, StateSample, VehiclePort
 from companion.vehicle.port import Severity
 
@@ -86,6 +86,12 @@ class RecordingPort(VehiclePort):
 
     def report_policy(self, name: str) -> None:
         self.calls.append(("policy", name))
+
+    def within_limits(self, limits: VehicleLimits) -> VehicleLimits:
+        return limits
+
+    def take_limits_changed(self) -> bool:
+        return False
 
     def names(self) -> list[str]:
         """The kinds of the calls, in order."""
