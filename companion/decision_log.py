@@ -48,6 +48,8 @@ class DecisionRecord:
     decision_time_s: float
     threats: tuple[int, ...] = ()
     notes: tuple[str, ...] = field(default_factory=tuple)
+    #: The shield's verdict ("verified", "overridden", "fell back", "released"; "" off).
+    shield: str = ""
 
     @property
     def range_to_estimate(self) -> float:
@@ -119,6 +121,7 @@ def record_to_json(rec: DecisionRecord) -> dict[str, Any]:
         "decision_time_s": _num(rec.decision_time_s),
         "threats": list(rec.threats),
         "notes": list(rec.notes),
+        "shield": rec.shield,
     }
 
 

@@ -29,6 +29,13 @@ Safety rules, all here:
   before a track), outside every danger zone by the loiter radius plus the margin, in
   :attr:`StepResult.reposition` whenever it moved materially: the companion falling
   silent leaves the aircraft circling there, not at the GUIDED entry point.
+* The shield (``guidance.shield``, :mod:`companion.guidance.shield`): every bank is sent
+  only once ArduPlane's own fallback from it (the bank held 3 s, then the loiter about
+  the guided waypoint C) is verified clear of the grown danger zones, together with
+  DO_REPOSITION(C) when C moved; else a verified substitute bank ("overridden"), else
+  the bank is released so ArduPlane flies the last verified backup ("fell back"). The
+  decision record says which (``shield``). C then comes from the shield, not from the
+  fallback's own point.
 * A solver failure never stops the loop: wings level, mode IDLE, one FAULT status.
 """
 
@@ -36,6 +43,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -44,6 +52,7 @@ import numpy as np
 from companion.decision_log import DecisionRecord
 from companion.guidance import GuidanceConfig, GuidanceCore
 from companion.guidance.fallback import FallbackPoint
+from companion.guidance.shield import FELL_BACK, Shield
 from companion.maths.airspeed import airspeed_setpoint
 from companion.maths.models import clamp_control
 from companion.stats import ServiceStats
@@ -100,12 +109,22 @@ class DecisionStep:
         :meth:`companion.config.FieldConfig.guidance_config` (or the defaults)."""
         self.config = config
         self.fallback = FallbackPoint(config.fallback)
+        self.shield = self._shield_for(config)
         self._near: tuple[float, float] | None = None  # the last estimate's position
         self.core = GuidanceCore(config)
         self.lost_after_s = config.tracker.lost_after_s
         self.stats = stats if stats is not None else ServiceStats()
         self._last_fused_us: int | None = None
         self._notes: tuple[str, ...] = ()  # for the next decision's record
+
+    @staticmethod
+    def _shield_for(config: GuidanceConfig) -> Shield | None:
+        """The shield ``config`` asks for (it needs the loiter point: ``fallback.reposition``)."""
+        g = config.guidance
+        if not (g.shield and config.fallback.reposition):
+            return None
+        return Shield(config.limits, config.fallback.loiter_radius_m, g.backup_margin_m,
+                      g.decision_period_s)
 
     @property
     def policy_name(self) -> str:
@@ -127,6 +146,10 @@ class DecisionStep:
         tracker = self.core.tracker
         self.core = GuidanceCore(config)
         self.core.tracker = tracker
+        shield = self._shield_for(config)
+        if shield is not None and self.shield is not None:  # C stays the autopilot's
+            shield.centre = self.shield.centre
+        self.shield = shield
         self.config = config
         self.lost_after_s = config.tracker.lost_after_s
 
@@ -232,21 +255,58 @@ class DecisionStep:
             reason = "target lost, loitering"
         command = (Command(control.bank, airspeed, abs(control.accel))
                    if authority.may_command and not loiter else None)
-        reposition = self._reposition(snap, estimate if not proposal.lost else None,
-                                      authority.may_command)
+        known = estimate if not proposal.lost else None
+        verdict, shield_s = "", 0.0
+        if self.shield is not None and authority.may_command:
+            started = time.perf_counter()
+            command, point, verdict = self._shielded(snap, command, known)
+            shield_s = time.perf_counter() - started
+            if command is not None:
+                control = Control(control.accel, command.bank)
+            reposition = self._reposition(snap, known, True, point)
+            if verdict == FELL_BACK:
+                reason = "shield: flying the last verified backup"
+        else:
+            if self.shield is not None:
+                self.shield.forget()
+            reposition = self._reposition(snap, known, authority.may_command)
         record = DecisionRecord(
             time=t, mode=mode, policy_mode=decision.mode, commanded=command is not None,
             uav=uav, altitude_m=snap.sample.altitude_m, estimate=estimate, zones=snap.zones,
             control=control, airspeed_cmd=airspeed, objective=decision.objective,
-            info_gain=decision.info_gain, decision_time_s=decision.solve_time,
-            threats=decision.threats, notes=proposal.notes,
+            info_gain=decision.info_gain,
+            decision_time_s=decision.solve_time + shield_s,
+            threats=decision.threats, notes=proposal.notes, shield=verdict,
         )
         return StepResult(command, estimate, mode, reason, proposal.fault, proposal.lost, record,
                           reposition)
 
+    def _shielded(self, snap: Snapshot, command: Command | None,
+                  estimate: TargetEstimate | None,
+                  ) -> tuple[Command | None, tuple[float, float] | None, str]:
+        """The shield's verdict on ``command``: (what may go out, a new C or None, the
+        verdict). No command (a lost target's loiter) keeps C where it is."""
+        shield = self.shield
+        assert shield is not None
+        if estimate is not None:
+            self._near = (float(estimate.position[0]), float(estimate.position[1]))
+        uav = snap.sample.state
+        near = self._near if self._near is not None else (uav.north, uav.east)
+        if command is None:
+            return None, None, "released"
+        out = shield.check(snap.time, uav, snap.wind, snap.zones, command.bank,
+                           command.airspeed, near)
+        if out.bank is None:
+            return None, None, out.status
+        if out.bank != command.bank:
+            command = Command(out.bank, command.airspeed, command.ramp)
+        return command, out.centre if out.moved else None, out.status
+
     def _reposition(self, snap: Snapshot, estimate: TargetEstimate | None,
-                    may_command: bool) -> tuple[float, float, float] | None:
-        """The fallback loiter point to send now, if any (see the module docstring)."""
+                    may_command: bool, chosen: tuple[float, float] | None = None,
+                    ) -> tuple[float, float, float] | None:
+        """The fallback loiter point to send now, if any (see the module docstring);
+        with the shield on, its ``chosen`` point C (None: none to send)."""
         if estimate is not None:
             self._near = (float(estimate.position[0]), float(estimate.position[1]))
         if not may_command:
@@ -254,8 +314,11 @@ class DecisionStep:
             return None
         uav = snap.sample.state
         near = self._near if self._near is not None else (uav.north, uav.east)
-        point = self.fallback.update(near, snap.zones, snap.time,
-                                     self.config.guidance.margin_m)
+        if self.shield is not None:
+            point = chosen
+        else:
+            point = self.fallback.update(near, snap.zones, snap.time,
+                                         self.config.guidance.margin_m)
         return None if point is None else (*point, snap.sample.altitude_m)
 
     @staticmethod

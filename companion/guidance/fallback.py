@@ -43,9 +43,11 @@ class FallbackSettings:
                              "loiter radius plus `guidance.margin_m`; on target lost, release "
                              "the bank and loiter there. `false`: ArduPlane circles where "
                              "GUIDED was entered, and a lost target is flown wings level.")
-    loiter_radius_m: float = Field(default=60.0, gt=0, le=5000, description="m, the loiter "
-                                   "radius sent with the point (ArduPlane's WP_LOITER_RAD "
-                                   "default).")
+    loiter_radius_m: float = Field(default=80.0, gt=0, le=5000, description="m, the "
+                                   "autopilot's WP_LOITER_RAD: the radius ArduPlane circles "
+                                   "the point at (ArduPlane 4.1 ignores the radius sent with "
+                                   "DO_REPOSITION; 80 m is its SITL plane.parm value, the "
+                                   "firmware default is 60 m). Set it to the aircraft's value.")
 
 
 def safe_point(near: tuple[float, float], zones: Sequence[Zone], t: float,

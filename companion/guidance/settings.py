@@ -40,6 +40,15 @@ class GuidanceFields:
     margin_m: float = Field(default=15.0, ge=0, le=1000, description="m added to every danger "
                             "boundary by every avoidance policy (penalty, hierarchical, "
                             "constrained): the boundary they plan against. 0 = the paper's.")
+    shield: bool = Field(default=True, description="Check every bank before it is sent "
+                         "against ArduPlane's own fallback (the bank held 3 s, then the "
+                         "loiter about the guided waypoint; companion/guidance/shield.py): "
+                         "an unverified bank is replaced by a verified one or released. "
+                         "`false` sends the policy's bank as it is (the paper's behaviour).")
+    backup_margin_m: float = Field(default=15.0, ge=0, le=1000, description="m, the shield's "
+                                   "backup must stay this far outside every danger boundary "
+                                   "(covers the backup model's error against the flown "
+                                   "fallback; docs/results.md says how it was measured).")
     objective: Objective = Field(default="d-optimal", description="Tracking objective: "
                                  "`d-optimal` (12), log sum_i det(G_i) with G_0 = 0; "
                                  "`a-optimal`, -log sum_i tr(G_i^-1); `belief`, (12) from "
