@@ -37,7 +37,8 @@ def mode_machine_for(
         SIM_ACCEL_MAX=world.limits.accel_max,
     )
     return GuidedModeMachine(params, frame=world.scenario.origin.frame,
-                             initial_airspeed=initial_airspeed)
+                             initial_airspeed=initial_airspeed,
+                             reposition_radius=world.scenario.reposition_radius)
 
 
 def nav_state(world: World) -> NavState:

@@ -85,6 +85,10 @@ class GuidedCommands:
     state: NavState | None
     waypoint: Waypoint | None
     guided_radius: float
+    #: Whether DO_REPOSITION's radius is flown (``ModeGuided::set_radius_and_direction()``,
+    #: ArduPlane 4.2 on); ArduPlane 4.1 has no ``active_radius_m`` and circles the point
+    #: at WP_LOITER_RAD whatever radius is sent.
+    reposition_radius: bool
     loiter_direction: int
     rejected: Counter[str]
     messages: deque[tuple[int, str]]
@@ -275,7 +279,8 @@ class GuidedCommands:
         self._enter_mode(mav.PLANE_MODE_GUIDED, now, "GCS_COMMAND")
         self.guided_heading = None
         self.set_guided_wp(Waypoint(north, east, altitude, ccw))
-        if not math.isnan(p[2]) and p[2] > 0.0:  # ModeGuided::set_radius_and_direction()
+        if self.reposition_radius and not math.isnan(p[2]) and p[2] > 0.0:
+            # ModeGuided::set_radius_and_direction() (absent in 4.1)
             self.guided_radius = min(abs(p[2]), 65535.0)
             self.loiter_direction = -1 if ccw else 1
         return mav.MAV_RESULT_ACCEPTED

@@ -47,8 +47,9 @@ from companion.vehicle.radar import RadarFix
 from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
 from sim_autopilot.autopilot_reports import wind_fields
 from sim_autopilot.beacon import BeaconPlayer, target_settings
-from sim_autopilot.modes import GuidedModeMachine
+from sim_autopilot.modes import LOITER_RADIUS_DEFAULT, GuidedModeMachine
 from sim_autopilot.nav_error import radar_model_for
+from sim_autopilot.params import autopilot_params
 from sim_autopilot.scenario import Scenario
 from sim_autopilot.schedule import DecisionSchedule
 from sim_autopilot.world import NEES_AFTER_S, World, bank_reversals, position_nees
@@ -63,10 +64,14 @@ def guidance_config_for(
     defaults) with the scenario's vehicle limits and radar model (the sensor the sim
     plays, its navigation error included: as the MAVLink runs' scenario overrides
     give it), the given policy, and — when no base is given — the scenario's obstacle
-    sensor range."""
+    sensor range and its autopilot's WP_LOITER_RAD as the fallback's loiter radius (the
+    radius ArduPlane 4.1 circles the loiter point at, whatever DO_REPOSITION says)."""
     if base is None:
         base = GuidanceConfig().with_guidance(
             sensor_range_m=scenario.obstacle_detection_range_m)
+        radius = abs(autopilot_params(scenario.autopilot_overrides()).value("WP_LOITER_RAD"))
+        base = replace(base, fallback=replace(
+            base.fallback, loiter_radius_m=radius if radius > 1.0 else LOITER_RADIUS_DEFAULT))
     return replace(base.with_guidance(policy=policy), limits=scenario.uav.limits.to_limits(),
                    radar=radar_model_for(scenario))
 

@@ -13,7 +13,9 @@ stop, as read from ArduPilot's source (file and function named at each behaviour
   and throttle to the autopilot". ``ModeGuided::update()`` holds it (clamped to
   ROLL_LIMIT_DEG) for 3 s after the last setpoint, then ``calc_nav_roll()`` takes over:
   ``ModeGuided::navigate()`` -> ``Plane::update_loiter()`` flies to the guided waypoint
-  and circles it at WP_LOITER_RAD (or the DO_REPOSITION radius), holding its altitude.
+  and circles it at WP_LOITER_RAD, holding its altitude (the DO_REPOSITION radius only
+  with ``reposition_radius``: ArduPlane 4.2's ``ModeGuided::active_radius_m``; 4.1,
+  the scenarios' default, ignores it).
   Not a loiter about wherever the roll lapsed: after kilometres of tracking, the
   aircraft flies back to where GUIDED was entered.
 * **Stall prevention.** With STALL_PREVENTION set, every bank demand (forced or the
@@ -145,6 +147,7 @@ class GuidedModeMachine(GuidedCommands):
         *,
         frame: LocalFrame | None = None,
         initial_airspeed: float | None = None,
+        reposition_radius: bool = True,
     ) -> None:
         self.params = params if params is not None else autopilot_params()
         self.frame = frame if frame is not None else LocalFrame(0.0, 0.0, 0.0)
@@ -162,6 +165,7 @@ class GuidedModeMachine(GuidedCommands):
         self.state: NavState | None = None
         self.waypoint: Waypoint | None = None  # set from the state at the first update
         self.guided_radius = 0.0  # ModeGuided::active_radius_m (0 = WP_LOITER_RAD)
+        self.reposition_radius = reposition_radius
         self.loiter_direction = 1  # loiter.direction: +1 clockwise, -1 counter-clockwise
         self.loiter_reached = False  # loiter.start_time_ms != 0
         self.vtol_loiter = False

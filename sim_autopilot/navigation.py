@@ -5,13 +5,11 @@ ground velocity (``_ahrs.groundspeed_vector()``) and scales its demand by the gr
 speed, so in wind the aircraft crabs and the circle stays a circle over the ground.
 
 * :func:`loiter_bank` plays ``Plane::update_loiter()`` -> ``AP_L1_Control::update_loiter()``
-  as GUIDED (once the 3 s forced roll lapses), LOITER and RTL fly it: head for the
-  point, then circle it at the loiter radius in the loiter direction. Not the L1
-  controller itself but a vector field with the same outcome: the desired course
-  points at the centre from far away and turns tangent on the circle; the bank is the
-  circle's steady bank plus a course-error correction, clamped to the roll limit.
-  ``set_guided_WP()`` turns cross-tracking off in GUIDED, so ArduPlane too flies
-  straight at the point rather than along a track.
+  as GUIDED (once the 3 s forced roll lapses), LOITER and RTL fly it: the L1 capture
+  law towards the point, then the PD circle law at the loiter radius in the loiter
+  direction, clamped to the roll limit (so a radius the bank cap cannot hold is flown
+  wider, as on the aircraft). ``set_guided_WP()`` turns cross-tracking off in GUIDED,
+  so ArduPlane too flies straight at the point rather than along a track.
 * :func:`load_factor_roll_limit` is ``Plane::update_load_factor()`` (STALL_PREVENTION):
   the bank is capped so that the load factor ``1/sqrt(cos(bank))`` stays below
   ``airspeed / AIRSPEED_MIN``, never below 25 deg, and 25 deg at or below AIRSPEED_MIN.
@@ -24,16 +22,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from companion.maths.angles import wrap_pi
+from companion.guidance.backup import BackupModel, l1_loiter_accel
 from companion.maths.exact_step import G
-from companion.maths.models import clamp
 
 #: ArduPlane runs ``navigate()`` (and so ``update_loiter()``) at 10 Hz.
 NAV_PERIOD_S = 0.1
-#: Gain of the vector field's approach angle (how sharply it converges on the circle).
-_FIELD_GAIN = 1.5
-#: Course-error gain (1/s) of the turn-rate demand.
-_COURSE_GAIN = 0.6
+#: NAVL1_PERIOD and NAVL1_DAMPING at ArduPlane's defaults.
+L1_PERIOD_S, L1_DAMPING = BackupModel().l1_period_s, BackupModel().l1_damping
 #: ``update_load_factor()``'s floor: 25 degrees of bank are always allowed.
 STALL_MIN_BANK = math.radians(25.0)
 
@@ -84,23 +79,16 @@ class LoiterPoint:
 
 
 def loiter_bank(state: NavState, point: LoiterPoint) -> float:
-    """Bank demand (rad, unclamped) that flies to ``point`` and circles it."""
+    """Bank demand (rad, unclamped) that flies to ``point`` and circles it:
+    ``AP_L1_Control::update_loiter()`` at ArduPlane's NAVL1_PERIOD and NAVL1_DAMPING
+    (:func:`companion.guidance.backup.l1_loiter_accel`, the law the companion's shield
+    simulates), as ``Plane::calc_nav_roll()`` turns it into a bank: atan(a / g)."""
     radius = max(point.radius, 1.0)
-    dn, de = state.north - point.north, state.east - point.east
-    dist = math.hypot(dn, de)
-    v = max(state.speed, 1.0)
+    vn, ve = state.speed * math.cos(state.course), state.speed * math.sin(state.course)
     direction = 1 if point.direction >= 0 else -1
-    if dist < 1e-6:
-        desired = state.course  # at the centre: any course leads out to the circle
-    else:
-        gamma = math.atan2(de, dn)  # bearing of the vehicle from the centre
-        approach = math.atan(_FIELD_GAIN * (dist - radius) / radius)
-        desired = gamma + direction * (0.5 * math.pi + approach)
-    error = wrap_pi(desired - state.course)
-    # Feed forward the circle's turn rate near the circle, none far from it.
-    near = clamp(2.0 - dist / radius, 0.0, 1.0)
-    rate = near * direction * v / radius + _COURSE_GAIN * error
-    return math.atan(v * rate / G)
+    acc, _ = l1_loiter_accel(state.north - point.north, state.east - point.east, vn, ve,
+                             radius, direction, L1_PERIOD_S, L1_DAMPING)
+    return math.atan(acc / G)
 
 
 def load_factor_roll_limit(airspeed: float, airspeed_min: float, roll_limit: float) -> float:

@@ -270,6 +270,9 @@ class Scenario(BaseModel):
     #: ArduPlane parameters overriding the sim autopilot's defaults (docs/conventions.md);
     #: absent: the paper's vehicle (see :meth:`autopilot_overrides`).
     autopilot_params: dict[str, float] | None = None
+    #: Whether the sim's ArduPlane flies DO_REPOSITION's radius (4.2 on); false: 4.1's
+    #: behaviour, the loiter at WP_LOITER_RAD whatever radius is sent.
+    reposition_radius: bool = False
 
     @field_validator("obstacles")
     @classmethod

@@ -46,3 +46,4 @@ autopilot_params:
   TECS_TIME_CONST: 5
   TECS_CLMB_MAX: 5
   TECS_SINK_MIN: 2
+  WP_LOITER_RAD: 80  # ArduPlane SITL plane.parm; the firmware default is 60
