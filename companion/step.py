@@ -51,6 +51,7 @@ import numpy as np
 
 from companion.decision_log import DecisionRecord
 from companion.guidance import GuidanceConfig, GuidanceCore
+from companion.guidance.backup import BackupModel
 from companion.guidance.fallback import FallbackPoint
 from companion.guidance.shield import FELL_BACK, Shield
 from companion.maths.airspeed import airspeed_setpoint
@@ -104,12 +105,16 @@ class StepResult:
 class DecisionStep:
     """The guidance core plus the rules around it (see the module docstring)."""
 
-    def __init__(self, config: GuidanceConfig, *, stats: ServiceStats | None = None) -> None:
+    def __init__(self, config: GuidanceConfig, *, stats: ServiceStats | None = None,
+                 backup: BackupModel | None = None) -> None:
         """The step ``config`` describes: the service's and the campaign's alike, each from
-        :meth:`companion.config.FieldConfig.guidance_config` (or the defaults)."""
+        :meth:`companion.config.FieldConfig.guidance_config` (or the defaults); ``backup``
+        the shield's model of the autopilot (its roll response: RLL2SRV_TCONST and
+        RLL2SRV_RMAX; None = ArduPlane's defaults)."""
         self.config = config
         self.fallback = FallbackPoint(config.fallback)
-        self.shield = self._shield_for(config)
+        self.backup = backup if backup is not None else BackupModel()
+        self.shield = self._shield_for(config, self.backup)
         self._near: tuple[float, float] | None = None  # the last estimate's position
         self.core = GuidanceCore(config)
         self.lost_after_s = config.tracker.lost_after_s
@@ -118,13 +123,13 @@ class DecisionStep:
         self._notes: tuple[str, ...] = ()  # for the next decision's record
 
     @staticmethod
-    def _shield_for(config: GuidanceConfig) -> Shield | None:
+    def _shield_for(config: GuidanceConfig, backup: BackupModel) -> Shield | None:
         """The shield ``config`` asks for (it needs the loiter point: ``fallback.reposition``)."""
         g = config.guidance
         if not (g.shield and config.fallback.reposition):
             return None
         return Shield(config.limits, config.fallback.loiter_radius_m, g.backup_margin_m,
-                      g.decision_period_s)
+                      g.decision_period_s, backup)
 
     @property
     def policy_name(self) -> str:
@@ -146,7 +151,7 @@ class DecisionStep:
         tracker = self.core.tracker
         self.core = GuidanceCore(config)
         self.core.tracker = tracker
-        shield = self._shield_for(config)
+        shield = self._shield_for(config, self.backup)
         if shield is not None and self.shield is not None:  # C stays the autopilot's
             shield.centre = self.shield.centre
         self.shield = shield

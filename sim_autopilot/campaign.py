@@ -35,7 +35,7 @@ log = logging.getLogger(__name__)
 PER_RUN_KEYS = ("mean_distance_error_m", "mean_decision_time_s", "danger_waypoints",
                 "nofly_waypoints", "fence_waypoints", "min_nofly_clearance_m",
                 "min_danger_clearance_m", "mode_switches", "bank_reversals",
-                "position_nees_mean")
+                "position_nees_mean", "shield_overridden", "shield_fell_back")
 #: The per-run metrics every pair of policies is compared on (``comparisons``).
 COMPARED_METRICS = ("mean_distance_error_m", "danger_waypoints", "nofly_waypoints",
                     "min_danger_clearance_m")
@@ -136,6 +136,12 @@ def summarise(scenario: Scenario, results: Sequence[RunResult], runs: int, seed:
             "fence_waypoints_total": int(sum(p["fence_waypoints"] for p in per_run)),
             "min_nofly_clearance_m": float(min(p["min_nofly_clearance_m"] for p in per_run)),
             "min_danger_clearance_m": float(min(p["min_danger_clearance_m"] for p in per_run)),
+            # runs whose continuous danger clearance went below 0 (k of n runs)
+            "runs_entering_danger": int(sum(1 for p in per_run
+                                            if p["min_danger_clearance_m"] < 0.0)),
+            # decisions whose bank the shield replaced / released (guidance.shield)
+            "shield_overridden_mean": float(np.mean([p["shield_overridden"] for p in per_run])),
+            "shield_fell_back_mean": float(np.mean([p["shield_fell_back"] for p in per_run])),
             "mode_switches_mean": float(np.mean([p["mode_switches"] for p in per_run])),
             "bank_reversals_mean": float(np.mean([p["bank_reversals"] for p in per_run])),
             "position_nees_mean": _finite_mean(p["position_nees_mean"] for p in per_run),

@@ -12,6 +12,7 @@ forced roll) while the world advances T.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -20,7 +21,9 @@ import numpy as np
 
 from companion.decision_log import DecisionRecord, zone_to_json
 from companion.guidance import GuidanceConfig
+from companion.guidance.backup import BackupModel, RollModel
 from companion.guidance.fallback import FallbackSettings
+from companion.guidance.shield import FELL_BACK, OVERRIDDEN
 from companion.loop import DecisionLoop
 from companion.mavlink import constants as mc
 from companion.mavlink.beacon import BeaconFixes
@@ -54,7 +57,8 @@ from sim_autopilot.scenario import Scenario
 from sim_autopilot.schedule import DecisionSchedule
 from sim_autopilot.world import NEES_AFTER_S, World, bank_reversals, position_nees
 
-__all__ = ["RunResult", "SimVehicle", "guidance_config_for", "metrics_close", "run_one"]
+__all__ = ["RunResult", "SimVehicle", "backup_model_for", "guidance_config_for",
+           "metrics_close", "run_one"]
 
 
 def guidance_config_for(
@@ -247,6 +251,14 @@ class RunResult:
     zones: list[dict[str, Any]] = field(default_factory=list)
 
 
+def backup_model_for(modes: GuidedModeMachine) -> BackupModel:
+    """The shield's autopilot model from the sim autopilot's parameters, as the service
+    would read them: the roll response RLL2SRV_TCONST and RLL2SRV_RMAX (0 = no limit)."""
+    roll = RollModel(tau_s=max(modes.p("RLL2SRV_TCONST"), 0.05),
+                     rate_max=math.radians(max(modes.p("RLL2SRV_RMAX"), 0.0)))
+    return BackupModel(roll=roll)
+
+
 def run_one(
     scenario: Scenario,
     policy: str,
@@ -263,7 +275,7 @@ def run_one(
     airframe = GuidedAirframe(world, modes)
     vehicle = SimVehicle(world, modes, loiter_radius_m=cfg.fallback.loiter_radius_m)
     records: list[DecisionRecord] = []
-    step = DecisionStep(cfg)
+    step = DecisionStep(cfg, backup=backup_model_for(modes))
     loop = DecisionLoop(step, vehicle, sinks=(records.append,))
     schedule = DecisionSchedule(world, cfg.guidance.decision_period_s)
     vehicle.report_policy(step.policy_name)
@@ -282,6 +294,8 @@ def run_one(
         "mode_switches": max(0, loop.announcer.changes - 1),
         "bank_reversals": bank_reversals([b for b in banks if not np.isnan(b)]),
         "position_nees_mean": float(np.mean(nees)) if nees else float("nan"),
+        "shield_overridden": sum(r.shield == OVERRIDDEN for r in records),
+        "shield_fell_back": sum(r.shield == FELL_BACK for r in records),
     }
     return RunResult(
         run, seed, policy, metrics,

@@ -131,7 +131,8 @@ def simulate_backup(
     """ArduPlane's fallback from the ground state ``uav`` with bank ``bank``: the bank
     ``command`` held for ``hold_s`` (the decision period plus the 3 s lapse, or the lapse
     alone), then the L1 loiter about ``centre`` at ``radius``, until one full orbit after
-    capture (``complete``) or ``model.max_time_s``. ``airspeed`` is held (TECS lag is the
+    capture (``complete``: a full turn about C and at least one downwind-circle lap time)
+    or ``model.max_time_s``. ``airspeed`` is held (TECS lag is the
     margin's); the course is integrated from the air-relative heading plus the wind."""
     dt = model.dt_s
     wn, we = wind
@@ -144,7 +145,12 @@ def simulate_backup(
     roll, period, damping = model.roll, model.l1_period_s, model.l1_damping
     steps = int(model.max_time_s / dt)
     ts, xs, ys, bs = [0.0], [n], [e], [bank]
-    captured, swept, last_angle = False, 0.0, 0.0
+    # One orbit: a full turn about C, and no sooner than the lap time of the circle the
+    # bank cap allows downwind, flown at the slowest ground speed (an overshooting
+    # first lap passes near C and sweeps the angle early).
+    lap_s = 2.0 * math.pi * effective_radius(radius, v, wind, bank_cap) / max(
+        v - math.hypot(wn, we), 1.0)
+    captured, swept, last_angle, captured_at = False, 0.0, 0.0, 0.0
     complete = False
     for k in range(1, steps + 1):
         t = k * dt
@@ -170,11 +176,11 @@ def simulate_backup(
         angle = math.atan2(e - ce, n - cn)
         if not captured:
             if circling:
-                captured, last_angle = True, angle
+                captured, last_angle, captured_at = True, angle, t
             continue
         swept += abs(math.remainder(angle - last_angle, 2.0 * math.pi))
         last_angle = angle
-        if swept >= 2.0 * math.pi:
+        if swept >= 2.0 * math.pi and t - captured_at >= lap_s:
             complete = True
             break
     return Backup(np.asarray(ts), np.column_stack((xs, ys)), np.asarray(bs), complete)

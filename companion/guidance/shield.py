@@ -38,8 +38,8 @@ from companion.guidance.fallback import safe_point
 from companion.types import UAVState, VehicleLimits, Zone
 from companion.zones import danger_shape
 
-__all__ = ["FELL_BACK", "OVERRIDDEN", "VERIFIED", "Shield", "ShieldOutcome",
-           "stall_bank_cap"]
+__all__ = ["FELL_BACK", "OVERRIDDEN", "VERIFIED", "Shield", "ShieldOutcome", "Verified",
+           "backup_clearance", "stall_bank_cap"]
 
 log = logging.getLogger(__name__)
 
@@ -105,6 +105,20 @@ def backup_clearance(backup: Backup, zones: Sequence[Zone], t: float,
     return best
 
 
+@dataclass(frozen=True, slots=True)
+class Verified:
+    """The inputs of the last verified backup (to re-fly it, e.g. against the sim)."""
+
+    t: float
+    uav: UAVState
+    bank0: float
+    airspeed: float
+    wind: tuple[float, float]
+    bank: float
+    centre: tuple[float, float]
+    cap: float
+
+
 class Shield:
     """The gatekeeper over any policy's bank (see the module docstring)."""
 
@@ -118,7 +132,7 @@ class Shield:
         self.centre: tuple[float, float] | None = None  # C, as the autopilot has it
         self._backup: Backup | None = None  # the last verified backup, from _backup_t
         self._backup_t = 0.0
-        self._bank_cmd = 0.0
+        self.last: Verified | None = None
 
     def forget(self) -> None:
         """The autopilot's guided waypoint is not ours any more (a new GUIDED entry)."""
@@ -186,6 +200,7 @@ class Shield:
             clear, backup = self._verify(t, uav, bank0, airspeed, wind, bank, centre, zones,
                                          cap)
             if backup is not None:
+                self.last = Verified(t, uav, bank0, airspeed, wind, bank, centre, cap)
                 return self._accept(t, bank, centre, backup, VERIFIED, clear)
         fallback_centres = centres[:2] if self.centre is None else [self.centre]
         for alt in (bank0, cap, -cap, 0.0):
@@ -193,11 +208,12 @@ class Shield:
                 clear, backup = self._verify(t, uav, bank0, airspeed, wind, alt, centre,
                                              zones, cap)
                 if backup is not None:
+                    self.last = Verified(t, uav, bank0, airspeed, wind, alt, centre, cap)
                     return self._accept(t, alt, centre, backup, OVERRIDDEN, clear)
         return ShieldOutcome(None, self.centre, False, FELL_BACK, -math.inf)
 
     def _accept(self, t: float, bank: float, centre: tuple[float, float], backup: Backup,
                 status: str, clear: float) -> ShieldOutcome:
         moved = centre != self.centre
-        self.centre, self._backup, self._backup_t, self._bank_cmd = centre, backup, t, bank
+        self.centre, self._backup, self._backup_t = centre, backup, t
         return ShieldOutcome(bank, centre, moved, status, clear)
