@@ -140,6 +140,8 @@ class DecisionStep:
         self.core.reset()
         self._last_fused_us = None
         self._near = None
+        if self.shield is not None:
+            self.shield.forget()
 
     def reconfigure(self, config: GuidanceConfig, notes: Sequence[str] = ()) -> None:
         """Decide with ``config`` (policy, horizon, margins...) from the next decision on,

@@ -86,7 +86,7 @@ def loiter_bank(state: NavState, point: LoiterPoint) -> float:
     radius = max(point.radius, 1.0)
     vn, ve = state.speed * math.cos(state.course), state.speed * math.sin(state.course)
     direction = 1 if point.direction >= 0 else -1
-    acc, _ = l1_loiter_accel(state.north - point.north, state.east - point.east, vn, ve,
+    acc, _, _ = l1_loiter_accel(state.north - point.north, state.east - point.east, vn, ve,
                              radius, direction, L1_PERIOD_S, L1_DAMPING)
     return math.atan(acc / G)
 

@@ -32,6 +32,10 @@ __all__ = ["Backup", "BackupModel", "RollModel", "effective_radius", "l1_loiter_
 
 #: ``ModeGuided::update()``: the forced roll is held this long after the last setpoint (s).
 FORCED_ROLL_HOLD_S = 3.0
+#: Capturing the loiter with C this far behind (|Nu|, rad), the side L1 turns to depends
+#: on a few degrees of course (``_prevent_indecision()`` only latches it once chosen):
+#: such a backup is not verified (it ends incomplete).
+AMBIGUOUS_NU = 0.8 * math.pi
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,9 +95,11 @@ def effective_radius(wp_loiter_rad: float, airspeed: float, wind: tuple[float, f
 
 
 def l1_loiter_accel(rn: float, re: float, vn: float, ve: float, radius: float,
-                    direction: int, period: float, damping: float) -> tuple[float, bool]:
-    """``AP_L1_Control::update_loiter()``'s lateral acceleration (m/s^2, + = right), and
-    whether it flies the circle law (``_WPcircle``), for
+                    direction: int, period: float, damping: float,
+                    ) -> tuple[float, bool, float]:
+    """``AP_L1_Control::update_loiter()``'s lateral acceleration (m/s^2, + = right),
+    whether it flies the circle law (``_WPcircle``) and the capture angle Nu before its
+    +-pi/2 limit (near +-pi the turn's side flips on a small error), for
     the aircraft at offset (rn, re) from the centre with ground velocity (vn, ve):
     the L1 capture law outside the circle, the PD circle law on it, switched where they
     cross. ``direction`` +1 = clockwise."""
@@ -109,7 +115,8 @@ def l1_loiter_accel(rn: float, re: float, vn: float, ve: float, radius: float,
         un, ue = (vn / gs, ve / gs)
     xtrack_vel_cap = un * ve - ue * vn  # A_air_unit % groundspeed
     ltrack_vel_cap = -(vn * un + ve * ue)
-    nu = clamp(math.atan2(xtrack_vel_cap, ltrack_vel_cap), -0.5 * math.pi, 0.5 * math.pi)
+    nu_raw = math.atan2(xtrack_vel_cap, ltrack_vel_cap)
+    nu = clamp(nu_raw, -0.5 * math.pi, 0.5 * math.pi)
     acc_cap = k_l1 * gs * gs / l1_dist * math.sin(nu)
     xtrack_err = dist - radius
     pd = xtrack_err * kx - ltrack_vel_cap * kv
@@ -119,8 +126,8 @@ def l1_loiter_accel(rn: float, re: float, vn: float, ve: float, radius: float,
     ctr = vel_tangent * vel_tangent / max(0.5 * radius, radius + xtrack_err)
     acc_circ = direction * (pd + ctr)
     if xtrack_err > 0.0 and direction * acc_cap < direction * acc_circ:
-        return acc_cap, False
-    return acc_circ, True
+        return acc_cap, False, nu_raw
+    return acc_circ, True, nu_raw
 
 
 def simulate_backup(
@@ -159,8 +166,10 @@ def simulate_backup(
         if t <= hold_s + 1e-9:
             demand = command
         else:
-            acc, circling = l1_loiter_accel(n - cn, e - ce, gn, ge, radius, direction,
-                                            period, damping)
+            acc, circling, nu = l1_loiter_accel(n - cn, e - ce, gn, ge, radius, direction,
+                                                period, damping)
+            if not circling and abs(nu) > AMBIGUOUS_NU:
+                break  # C behind: ArduPlane may turn either way, not a verifiable backup
             demand = math.atan(acc / G)
         demand = clamp(demand, -bank_cap, bank_cap)
         bank = roll_step(bank, demand, dt, roll)

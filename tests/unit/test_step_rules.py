@@ -139,7 +139,10 @@ def test_a_clock_restart_forgets_the_track_and_its_fallback_point() -> None:
     loop.step.reset()
     rec = loop.cycle(sample(0))  # the new clock, no radar yet
     assert rec.estimate is None
-    assert port.of("reposition")[-1] == (UAV.north, UAV.east, 120.0)  # not the old target
+    n, e, alt = port.of("reposition")[-1]  # near the UAV, not the old target
+    shield = loop.step.shield
+    assert shield is not None and (n, e) == shield.centre and alt == 120.0
+    assert math.hypot(n - UAV.north, e - UAV.east) < math.hypot(n - 0.0, e - 300.0)
 
 
 # -- deciding ----------------------------------------------------------------------

@@ -43,10 +43,10 @@ def test_the_loiter_settles_on_a_ground_circle_of_wp_loiter_rad(wind: tuple[floa
 
 def test_the_forced_bank_is_held_for_the_hold_then_the_loiter_steers() -> None:
     """The commanded bank holds until ``hold_s`` (the period plus ArduPlane's 3 s), then
-    the L1 loiter takes over: here the point lies to the left, so the bank reverses
+    the L1 loiter takes over: here the point lies ahead to the left, so the bank reverses
     (fails if the hold is cut, e.g. ``t <= hold_s`` mutated to ``t <= hold_s - 1``)."""
     b = simulate_backup(NORTH, 0.0, 20.0, (0.0, 0.0), math.radians(30.0), 4.0,
-                        (0.0, -400.0), 80.0, CAP, BackupModel())
+                        (500.0, -300.0), 80.0, CAP, BackupModel())
     held = b.bank[(b.t > 2.0) & (b.t <= 4.0 + 1e-9)]
     assert np.allclose(held, math.radians(30.0), atol=math.radians(1.0))
     assert b.bank_at(5.5) < 0.0  # the loiter turns left towards the point

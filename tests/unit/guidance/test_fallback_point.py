@@ -68,10 +68,12 @@ def fix(t_ms: int, target: tuple[float, float]) -> RadarFix:
 
 
 def loop_for(settings: FallbackSettings | None = None) -> tuple[RecordingPort, DecisionLoop]:
+    """The fallback point's own rules: with ``guidance.shield`` on, the point sent is the
+    shield's verified C instead (tests/unit/guidance/test_shield.py)."""
     cfg = GuidanceConfig(limits=PAPER_LIMITS,
                          tracker=TrackerConfig(stale_after_s=1.0, lost_after_s=3.0),
                          fallback=settings or FallbackSettings()
-                         ).with_guidance(policy="hierarchical")
+                         ).with_guidance(policy="hierarchical", shield=False)
     port = RecordingPort()
     return port, DecisionLoop(DecisionStep(cfg), port)
 

@@ -107,3 +107,16 @@ def test_a_plain_step_has_the_shield_on_by_default() -> None:
     assert DecisionStep(GuidanceConfig()).shield is not None
     off = GuidanceConfig().with_guidance(shield=False)
     assert DecisionStep(off).shield is None
+
+
+def test_the_verified_loiter_point_goes_out_with_the_first_command() -> None:
+    """DO_REPOSITION(C) accompanies the first verified bank, C being the shield's
+    verified point, and is not repeated while C stays (fails if the step sends the
+    fallback's own point instead of the shield's)."""
+    decision = Decision(Control(0.0, 0.1), Mode.TRACK, 0.0, np.zeros((2, 5)))
+    step = FixedDecisionStep(decision)
+    first = step(_snapshot(()), ())
+    assert step.shield is not None and first.record.shield == VERIFIED
+    assert first.reposition is not None and first.reposition[:2] == step.shield.centre
+    second = step(Snapshot(sample(2000, EAST), (), (0.0, 0.0), GRANTED), ())
+    assert second.reposition is None
