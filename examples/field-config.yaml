@@ -47,6 +47,8 @@ guidance:
   max_iter: 30               # optimiser iterations per start
   margin_m: 15.0             # m added to every danger boundary by every avoidance policy
                              # (penalty, hierarchical, constrained); 0 = the paper's
+  shield: true               # check every bank against ArduPlane's own fallback first
+  backup_margin_m: 15.0      # m, the checked fallback stays this far out of danger
   objective: d-optimal       # d-optimal (12) | a-optimal (-log sum tr G^-1) | belief
                              # ((12) from G_0 = P^-1, the belief's position information)
   model: exact               # exact (bank and acceleration held over each step) | paper
@@ -98,7 +100,7 @@ fallback:
   reposition: true           # keep ArduPlane's guided waypoint (DO_REPOSITION) on a safe
                              # loiter point near the target, clear of every danger zone;
                              # on target lost, release the bank and loiter there
-  loiter_radius_m: 60.0      # loiter radius sent with the point (ArduPlane WP_LOITER_RAD)
+  loiter_radius_m: 80.0      # the autopilot's WP_LOITER_RAD (4.1 ignores DO_REPOSITION's)
 
 origin: null                 # local NED origin {lat_deg, lon_deg, alt_m}; null = the
                              # autopilot's HOME_POSITION, else its first position
