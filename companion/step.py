@@ -35,7 +35,7 @@ Safety rules, all here:
   DO_REPOSITION(C) when C moved; else a verified substitute bank ("overridden"), else
   the bank is released so ArduPlane flies the last verified backup ("fell back"). The
   decision record says which (``shield``). C then comes from the shield, not from the
-  fallback's own point.
+  fallback's own point. Not for ``none``, the tracking-only baseline.
 * A solver failure never stops the loop: wings level, mode IDLE, one FAULT status.
 """
 
@@ -124,9 +124,10 @@ class DecisionStep:
 
     @staticmethod
     def _shield_for(config: GuidanceConfig, backup: BackupModel) -> Shield | None:
-        """The shield ``config`` asks for (it needs the loiter point: ``fallback.reposition``)."""
+        """The shield ``config`` asks for: it needs the loiter point (``fallback.reposition``),
+        and it does not guard ``none``, the baseline that ignores the zones by design."""
         g = config.guidance
-        if not (g.shield and config.fallback.reposition):
+        if not (g.shield and config.fallback.reposition) or g.policy == "none":
             return None
         return Shield(config.limits, config.fallback.loiter_radius_m, g.backup_margin_m,
                       g.decision_period_s, backup)

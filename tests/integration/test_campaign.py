@@ -205,13 +205,15 @@ POLICY_KEYS = {"mean_distance_error_m": _is_float, "mean_decision_time_s": _is_f
                "min_nofly_clearance_m": _is_float,
                "min_danger_clearance_m": _is_float, "mode_switches_mean": _is_float,
                "bank_reversals_mean": _is_float, "position_nees_mean": _is_float,
-               "per_run": list}
+               "runs_entering_danger": _is_int, "shield_overridden_mean": _is_float,
+               "shield_fell_back_mean": _is_float, "per_run": list}
 PER_RUN = {"run": _is_int, "seed": _is_int, "mean_distance_error_m": _is_float,
            "mean_decision_time_s": _is_float, "danger_waypoints": _is_int,
            "nofly_waypoints": _is_int, "fence_waypoints": _is_int,
            "min_nofly_clearance_m": _is_float,
            "min_danger_clearance_m": _is_float, "mode_switches": _is_int,
-           "bank_reversals": _is_int, "position_nees_mean": _is_float}
+           "bank_reversals": _is_int, "position_nees_mean": _is_float,
+           "shield_overridden": _is_int, "shield_fell_back": _is_int}
 COMPARISON = {"a": str, "b": str, "metric": str, "n": _is_int, "mean_diff": _is_float,
               "ci_low": _is_float, "ci_high": _is_float, "p_value": _is_float}
 
@@ -396,6 +398,7 @@ def _result(policy: str, run: int, err: float, danger: int, nofly: int, clear: f
         "min_nofly_clearance_m": clear, "min_danger_clearance_m": clear - 10.0,
         "mode_switches": switches,
         "bank_reversals": reversals, "position_nees_mean": nees,
+        "shield_overridden": run, "shield_fell_back": 2 * run,
     }, decision_times=times)
 
 
@@ -421,6 +424,8 @@ def test_summarise_aggregates_by_hand() -> None:
     assert pen["min_danger_clearance_m"] == -15.0
     assert (pen["mode_switches_mean"], pen["bank_reversals_mean"]) == (2.0, 3.5)
     assert pen["position_nees_mean"] == 4.0  # the run without a NEES is left out
+    assert pen["runs_entering_danger"] == 1  # run 0's danger clearance is -15 m
+    assert (pen["shield_overridden_mean"], pen["shield_fell_back_mean"]) == (0.5, 1.0)
     con = doc["policies"]["constrained"]
     assert (con["danger_waypoints_total"], con["runs_with_nofly"]) == (0, 0)
     assert con["min_nofly_clearance_m"] == 25.0
