@@ -48,7 +48,7 @@ guidance:
   margin_m: 15.0             # m added to every danger boundary by every avoidance policy
                              # (penalty, hierarchical, constrained); 0 = the paper's
   shield: true               # check every bank against ArduPlane's own fallback first
-  backup_margin_m: 15.0      # m, the checked fallback stays this far out of danger
+  backup_margin_m: 25.0      # m, the checked fallback stays this far out of danger
   objective: d-optimal       # d-optimal (12) | a-optimal (-log sum tr G^-1) | belief
                              # ((12) from G_0 = P^-1, the belief's position information)
   model: exact               # exact (bank and acceleration held over each step) | paper

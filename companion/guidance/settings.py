@@ -45,10 +45,11 @@ class GuidanceFields:
                          "loiter about the guided waypoint; companion/guidance/shield.py): "
                          "an unverified bank is replaced by a verified one or released. "
                          "`false` sends the policy's bank as it is (the paper's behaviour).")
-    backup_margin_m: float = Field(default=15.0, ge=0, le=1000, description="m, the shield's "
-                                   "backup must stay this far outside every danger boundary "
-                                   "(covers the backup model's error against the flown "
-                                   "fallback; docs/results.md says how it was measured).")
+    backup_margin_m: float = Field(default=25.0, ge=0, le=1000, description="m, the shield's "
+                                   "backup must stay this far outside every danger boundary: "
+                                   "the 99th percentile of the backup model's error against "
+                                   "the fallback the sim flies on `physical` "
+                                   "(`python benchmarks/backup_error.py`, docs/results.md).")
     objective: Objective = Field(default="d-optimal", description="Tracking objective: "
                                  "`d-optimal` (12), log sum_i det(G_i) with G_0 = 0; "
                                  "`a-optimal`, -log sum_i tr(G_i^-1); `belief`, (12) from "
