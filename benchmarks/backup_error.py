@@ -24,11 +24,11 @@ import numpy as np
 from companion.guidance.backup import FORCED_ROLL_HOLD_S, simulate_backup
 from companion.loop import DecisionLoop
 from companion.step import DecisionStep
-from sim_autopilot.airframe import GuidedAirframe, mode_machine_for
-from sim_autopilot.inprocess import SimVehicle, backup_model_for, guidance_config_for
-from sim_autopilot.scenario import load_scenario
-from sim_autopilot.schedule import DecisionSchedule
-from sim_autopilot.world import World
+from sim_autopilot.runs.inprocess import SimVehicle, backup_model_for, guidance_config_for
+from sim_autopilot.runs.schedule import DecisionSchedule
+from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
+from sim_autopilot.world.scenario import load_scenario
+from sim_autopilot.world.world import World
 
 log = logging.getLogger("backup_error")
 

@@ -23,7 +23,7 @@ from companion.maths.models import kinematics
 from companion.maths.trajectory import arc_batch, arc_points, rollout, rollout_batch
 from companion.testing.site import PAPER_LIMITS as LIM
 from companion.types import UAVState
-from sim_autopilot.dynamics import VehicleDynamics
+from sim_autopilot.vehicle.kinematic import KinematicDynamics
 
 LO, HI = LIM.speed_min, LIM.speed_max
 
@@ -232,7 +232,7 @@ def _flown(s0: UAVState, z: np.ndarray, dt: float) -> np.ndarray:
     """The simulator's vehicle (ideal response, midpoint rule at 50 Hz) flying the plan as
     the companion commands it: the bank, and the airspeed clamp(v + a T) at rate |a|."""
     h = z.size // 2
-    veh = VehicleDynamics(s0, LIM)
+    veh = KinematicDynamics(s0, LIM)
     out = [veh.state.position]
     for j in range(h + 1):
         a, phi = (z[j], z[h + j]) if j < h else (0.0, 0.0)

@@ -14,13 +14,13 @@ from companion.frames import LocalFrame
 from companion.mavlink import constants as mc
 from companion.mavlink.beacon import beacon_report
 from companion.mavlink.identity import IdentityBook
+from companion.mavlink.message import Message
 from companion.mavlink.messages import follow_target_fields, global_position_int
-from companion.mavlink.transports.base import Message
 from companion.mavlink.vehicle import MavlinkVehicle
 from companion.stats import ServiceStats
 from companion.testing.memory_link import MemoryLink
 from companion.types import TargetEstimate, UAVState
-from companion.vehicle.beacon import PositionFix
+from companion.vehicle.fixes import PositionFix
 from companion.vehicle.radar import RadarFix
 
 ORIGIN = {"lat_deg": 47.397742, "lon_deg": 8.545594, "alt_m": 488.0}

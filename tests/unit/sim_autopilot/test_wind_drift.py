@@ -10,22 +10,22 @@ import numpy as np
 import pytest
 
 from companion.errors import ConfigError
-from companion.mavlink import constants as mav
+from companion.mavlink import constants as mc
 from companion.mavlink.messages import wind_vector as decode_wind
 from companion.testing.site import PAPER_LIMITS as LIMITS
 from companion.types import UAVState
-from sim_autopilot import autopilot_reports as report
-from sim_autopilot import noise
-from sim_autopilot.airframe import GuidedAirframe, mode_machine_for, nav_state
-from sim_autopilot.commands import HEADING_TYPE_COURSE_OVER_GROUND, HEADING_TYPE_HEADING
-from sim_autopilot.dynamics import VehicleDynamics
-from sim_autopilot.inprocess import SimVehicle
-from sim_autopilot.modes import GuidedModeMachine
-from sim_autopilot.navigation import NavState
-from sim_autopilot.params import autopilot_params
-from sim_autopilot.scenario import Scenario, Wind, load_scenario, parse_scenario
-from sim_autopilot.wind import WindField, dryden_scale_length, wind_rng, wind_vector
-from sim_autopilot.world import World
+from sim_autopilot.autopilot.commands import HEADING_TYPE_COURSE_OVER_GROUND, HEADING_TYPE_HEADING
+from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.autopilot.navigation import NavState
+from sim_autopilot.autopilot.params import autopilot_params
+from sim_autopilot.mavlink import autopilot_reports as report
+from sim_autopilot.runs.inprocess import SimVehicle
+from sim_autopilot.vehicle.kinematic import KinematicDynamics
+from sim_autopilot.world import noise
+from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for, nav_state
+from sim_autopilot.world.scenario import Scenario, Wind, load_scenario, parse_scenario
+from sim_autopilot.world.wind import WindField, dryden_scale_length, wind_rng, wind_vector
+from sim_autopilot.world.world import World
 
 
 def with_wind(name: str = "reference", **wind: Any) -> Scenario:
@@ -33,15 +33,15 @@ def with_wind(name: str = "reference", **wind: Any) -> Scenario:
     return s.model_copy(update={"wind": Wind(**wind) if wind else None})
 
 
-def fly(v: VehicleDynamics, seconds: float, dt: float = 0.02) -> None:
+def fly(v: KinematicDynamics, seconds: float, dt: float = 0.02) -> None:
     for k in range(round(seconds / dt)):
         v.command_bank(math.radians(20.0 if k * dt < 5.0 else -10.0))
         v.step(dt)
 
 
 def test_ground_track_is_air_track_plus_wind_times_t() -> None:
-    calm = VehicleDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
-    windy = VehicleDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
+    calm = KinematicDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
+    windy = KinematicDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
     windy.set_wind(3.0, -4.0)
     for v in (calm, windy):
         v.command_speed(24.0, 1.0)
@@ -58,7 +58,7 @@ def test_ground_track_is_air_track_plus_wind_times_t() -> None:
 
 
 def test_calm_state_is_the_air_state() -> None:
-    v = VehicleDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
+    v = KinematicDynamics(UAVState(0.0, 0.0, 20.0, 0.3), LIMITS)
     fly(v, 3.0)
     assert (v.speed, v.course) == (v.airspeed, v.heading)
 
@@ -136,7 +136,7 @@ def test_airspeed_demand_is_an_airspeed_in_wind() -> None:
     world = World(with_wind(speed_mps=8.0, from_deg=90.0), 1)  # across the start heading
     modes = mode_machine_for(world, 20.0)
     airframe = GuidedAirframe(world, modes)
-    modes.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, [0.0, 16.0, 0.0], 0.0)
+    modes.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, [0.0, 16.0, 0.0], 0.0)
     airframe.advance_to(5.0)
     assert world.vehicle.airspeed == pytest.approx(16.0)
     assert world.uav.speed != pytest.approx(16.0, abs=0.5)
@@ -179,7 +179,7 @@ def test_min_groundspeed_uses_the_forward_ground_speed() -> None:
 def test_guided_heading_type_picks_yaw_or_course(kind: int, expected_sign: float) -> None:
     m = GuidedModeMachine(autopilot_params(PAPER))
     m.update(0.0, headwind_state(20.0))
-    assert m.command(43002, [float(kind), 10.0, 5.0], 0.0) == mav.MAV_RESULT_ACCEPTED
+    assert m.command(43002, [float(kind), 10.0, 5.0], 0.0) == mc.MAV_RESULT_ACCEPTED
     # yaw 0, course 20 deg (a crab): target 10 deg is right of the yaw, left of the course
     s = NavState(0.0, 0.0, math.radians(20.0), 20.0, 120.0, airspeed=20.0, heading=0.0)
     bank = m.heading_bank(s)
