@@ -12,6 +12,7 @@ forced roll) while the world advances T.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -20,7 +21,9 @@ import numpy as np
 
 from companion.decision_log import DecisionRecord, zone_to_json
 from companion.guidance import GuidanceConfig
+from companion.guidance.backup import BackupModel, RollModel
 from companion.guidance.fallback import FallbackSettings
+from companion.guidance.shield import FELL_BACK, OVERRIDDEN
 from companion.loop import DecisionLoop
 from companion.mavlink import constants as mc
 from companion.mavlink.beacon import BeaconFixes
@@ -44,7 +47,8 @@ from companion.vehicle.fixes import Fix, merge_fixes
 from companion.vehicle.history import StateSample
 from companion.vehicle.port import Authority, Severity, Snapshot, VehiclePort
 from companion.vehicle.radar import RadarFix
-from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.autopilot.modes import LOITER_RADIUS_DEFAULT, GuidedModeMachine
+from sim_autopilot.autopilot.params import autopilot_params
 from sim_autopilot.mavlink.autopilot_reports import wind_fields
 from sim_autopilot.runs.schedule import DecisionSchedule
 from sim_autopilot.runs.silence import SilenceOutcome, fly_silent
@@ -55,7 +59,8 @@ from sim_autopilot.world.scenario import Scenario
 from sim_autopilot.world.scoring import NEES_AFTER_S, bank_reversals, position_nees
 from sim_autopilot.world.world import World
 
-__all__ = ["RunResult", "SimVehicle", "guidance_config_for", "metrics_close", "run_one"]
+__all__ = ["RunResult", "SimVehicle", "backup_model_for", "guidance_config_for",
+           "metrics_close", "run_one"]
 
 
 def guidance_config_for(
@@ -65,10 +70,14 @@ def guidance_config_for(
     defaults) with the scenario's vehicle limits and radar model (the sensor the sim
     plays, its navigation error included: as the MAVLink runs' scenario overrides
     give it), the given policy, and — when no base is given — the scenario's obstacle
-    sensor range."""
+    sensor range and its autopilot's WP_LOITER_RAD as the fallback's loiter radius (the
+    radius ArduPlane 4.1 circles the loiter point at, whatever DO_REPOSITION says)."""
     if base is None:
         base = GuidanceConfig().with_guidance(
             sensor_range_m=scenario.obstacle_detection_range_m)
+        radius = abs(autopilot_params(scenario.autopilot_overrides()).value("WP_LOITER_RAD"))
+        base = replace(base, fallback=replace(
+            base.fallback, loiter_radius_m=radius if radius > 1.0 else LOITER_RADIUS_DEFAULT))
     return replace(base.with_guidance(policy=policy), limits=scenario.uav.limits.to_limits(),
                    radar=radar_model_for(scenario))
 
@@ -260,6 +269,14 @@ class RunResult:
     silence: SilenceOutcome | None = None  # a silent run's fallback flight
 
 
+def backup_model_for(modes: GuidedModeMachine) -> BackupModel:
+    """The shield's autopilot model from the sim autopilot's parameters, as the service
+    would read them: the roll response RLL2SRV_TCONST and RLL2SRV_RMAX (0 = no limit)."""
+    roll = RollModel(tau_s=max(modes.p("RLL2SRV_TCONST"), 0.05),
+                     rate_max=math.radians(max(modes.p("RLL2SRV_RMAX"), 0.0)))
+    return BackupModel(roll=roll)
+
+
 def run_one(
     scenario: Scenario,
     policy: str,
@@ -282,7 +299,7 @@ def run_one(
     airframe = GuidedAirframe(world, modes)
     vehicle = SimVehicle(world, modes, loiter_radius_m=cfg.fallback.loiter_radius_m)
     records: list[DecisionRecord] = []
-    step = DecisionStep(cfg)
+    step = DecisionStep(cfg, backup=backup_model_for(modes))
     loop = DecisionLoop(step, vehicle, sinks=(records.append,))
     schedule = DecisionSchedule(world, cfg.guidance.decision_period_s)
     vehicle.report_policy(step.policy_name)
@@ -312,6 +329,8 @@ def run_one(
         "mode_switches": max(0, loop.announcer.changes - 1),
         "bank_reversals": bank_reversals([b for b in banks if not np.isnan(b)]),
         "position_nees_mean": float(np.mean(nees)) if nees else float("nan"),
+        "shield_overridden": sum(r.shield == OVERRIDDEN for r in records),
+        "shield_fell_back": sum(r.shield == FELL_BACK for r in records),
     }
     return RunResult(
         run, seed, policy, metrics,
