@@ -12,6 +12,7 @@ forced roll) while the world advances T.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -20,7 +21,9 @@ import numpy as np
 
 from companion.decision_log import DecisionRecord, zone_to_json
 from companion.guidance import GuidanceConfig
+from companion.guidance.backup import BackupModel, RollModel
 from companion.guidance.fallback import FallbackSettings
+from companion.guidance.shield import FELL_BACK, OVERRIDDEN
 from companion.loop import DecisionLoop
 from companion.mavlink import constants as mc
 from companion.mavlink.beacon import BeaconFixes
@@ -44,9 +47,11 @@ from companion.vehicle.fixes import Fix, merge_fixes
 from companion.vehicle.history import StateSample
 from companion.vehicle.port import Authority, Severity, Snapshot, VehiclePort
 from companion.vehicle.radar import RadarFix
-from sim_autopilot.autopilot.modes import GuidedModeMachine
+from sim_autopilot.autopilot.modes import LOITER_RADIUS_DEFAULT, GuidedModeMachine
+from sim_autopilot.autopilot.params import autopilot_params
 from sim_autopilot.mavlink.autopilot_reports import wind_fields
 from sim_autopilot.runs.schedule import DecisionSchedule
+from sim_autopilot.runs.silence import SilenceOutcome, fly_silent
 from sim_autopilot.world.airframe import GuidedAirframe, mode_machine_for
 from sim_autopilot.world.beacon import BeaconPlayer, target_settings
 from sim_autopilot.world.nav_error import radar_model_for
@@ -54,7 +59,8 @@ from sim_autopilot.world.scenario import Scenario
 from sim_autopilot.world.scoring import NEES_AFTER_S, bank_reversals, position_nees
 from sim_autopilot.world.world import World
 
-__all__ = ["RunResult", "SimVehicle", "guidance_config_for", "metrics_close", "run_one"]
+__all__ = ["RunResult", "SimVehicle", "backup_model_for", "guidance_config_for",
+           "metrics_close", "run_one"]
 
 
 def guidance_config_for(
@@ -64,10 +70,14 @@ def guidance_config_for(
     defaults) with the scenario's vehicle limits and radar model (the sensor the sim
     plays, its navigation error included: as the MAVLink runs' scenario overrides
     give it), the given policy, and — when no base is given — the scenario's obstacle
-    sensor range."""
+    sensor range and its autopilot's WP_LOITER_RAD as the fallback's loiter radius (the
+    radius ArduPlane 4.1 circles the loiter point at, whatever DO_REPOSITION says)."""
     if base is None:
         base = GuidanceConfig().with_guidance(
             sensor_range_m=scenario.obstacle_detection_range_m)
+        radius = abs(autopilot_params(scenario.autopilot_overrides()).value("WP_LOITER_RAD"))
+        base = replace(base, fallback=replace(
+            base.fallback, loiter_radius_m=radius if radius > 1.0 else LOITER_RADIUS_DEFAULT))
     return replace(base.with_guidance(policy=policy), limits=scenario.uav.limits.to_limits(),
                    radar=radar_model_for(scenario))
 
@@ -90,6 +100,8 @@ class SimVehicle(VehiclePort):
         self._zones: tuple[Zone, ...] = ()
         self._sample: StateSample | None = None
         self.estimates: list[tuple[float, float, float]] = []  # (t, north, east) reported
+        #: (sim time, message) of every command the autopilot received from the companion.
+        self.commands: list[tuple[float, str]] = []
         self.status: list[str] = []
         spec = world.scenario.target.beacon
         self._beacon = None if spec is None else (BeaconPlayer(world, spec),
@@ -178,10 +190,12 @@ class SimVehicle(VehiclePort):
     # -- the port: commands -----------------------------------------------------------
 
     def set_airspeed(self, airspeed: float, ramp: float) -> None:
+        self.commands.append((self.world.time, "GUIDED_CHANGE_SPEED"))
         self.modes.command(mc.MAV_CMD_GUIDED_CHANGE_SPEED, change_speed_params(airspeed, ramp),
                            self.world.time)
 
     def set_bank(self, bank: float, stamp_ms: int) -> None:
+        self.commands.append((self.world.time, "SET_ATTITUDE_TARGET"))
         self.modes.set_attitude_target(attitude_target_fields(bank, stamp_ms), self.world.time)
 
     def release(self) -> None:
@@ -190,6 +204,7 @@ class SimVehicle(VehiclePort):
     def reposition(self, north: float, east: float, altitude_m: float) -> None:
         """MAV_CMD_DO_REPOSITION as the companion's COMMAND_INT carries it (degE7, GLOBAL_INT
         altitude AMSL, the fallback's loiter radius)."""
+        self.commands.append((self.world.time, "DO_REPOSITION"))
         self.modes.command(mc.MAV_CMD_DO_REPOSITION,
                            reposition_params(north, east, altitude_m + self.frame.alt_m,
                                              self.frame,
@@ -250,6 +265,16 @@ class RunResult:
     modes: list[str] = field(default_factory=list)
     banks: list[float] = field(default_factory=list)  # commanded, rad; nan = none sent
     zones: list[dict[str, Any]] = field(default_factory=list)
+    commands: list[tuple[float, str]] = field(default_factory=list)  # SimVehicle.commands
+    silence: SilenceOutcome | None = None  # a silent run's fallback flight
+
+
+def backup_model_for(modes: GuidedModeMachine) -> BackupModel:
+    """The shield's autopilot model from the sim autopilot's parameters, as the service
+    would read them: the roll response RLL2SRV_TCONST and RLL2SRV_RMAX (0 = no limit)."""
+    roll = RollModel(tau_s=max(modes.p("RLL2SRV_TCONST"), 0.05),
+                     rate_max=math.radians(max(modes.p("RLL2SRV_RMAX"), 0.0)))
+    return BackupModel(roll=roll)
 
 
 def run_one(
@@ -260,26 +285,43 @@ def run_one(
     *,
     run: int = 0,
     physics_rate_hz: float = 50.0,
+    silence_at: float | None = None,
 ) -> RunResult:
-    """Fly one run of ``scenario`` with ``policy`` from ``seed``."""
+    """Fly one run of ``scenario`` with ``policy`` from ``seed``.
+
+    With ``silence_at`` (s), the companion decides at every instant before it and never
+    again: the run then flies ArduPlane's fallback (:func:`~sim_autopilot.runs.silence.
+    fly_silent`) and its result carries the :class:`~sim_autopilot.runs.silence.
+    SilenceOutcome`."""
     cfg = guidance_config_for(scenario, policy, config)
     world = World(scenario, seed, physics_rate_hz)
     modes = mode_machine_for(world, scenario.uav.speed)
     airframe = GuidedAirframe(world, modes)
     vehicle = SimVehicle(world, modes, loiter_radius_m=cfg.fallback.loiter_radius_m)
     records: list[DecisionRecord] = []
-    step = DecisionStep(cfg)
+    step = DecisionStep(cfg, backup=backup_model_for(modes))
     loop = DecisionLoop(step, vehicle, sinks=(records.append,))
     schedule = DecisionSchedule(world, cfg.guidance.decision_period_s)
     vehicle.report_policy(step.policy_name)
     nees: list[float] = []
     for t in schedule.instants():
+        if silence_at is not None and t >= silence_at - 1e-9:
+            break
         schedule.publish(t, vehicle)
         record = loop.cycle(vehicle.sample)
         est = record.estimate
         if est is not None and record.time >= NEES_AFTER_S - 1e-9:
             nees.append(position_nees(est.mean, est.cov, world.target.position))
-        airframe.advance_to(round(t + schedule.period, 9))
+        t_next = round(t + schedule.period, 9)
+        if silence_at is not None and t < silence_at < t_next:
+            t_next = silence_at  # the companion dies between two decisions
+        airframe.advance_to(t_next)
+    silence = None
+    if silence_at is not None:
+        if world.time < silence_at - 1e-9:
+            airframe.advance_to(silence_at)
+        last = vehicle.commands[-1][0] if vehicle.commands else float("nan")
+        silence = fly_silent(world, airframe, modes, silence_at, last)
     m = world.metrics
     banks = [r.control.bank if r.commanded else float("nan") for r in records]
     metrics = {
@@ -287,6 +329,8 @@ def run_one(
         "mode_switches": max(0, loop.announcer.changes - 1),
         "bank_reversals": bank_reversals([b for b in banks if not np.isnan(b)]),
         "position_nees_mean": float(np.mean(nees)) if nees else float("nan"),
+        "shield_overridden": sum(r.shield == OVERRIDDEN for r in records),
+        "shield_fell_back": sum(r.shield == FELL_BACK for r in records),
     }
     return RunResult(
         run, seed, policy, metrics,
@@ -300,6 +344,8 @@ def run_one(
         modes=[r.policy_mode for r in records],
         banks=banks,
         zones=[zone_to_json(z) for z in world.zones],
+        commands=list(vehicle.commands),
+        silence=silence,
     )
 
 

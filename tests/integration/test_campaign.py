@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -19,11 +20,13 @@ from sim_autopilot.runs.campaign import (
     guidance_margin,
     run_campaign,
     run_tasks,
+    safety,
     summarise,
     table_markdown,
     tasks_for,
 )
 from sim_autopilot.runs.inprocess import RunResult, guidance_config_for, metrics_close, run_one
+from sim_autopilot.runs.statistics import clopper_pearson_upper, holm
 from sim_autopilot.world.nav_error import radar_model_for
 from sim_autopilot.world.scenario import Scenario, load_scenario, parse_scenario
 from sim_autopilot.world.scoring import bank_reversals
@@ -195,6 +198,11 @@ def _is_float(x: Any) -> bool:
     return isinstance(x, float)
 
 
+def _float_or_null(x: Any) -> bool:
+    """An interval's end: null when unbounded (with 2 runs, always)."""
+    return x is None or isinstance(x, float)
+
+
 TOP = {"scenario": str, "runs": _is_int, "seed": _is_int, "horizon": _is_int,
        "decision_period_s": _is_float, "margin_m": _is_float, "policies": dict,
        "comparisons": list}
@@ -205,15 +213,20 @@ POLICY_KEYS = {"mean_distance_error_m": _is_float, "mean_decision_time_s": _is_f
                "min_nofly_clearance_m": _is_float,
                "min_danger_clearance_m": _is_float, "mode_switches_mean": _is_float,
                "bank_reversals_mean": _is_float, "position_nees_mean": _is_float,
-               "per_run": list}
+               "runs_entering_danger": _is_int, "p_enter_danger_upper95": _is_float,
+               "runs_entering_nofly": _is_int, "p_enter_nofly_upper95": _is_float,
+               "shield_overridden_mean": _is_float,
+               "shield_fell_back_mean": _is_float, "per_run": list}
 PER_RUN = {"run": _is_int, "seed": _is_int, "mean_distance_error_m": _is_float,
            "mean_decision_time_s": _is_float, "danger_waypoints": _is_int,
            "nofly_waypoints": _is_int, "fence_waypoints": _is_int,
            "min_nofly_clearance_m": _is_float,
            "min_danger_clearance_m": _is_float, "mode_switches": _is_int,
-           "bank_reversals": _is_int, "position_nees_mean": _is_float}
+           "bank_reversals": _is_int, "position_nees_mean": _is_float,
+           "shield_overridden": _is_int, "shield_fell_back": _is_int}
 COMPARISON = {"a": str, "b": str, "metric": str, "n": _is_int, "mean_diff": _is_float,
-              "ci_low": _is_float, "ci_high": _is_float, "p_value": _is_float}
+              "ci_low": _float_or_null, "ci_high": _float_or_null, "p_value": _is_float,
+              "p_holm": _is_float}
 
 
 def _check(obj: dict[str, Any], spec: dict[str, Any], where: str) -> None:
@@ -246,6 +259,14 @@ def test_summary_json_matches_the_documented_schema_exactly(
         _check(c, COMPARISON, f"comparisons.{i}")
 
 
+def test_the_documented_schema_names_every_key() -> None:
+    """docs/conventions.md's summary.json block lists the keys the schema test checks."""
+    text = (Path(__file__).resolve().parents[2] / "docs" / "conventions.md").read_text()
+    block = text.split("**Campaign `summary.json`:**", 1)[1].split("```")[1]
+    documented = set(re.findall(r'"(\w+)"', block))
+    assert documented == set(TOP) | set(POLICY_KEYS) | set(PER_RUN) | set(COMPARISON)
+
+
 def test_comparisons_are_paired_by_run(campaign: tuple[Path, dict[str, Any]]) -> None:
     _, doc = campaign
     for c in doc["comparisons"]:
@@ -254,8 +275,12 @@ def test_comparisons_are_paired_by_run(campaign: tuple[Path, dict[str, Any]]) ->
         d = [x[c["metric"]] - y[c["metric"]] for x, y in zip(a, b, strict=True)]
         assert c["n"] == RUNS
         assert c["mean_diff"] == pytest.approx(np.mean(d))
-        assert c["ci_low"] <= c["mean_diff"] <= c["ci_high"]
-        assert 0.0 <= c["p_value"] <= 1.0
+        low = -math.inf if c["ci_low"] is None else c["ci_low"]
+        high = math.inf if c["ci_high"] is None else c["ci_high"]
+        assert low <= c["mean_diff"] <= high
+        assert 0.0 <= c["p_value"] <= c["p_holm"] <= 1.0
+    assert [c["p_holm"] for c in doc["comparisons"]] == pytest.approx(
+        holm([c["p_value"] for c in doc["comparisons"]]))
 
 
 def test_summary_aggregates_agree_with_the_per_run_entries(
@@ -273,6 +298,12 @@ def test_summary_aggregates_agree_with_the_per_run_entries(
         assert pol["runs_with_nofly"] == sum(p["nofly_waypoints"] > 0 for p in per)
         assert pol["min_nofly_clearance_m"] == min(p["min_nofly_clearance_m"] for p in per)
         assert pol["min_danger_clearance_m"] == min(p["min_danger_clearance_m"] for p in per)
+        entering = sum(p["min_danger_clearance_m"] < 0 for p in per)
+        assert pol["runs_entering_danger"] == entering
+        assert pol["p_enter_danger_upper95"] == clopper_pearson_upper(entering, RUNS)
+        entering = sum(p["min_nofly_clearance_m"] < 0 for p in per)
+        assert pol["runs_entering_nofly"] == entering
+        assert pol["p_enter_nofly_upper95"] == clopper_pearson_upper(entering, RUNS)
         assert pol["mode_switches_mean"] == pytest.approx(
             np.mean([p["mode_switches"] for p in per]))
         assert pol["bank_reversals_mean"] == pytest.approx(
@@ -282,6 +313,7 @@ def test_summary_aggregates_agree_with_the_per_run_entries(
         assert pol["p99_decision_time_s"] >= min(p["mean_decision_time_s"] for p in per)
     assert doc["policies"]["none"]["danger_waypoints_total"] > 0
     assert doc["policies"]["none"]["runs_with_nofly"] >= 1
+    assert doc["policies"]["none"]["runs_entering_danger"] >= 1
 
 
 def test_run_i_uses_seed_s_plus_i_for_every_policy(
@@ -310,6 +342,14 @@ def test_table_md_has_a_row_per_run_plus_mean_and_std(
     text = (out / "table.md").read_text()
     assert text == table_markdown(doc)
     rows = [ln for ln in text.splitlines() if ln.startswith("|")]
+    # the safety table leads: k/n runs entering and the bound, per policy
+    assert rows[0].startswith("| policy | runs entering danger | P(enter danger) <= |")
+    for p in POLICIES:
+        s = doc["policies"][p]
+        assert (f"| {p} | {s['runs_entering_danger']}/{RUNS} "
+                f"| {s['p_enter_danger_upper95']:.3g} | {s['runs_entering_nofly']}/{RUNS} "
+                f"| {s['p_enter_nofly_upper95']:.3g} |") in rows[2 + POLICIES.index(p)]
+    rows = rows[2 + len(POLICIES):]
     header = [c.strip() for c in rows[0].strip("|").split("|")]
     n_cols = 1 + 4 * len(POLICIES)
     assert len(header) == n_cols
@@ -331,7 +371,7 @@ def test_table_md_has_a_row_per_run_plus_mean_and_std(
         assert float(body["1"][col]) == pytest.approx(per[0]["mean_distance_error_m"], abs=1e-4)
     for p in POLICIES:  # the per-policy footer
         assert any(ln.startswith(f"| {p} |") for ln in rows)
-    assert "min danger clearance (m)" in text and "bank reversals / run" in text
+    assert "min danger clearance, smallest run (m)" in text and "bank reversals / run" in text
     assert f"Safety margin of the avoidance policies: {doc['margin_m']:.1f} m." in text
     paired = [r for r in rows if r.startswith("| none - hierarchical |")]
     assert len(paired) == len(COMPARED_METRICS)
@@ -396,12 +436,13 @@ def _result(policy: str, run: int, err: float, danger: int, nofly: int, clear: f
         "min_nofly_clearance_m": clear, "min_danger_clearance_m": clear - 10.0,
         "mode_switches": switches,
         "bank_reversals": reversals, "position_nees_mean": nees,
+        "shield_overridden": run, "shield_fell_back": 2 * run,
     }, decision_times=times)
 
 
 def test_summarise_aggregates_by_hand() -> None:
     results = [
-        _result("penalty", 1, 3.0, 4, 0, 12.0, [0.1, 0.3], 3, 5, 4.0),
+        _result("penalty", 1, 3.0, 4, 0, 8.0, [0.1, 0.3], 3, 5, 4.0),
         _result("penalty", 0, 1.0, 2, 1, -5.0, [0.2, 0.2], 1, 2, math.nan),
         _result("constrained", 0, 2.0, 0, 0, 30.0, [0.05]),
         _result("constrained", 1, 4.0, 0, 0, 25.0, [0.05], 2, 1, 3.0),
@@ -421,6 +462,7 @@ def test_summarise_aggregates_by_hand() -> None:
     assert pen["min_danger_clearance_m"] == -15.0
     assert (pen["mode_switches_mean"], pen["bank_reversals_mean"]) == (2.0, 3.5)
     assert pen["position_nees_mean"] == 4.0  # the run without a NEES is left out
+    assert (pen["shield_overridden_mean"], pen["shield_fell_back_mean"]) == (0.5, 1.0)
     con = doc["policies"]["constrained"]
     assert (con["danger_waypoints_total"], con["runs_with_nofly"]) == (0, 0)
     assert con["min_nofly_clearance_m"] == 25.0
@@ -434,13 +476,47 @@ def test_summarise_aggregates_by_hand() -> None:
     assert comps["mean_distance_error_m"]["ci_low"] == comps["mean_distance_error_m"][
         "ci_high"] == -1.0  # the same difference in both runs
     assert comps["danger_waypoints"]["mean_diff"] == 3.0
-    assert comps["danger_waypoints"]["p_value"] == pytest.approx(0.5)  # 2 / 2^2, exact
+    # differences (2, 4): a quarter of the resamples are (4, 4), t* = +inf >= t = 3,
+    # a quarter (2, 2), t* = -inf, and the rest have t* = 0: p = 2 / 4, no bounded end
+    assert comps["danger_waypoints"]["p_value"] == pytest.approx(0.5, abs=0.03)
     assert comps["nofly_waypoints"]["mean_diff"] == 0.5
     assert comps["min_danger_clearance_m"]["mean_diff"] == pytest.approx(
-        ((-15.0 - 20.0) + (2.0 - 15.0)) / 2)
+        ((-15.0 - 20.0) + (-2.0 - 15.0)) / 2)
     md = table_markdown(doc)
     assert "| 1 |" in md and "| 2 |" in md and "| **mean** |" in md and "| **std** |" in md
-    assert "| penalty - constrained | danger_waypoints | 2 | 3 | [2, 4] | 0.5 |" in md
+    assert "| penalty - constrained | danger_waypoints | 2 | 3 | [-inf, inf] |" in md
+    assert "| penalty - constrained | nofly_waypoints | 2 | 0.5 | [-inf, inf] |" in md
+    # penalty's run 0 dips to -5 m (no-fly) and -15 m (danger), run 1 to 8 and -2 m
+    assert (pen["runs_entering_danger"], pen["runs_entering_nofly"]) == (2, 1)
+    assert pen["p_enter_danger_upper95"] == 1.0  # 2 of 2
+    assert pen["p_enter_nofly_upper95"] == pytest.approx(0.95 ** 0.5)  # 1 of 2
+    assert (con["runs_entering_danger"], con["runs_entering_nofly"]) == (0, 0)
+    assert con["p_enter_danger_upper95"] == pytest.approx(1 - 0.05 ** 0.5)  # 0 of 2
+    assert "| constrained | 0/2 | 0.776 | 0/2 | 0.776 | 0.00 | 0.00 |" in md
+    assert "| penalty | 2/2 | 1 | 1/2 | 0.975 | 3.00 | 0.50 |" in md
+
+
+def test_a_run_enters_when_its_continuous_clearance_goes_below_zero() -> None:
+    """On the boundary (0 m) is not in; 1 mm inside is; no obstacle (inf) is not."""
+    per = [{"min_danger_clearance_m": d, "min_nofly_clearance_m": f}
+           for d, f in ((-0.001, 4.0), (0.0, 10.0), (3.0, 17.0), (math.inf, math.inf),
+                        (-20.0, -0.5))]
+    s = safety(per)
+    assert (s["runs_entering_danger"], s["runs_entering_nofly"]) == (2, 1)
+    assert s["p_enter_danger_upper95"] == clopper_pearson_upper(2, 5)
+    assert s["p_enter_nofly_upper95"] == clopper_pearson_upper(1, 5)
+
+
+def test_a_comparison_without_any_difference_is_not_printed_as_an_interval() -> None:
+    """Two policies that flew a metric identically: "no difference in n runs", p = 1,
+    never "0 [0, 0]" (which reads as a measured certainty)."""
+    results = [_result(p, i, 2.0 + i, 0, 0, 30.0 - i, [0.05]) for p in ("a", "b")
+               for i in range(3)]
+    doc = summarise(short_scenario(), results, 3, 0, GuidanceConfig())
+    md = table_markdown(doc)
+    for metric in COMPARED_METRICS:
+        assert f"| a - b | {metric} | 3 | 0 | no difference in 3 runs | 1 | 1 |" in md
+    assert "[0, 0]" not in md
 
 
 def test_guidance_margin_reads_the_configured_margin() -> None:

@@ -2,9 +2,10 @@
 
 The companion runs on an in-process bus against a fake autopilot that flies what it is
 commanded (the bank as a coordinated turn, the airspeed held at the start's); the
-obstacle sensor reports a static zone around the target at 1 Hz, then falls silent
-for the rest of the minute. Before the zone book kept unseen zones it forgot the zone
-`obstacles.zone_timeout_s` after its last report and flew over the target, through it.
+obstacle sensor reports a static zone around the target at 1 Hz, then falls silent for
+the rest of the minute. The policy flies without the shield (``guidance.shield``).
+Before the zone book kept unseen zones it forgot the zone `obstacles.zone_timeout_s`
+after its last report and flew over the target, through it.
 """
 
 from __future__ import annotations
@@ -39,7 +40,9 @@ def flown(uav: UAVState, bank: float, dt: float) -> UAVState:
 @pytest.mark.parametrize("policy", ["hierarchical", "penalty", "constrained"])
 async def test_a_zone_whose_reports_stop_beside_the_aircraft_is_still_avoided(policy: str
                                                                              ) -> None:
-    cfg = make_config(**{"guidance.policy": policy})
+    # The shield off: its releases hand the aircraft to ArduPlane's loiter, which this
+    # fake does not fly; the policy alone must keep out of a zone it still knows.
+    cfg = make_config(**{"guidance.policy": policy, "guidance.shield": False})
     uav = UAVState(-400.0, -60.0, 20.0, 0.0)  # west of the zone, heading north past it
     nofly: list[float] = []
     danger: list[float] = []

@@ -1,7 +1,8 @@
 """The paper's reference scenarios fly as they did before the ArduPlane-like response and wind
 existed: a scripted GUIDED flight of each (forced rolls, speed changes, the 3 s lapse into
 the autopilot's own loiter) ends in the state pinned here, computed before those models
-were added. A scenario that sets none of ``uav.response``, ``wind`` keeps today's model.
+were added (the autopilot's loiter re-pinned when it became ``AP_L1_Control::update_loiter()``).
+A scenario that sets none of ``uav.response``, ``wind`` keeps today's model.
 """
 
 from __future__ import annotations
@@ -37,21 +38,21 @@ def scripted_flight(name: str, seed: int = 3) -> tuple[float, ...]:
     return v.north, v.east, v.speed, v.course, v.bank
 
 
+#: The reference's end state: ellipse and fast-obstacle fly the same UAV from the same start.
+_REFERENCE_END = (-194.81872546149532, 188.24429212868893, 13.999999999999892,
+        -0.5935133228414378, -0.5752615294566953)
 PINNED = {
-    'corridor': (-54.352174652191444, 59.96991216430958, 13.999999999999892,
-        -1.1224726779095429, -0.6108652381980153),
-    'crossing': (-100.11582771225295, 137.05671373274225, 13.999999999999892,
-        -0.7734068275106805, -0.6108652381980153),
-    'ellipse': (-194.82207982590532, 188.23903347177384, 13.999999999999892,
-        -0.5988739023112513, -0.6108652381980153),
-    'fast-obstacle': (-194.82207982590532, 188.23903347177384, 13.999999999999892,
-        -0.5988739023112513, -0.6108652381980153),
-    'reference': (-194.82207982590532, 188.23903347177384, 13.999999999999892,
-        -0.5988739023112513, -0.6108652381980153),
+    'corridor': (-54.346640358941315, 59.97278911258292, 13.999999999999892,
+        -1.117112098439729, -0.5752615294566956),
+    'crossing': (-100.11161115198531, 137.06131001957573, 13.999999999999892,
+        -0.768046248040867, -0.5752615294566955),
+    'ellipse': _REFERENCE_END,
+    'fast-obstacle': _REFERENCE_END,
+    'reference': _REFERENCE_END,
     'standoff': (-189.2761372170836, 189.1859820701323, 18.0,
         -0.46569472498021147, -0.6108652381980153),
-    'start-inside': (-215.77963600035886, 186.27705281310358, 13.999999999999892,
-        -0.5988739023112513, -0.6108652381980153),
+    'start-inside': (-215.77628163594886, 186.28231147001867, 13.999999999999892,
+        -0.5935133228414378, -0.5752615294566958),
 }
 
 
