@@ -120,9 +120,11 @@ class CompanionService(Generic[PortT]):
                 self.step.reset()
             await self.vehicle.await_radar(sample.t_ms, self._period_ms)
             self._apply_params()
-            if self.vehicle.take_limits_changed():  # the autopilot's, read at start
+            changed = self.vehicle.take_limits_changed()  # the autopilot's, read at start
+            notes = self.vehicle.take_notes()
+            if changed or notes:
                 self.step.reconfigure(self._guidance_config(self._flown),
-                                      ["autopilot limits applied"])
+                                      notes or ["autopilot limits applied"])
             await self.loop.cycle_async(sample)
 
     def _apply_params(self) -> None:

@@ -18,12 +18,15 @@ from companion.zones import circle_boundary, polygon_zone
 
 log = logging.getLogger(__name__)
 
-__all__ = ["POLYGON_VERTEX_EXCLUSION", "POLYGON_VERTEX_INCLUSION", "FenceDownloader",
+__all__ = ["POLYGON_VERTEX_EXCLUSION", "POLYGON_VERTEX_INCLUSION", "UNSUPPORTED_NOTE",
+           "FenceDownloader",
            "boundary_summary", "fence_zones"]
 
 #: MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION / _EXCLUSION (common.xml).
 POLYGON_VERTEX_INCLUSION: Final = 5001
 POLYGON_VERTEX_EXCLUSION: Final = 5002
+#: The decision-log note when the autopilot cannot serve its fence by the mission protocol.
+UNSUPPORTED_NOTE: Final = "fence download unsupported by the autopilot: FENCE_* circle only"
 
 
 class FenceDownloader:
@@ -43,6 +46,7 @@ class FenceDownloader:
         self._active = False
         self._asked_at = -math.inf
         self._tries = 0
+        self.refused: int | None = None  # the MAV_MISSION_RESULT of a refused download
 
     @property
     def active(self) -> bool:
@@ -88,6 +92,25 @@ class FenceDownloader:
             return self._finish()
         self._ask(now)
         return False
+
+    def on_ack(self, fields: Mapping[str, Any]) -> str:
+        """Take a MISSION_ACK of the fence type during the download: a refusal ends it.
+        Returns the decision-log note of a refusal, "" for anything else. ArduPlane
+        before its mission-protocol fence (4.1: ``GCS_MAVLINK::handle_mission_request_list``
+        with no fence handler) answers MAV_MISSION_UNSUPPORTED."""
+        if (not self._active or int(fields.get("mission_type", 0)) != mc.MAV_MISSION_TYPE_FENCE
+                or int(fields["type"]) == mc.MAV_MISSION_ACCEPTED):
+            return ""
+        result = int(fields["type"])
+        self._active = False
+        self.refused = result
+        if result == mc.MAV_MISSION_UNSUPPORTED:
+            log.warning("fence download unsupported by the autopilot (MISSION_ACK "
+                        "MAV_MISSION_UNSUPPORTED): no fence items; the FENCE_* circle "
+                        "parameters still apply where it has them")
+            return UNSUPPORTED_NOTE
+        log.warning("fence download refused by the autopilot (MISSION_ACK result %d)", result)
+        return f"fence download refused (MISSION_ACK result {result})"
 
     def _finish(self) -> bool:
         self._send("MISSION_ACK", type=mc.MAV_MISSION_ACCEPTED,

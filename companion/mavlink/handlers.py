@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from companion.config import ObstaclesSection
 from companion.frames import LocalFrame
@@ -44,6 +44,7 @@ log = logging.getLogger("companion.mavlink.vehicle")
 
 __all__ = ["ADSB_FLAGS_VALID_ALTITUDE", "OUR_COMMANDS", "VehicleState", "on_adsb",
            "on_command_ack", "on_fence_status", "on_heartbeat", "on_home", "on_mission",
+           "on_mission_ack",
            "on_param_value", "on_position", "on_radar", "on_wind", "on_zone", "within_band"]
 
 #: Commands the companion sends: an ACK of any other is not an answer to us.
@@ -62,6 +63,7 @@ class VehicleState:
     limits_changed: bool = False  # new autopilot limits for the decision step
     refused: bool = False  # the vehicle is one the companion must not fly
     speed_acks: int = 0  # COMMAND_ACKs of MAV_CMD_GUIDED_CHANGE_SPEED received
+    notes: list[str] = field(default_factory=list)  # for the next decision's record
 
 
 def on_heartbeat(msg: Message, watch: AutopilotWatch, clock: Callable[[], float]) -> bool:
@@ -72,7 +74,7 @@ def on_heartbeat(msg: Message, watch: AutopilotWatch, clock: Callable[[], float]
     appeared = watch.on_heartbeat(
         armed=bool(int(msg["base_mode"]) & mc.MAV_MODE_FLAG_SAFETY_ARMED),
         guided=custom == mc.PLANE_MODE_GUIDED,
-        mode_name=mc.PLANE_MODE_NAMES.get(custom, str(custom)), now=clock(),
+        mode_name=mc.PLANE_MODE_NAMES.get(custom, f"mode {custom}"), now=clock(),
         critical=int(msg.get("system_status", 0) or 0) >= mc.MAV_STATE_CRITICAL)
     if not appeared and before != (watch.armed, watch.mode_name, watch.stand_down):
         log.info("autopilot: %s", "armed, GUIDED" if watch.may_command else watch.why_not())
@@ -129,6 +131,18 @@ def on_mission(msg: Message, fence: FenceDownloader, clock: Callable[[], float],
     take = fence.on_count if msg.name == "MISSION_COUNT" else fence.on_item
     if take(msg.fields, clock()):
         refresh_fence()
+
+
+def on_mission_ack(msg: Message, fence: FenceDownloader, state: VehicleState,
+                   outbox: Outbox) -> None:
+    """MISSION_ACK: the autopilot refused the fence download (said in the log, to the
+    ground station and in the next decision's record)."""
+    note = fence.on_ack(msg.fields)
+    if note:
+        state.notes.append(note)
+        outbox.statustext("fence download unsupported" if fence.refused ==
+                          mc.MAV_MISSION_UNSUPPORTED else "fence download refused",
+                          mc.MAV_SEVERITY_WARNING)
 
 
 def on_zone(msg: Message, zones: ZoneBook, frame: LocalFrame | None, now: float,
@@ -189,7 +203,11 @@ def on_param_value(msg: Message, limits: AutopilotLimits, state: VehicleState,
     if name in FENCE_PARAMS:
         refresh_fence()
         return
-    state.limits_changed = True
+    if limits.newly_applied():
+        state.limits_changed = True
+        state.notes.append(limits.note)
+        log.info("%s", limits.note)
+        outbox.statustext(limits.short(), mc.MAV_SEVERITY_INFO)
     refusal = limits.refusal
     if refusal and not state.refused:
         state.refused = True
@@ -202,9 +220,20 @@ def on_param_value(msg: Message, limits: AutopilotLimits, state: VehicleState,
 
 def on_command_ack(msg: Message, state: VehicleState, outbox: Outbox,
                    stats: ServiceStats) -> None:
+    """COMMAND_ACK of a command of ours. One addressed to another system or component
+    never gets here (:func:`~companion.mavlink.router.route`); ArduPlane 4.1 sends
+    its ACKs broadcast (target 0/0, ``GCS_MAVLINK::handle_command_long()`` answering on
+    the channel the command came in), so a broadcast one is taken only if we sent that
+    command within :data:`~companion.mavlink.outbox.ACK_TIMEOUT_S`: else it answers
+    someone else's (a ground station's behind the same router)."""
     result = int(msg["result"])
     cmd = int(msg["command"])
     if cmd not in OUR_COMMANDS:
+        stats.reject("command_ack_not_ours")
+        return
+    broadcast = not int(msg.get("target_system", 0) or 0) and \
+        not int(msg.get("target_component", 0) or 0)
+    if broadcast and not outbox.sent_within(cmd):
         stats.reject("command_ack_not_ours")
         return
     if cmd in (mc.MAV_CMD_GUIDED_CHANGE_SPEED, mc.MAV_CMD_DO_CHANGE_SPEED):

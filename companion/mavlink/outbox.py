@@ -4,12 +4,21 @@ ArduPlane drops a forced roll 3 s after the last SET_ATTITUDE_TARGET
 (``ModeGuided::update``), so the bank of a decision is re-sent between decisions
 (:class:`BankHold`), and a GUIDED_CHANGE_SPEED that got no COMMAND_ACK goes again with
 some of those re-sends (the MAVLink command protocol's retry; the command is idempotent).
+
+Where airspeeds go as DO_CHANGE_SPEED (ArduPlane before GUIDED_CHANGE_SPEED), each one
+makes ArduPlane announce "Set airspeed" in a STATUSTEXT (``Plane::do_change_speed()``)
+and keep that airspeed until the next; so one goes only when the airspeed moved more
+than :data:`SPEED_QUANTUM_MPS` from the last sent, or after :meth:`Outbox.forget_speed`
+(a reconnect, a hand-over). The time each command was last sent is kept
+(:meth:`Outbox.sent_within`): ArduPlane 4.1 broadcasts its COMMAND_ACKs (target 0/0),
+and one is ours only if we sent that command within :data:`ACK_TIMEOUT_S`.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -28,13 +37,21 @@ from companion.types import TargetEstimate
 
 log = logging.getLogger(__name__)
 
-__all__ = ["SPEED_RETRIES", "SPEED_RETRY_EVERY", "BankHold", "Outbox", "reposition_params"]
+__all__ = ["ACK_TIMEOUT_S", "SPEED_QUANTUM_MPS", "SPEED_RETRIES", "SPEED_RETRY_EVERY",
+           "BankHold", "Outbox", "reposition_params"]
 
 #: MAV_CMD_GUIDED_CHANGE_SPEED not acknowledged is sent again with every
 #: SPEED_RETRY_EVERY-th re-send of the bank setpoint, at most SPEED_RETRIES times.
 SPEED_RETRY_EVERY = 2
 SPEED_RETRIES = 3
 STATUSTEXT_LEN = 50
+#: A DO_CHANGE_SPEED goes only when the airspeed moved more than this (m/s) from the last
+#: one sent: half a metre a second, below the airspeed error TECS flies with in light
+#: gusts, and well above the float noise of a setpoint held steady.
+SPEED_QUANTUM_MPS = 0.5
+#: A broadcast COMMAND_ACK answers our command only if we sent that command within this
+#: long (s, wall clock): about the MAVLink command protocol's usual retry timeout.
+ACK_TIMEOUT_S = 1.5
 
 
 def reposition_params(north: float, east: float, alt_amsl_m: float, frame: LocalFrame,
@@ -51,13 +68,18 @@ def reposition_params(north: float, east: float, alt_amsl_m: float, frame: Local
 class Outbox:
     """Builds the companion's messages and sends them; a send failure never raises."""
 
-    def __init__(self, link: Link, target: Callable[[], tuple[int, int]]) -> None:
+    def __init__(self, link: Link, target: Callable[[], tuple[int, int]], *,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self._link = link
         self._target = target
+        self._clock = clock
         self.failures = 0
         #: The autopilot answered GUIDED_CHANGE_SPEED UNSUPPORTED (an ArduPlane built
         #: without AP_PLANE_OFFBOARD_GUIDED_SLEW_ENABLED): speeds go as DO_CHANGE_SPEED.
         self.speed_by_do_change = False
+        self._speed_sent: float | None = None  # the last DO_CHANGE_SPEED's airspeed
+        self._command_at: dict[int, float] = {}  # command id -> when last sent
+        self.speeds_held = 0  # DO_CHANGE_SPEEDs not sent: the airspeed had not moved
 
     def send(self, name: str, /, **fields: Any) -> bool:
         try:
@@ -83,29 +105,52 @@ class Outbox:
         self.send("STATUSTEXT", severity=severity, text=text[:STATUSTEXT_LEN], id=0,
                   chunk_seq=0)
 
+    def _command(self, name: str, command: int, **fields: Any) -> bool:
+        self._command_at[command] = self._clock()
+        return self.to_autopilot(name, command=command, **fields)
+
+    def sent_within(self, command: int, seconds: float = ACK_TIMEOUT_S) -> bool:
+        """Whether ``command`` went out in the last ``seconds`` (an ACK may be its)."""
+        at = self._command_at.get(command)
+        return at is not None and self._clock() - at <= seconds
+
     def command_long(self, command: int, *params: float) -> None:
         p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
-        self.to_autopilot("COMMAND_LONG", command=command, confirmation=0,
-                          param1=p[0], param2=p[1], param3=p[2], param4=p[3],
-                          param5=p[4], param6=p[5], param7=p[6])
+        self._command("COMMAND_LONG", command, confirmation=0,
+                      param1=p[0], param2=p[1], param3=p[2], param4=p[3],
+                      param5=p[4], param6=p[5], param7=p[6])
 
-    def change_speed(self, airspeed: float, rate: float) -> None:
-        """MAV_CMD_GUIDED_CHANGE_SPEED: airspeed (ArduPlane denies groundspeed), ramp |a|.
+    def forget_speed(self) -> None:
+        """The autopilot's airspeed may not be ours any more (a reconnect, a hand-over):
+        the next speed command goes whatever it is."""
+        self._speed_sent = None
+
+    def change_speed(self, airspeed: float, rate: float, *, force: bool = False) -> bool:
+        """MAV_CMD_GUIDED_CHANGE_SPEED: airspeed (ArduPlane denies groundspeed), ramp |a|;
+        True when a command went out.
 
         Where it is unsupported, MAV_CMD_DO_CHANGE_SPEED (airspeed type, throttle
         unchanged): ``Plane::do_change_speed()`` takes the new airspeed at once, with no
-        ramp of ours; TECS then limits the rate."""
+        ramp of ours (TECS then limits the rate), and announces it; so it goes only on a
+        change of more than :data:`SPEED_QUANTUM_MPS` (or ``force``: a retry)."""
         if self.speed_by_do_change:
+            last = self._speed_sent
+            if not force and last is not None and abs(airspeed - last) <= SPEED_QUANTUM_MPS:
+                self.speeds_held += 1
+                return False
+            self._speed_sent = airspeed
             self.command_long(mc.MAV_CMD_DO_CHANGE_SPEED, 0.0, f32(airspeed), -1.0)
-            return
+            return True
         p1, p2, p3 = change_speed_params(airspeed, rate)
-        self.to_autopilot("COMMAND_INT", frame=mc.MAV_FRAME_GLOBAL,
-                          command=mc.MAV_CMD_GUIDED_CHANGE_SPEED, current=0, autocontinue=0,
-                          param1=p1, param2=p2, param3=p3, param4=0.0, x=0, y=0, z=0.0)
+        self._command("COMMAND_INT", mc.MAV_CMD_GUIDED_CHANGE_SPEED, frame=mc.MAV_FRAME_GLOBAL,
+                      current=0, autocontinue=0,
+                      param1=p1, param2=p2, param3=p3, param4=0.0, x=0, y=0, z=0.0)
+        return True
 
     def reposition(self, params: tuple[float, ...]) -> None:
         """MAV_CMD_DO_REPOSITION with :func:`reposition_params`'s params."""
         p1, p2, p3, p4, x, y, z = params
+        self._command_at[mc.MAV_CMD_DO_REPOSITION] = self._clock()
         self.to_autopilot("COMMAND_INT", frame=mc.MAV_FRAME_GLOBAL_INT,
                           command=mc.MAV_CMD_DO_REPOSITION, current=0, autocontinue=0,
                           param1=p1, param2=p2, param3=p3, param4=p4, x=int(x), y=int(y),

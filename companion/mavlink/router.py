@@ -23,9 +23,9 @@ __all__ = ["ADDRESSED", "AUTOPILOT_ONLY", "Addressing", "Route", "for_us",
 #: check it in their handlers); radar, NO_FLY_ZONE and ADS-B come from any component
 #: of the vehicle's system but the companion's own.
 AUTOPILOT_ONLY = frozenset({"HOME_POSITION", "WIND", "MISSION_COUNT", "MISSION_ITEM_INT",
-                            "COMMAND_ACK", "FENCE_STATUS", "PARAM_VALUE"})
+                            "MISSION_ACK", "COMMAND_ACK", "FENCE_STATUS", "PARAM_VALUE"})
 #: Messages addressed to a component: ignored (counted) unless addressed to us.
-ADDRESSED = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "COMMAND_ACK"})
+ADDRESSED = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ACK", "COMMAND_ACK"})
 
 
 class Route(Enum):

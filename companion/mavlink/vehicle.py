@@ -23,7 +23,7 @@ from collections.abc import Callable, Mapping
 from companion.config import FieldConfig
 from companion.mavlink import constants as mc
 from companion.mavlink import handlers
-from companion.mavlink.autopilot_limits import AutopilotLimits
+from companion.mavlink.autopilot_limits import LIMIT_PARAMS, AutopilotLimits
 from companion.mavlink.beacon import BeaconInput
 from companion.mavlink.fence import FenceDownloader, boundary_summary, boundary_zones
 from companion.mavlink.handlers import VehicleState
@@ -68,7 +68,7 @@ class MavlinkVehicle(VehiclePort):
         self._clock = clock
         self.ident = VehicleIdentity(link, mav)
         self.streams = StreamWatch(WATCHED_STREAMS, mav.stream_rate_hz, mav.link_timeout_s)
-        self.outbox = Outbox(link, self._target)
+        self.outbox = Outbox(link, self._target, clock=clock)
         self.params = ParamServer.over(config, self.outbox, params)  # GUID_* parameters
         self.watch = AutopilotWatch(mav.link_timeout_s)
         self.origin = OriginResolver(
@@ -116,6 +116,7 @@ class MavlinkVehicle(VehiclePort):
                                                         self.refresh_fence),
             "MISSION_COUNT": mission,
             "MISSION_ITEM_INT": mission,
+            "MISSION_ACK": lambda m: handlers.on_mission_ack(m, self.fence, state, self.outbox),
             "COMMAND_ACK": lambda m: handlers.on_command_ack(m, state, self.outbox, stats),
             "FENCE_STATUS": lambda m: handlers.on_fence_status(m, self.watch, state),
             "PARAM_VALUE": lambda m: handlers.on_param_value(
@@ -165,8 +166,8 @@ class MavlinkVehicle(VehiclePort):
         # Within the autopilot's own range once known (ArduPlane refuses anything else),
         # even for a decision planned before the answer came.
         airspeed = self.autopilot_limits.clamp_airspeed(airspeed)
-        self._speed = (airspeed, ramp)
-        self.outbox.change_speed(airspeed, ramp)
+        sent = self.outbox.change_speed(airspeed, ramp)
+        self._speed = (airspeed, ramp) if sent else None  # nothing sent: nothing to retry
 
     def set_bank(self, bank: float, stamp_ms: int) -> None:
         now = self._clock()
@@ -178,6 +179,7 @@ class MavlinkVehicle(VehiclePort):
     def release(self) -> None:
         self.state.hold = None
         self._speed = None
+        self.outbox.forget_speed()  # commanding again (a hand-over): the speed goes again
 
     def reposition(self, north: float, east: float, altitude_m: float) -> None:
         frame = self.origin.frame  # the samples' altitudes are AMSL (GLOBAL_POSITION_INT)
@@ -211,6 +213,19 @@ class MavlinkVehicle(VehiclePort):
     def take_limits_changed(self) -> bool:
         changed, self.state.limits_changed = self.state.limits_changed, False
         return changed
+
+    def take_notes(self) -> list[str]:
+        notes, self.state.notes = self.state.notes, []
+        return notes
+
+    def _limits_unknown(self) -> None:
+        """The requests ran out with the limits unknown: said in the log, to the ground
+        station and (through a limits change) in the decision log."""
+        log.warning("autopilot limits unknown after %d requests of %s: flying the field "
+                    "limits", self.autopilot_limits.requests,
+                    ", ".join(n for n in LIMIT_PARAMS if n not in self.autopilot_limits.values))
+        self.outbox.statustext("AP limits unknown: field limits", mc.MAV_SEVERITY_WARNING)
+        self.state.notes.append(self.autopilot_limits.note)
 
     # -- tasks ------------------------------------------------------------------------
 
@@ -247,6 +262,8 @@ class MavlinkVehicle(VehiclePort):
             self.fence.tick(now)
             if self.watch.up:
                 self.requests.ask_limits(now)
+                if self.autopilot_limits.gave_up(now):
+                    self._limits_unknown()
                 self._re_request_streams(now)
             self.ident.report_link_rejects(self.link.stats.rejected, now)
             await asyncio.sleep(WATCHDOG_PERIOD_S)
@@ -266,7 +283,7 @@ class MavlinkVehicle(VehiclePort):
                 continue
             sp.resends += 1
             if sp.speed is not None and sp.speed_retry_due(self.state.speed_acks):
-                self.outbox.change_speed(*sp.speed)  # unacknowledged: lost?
+                self.outbox.change_speed(*sp.speed, force=True)  # unacknowledged: lost?
                 sp.speed_retries += 1
                 self.stats.speed_retries += 1
             self.outbox.attitude(sp.fields)
@@ -373,6 +390,7 @@ class MavlinkVehicle(VehiclePort):
             self.origin.start(now)
         if self.config.obstacles.use_fence and not self.fence.active:
             self.fence.start(now)
+        self.outbox.forget_speed()  # a reconnect: the autopilot's airspeed may not be ours
         if first:
             log.info("autopilot %d/%d found", *self._target())
         else:
@@ -437,6 +455,7 @@ class MavlinkVehicle(VehiclePort):
         self.beacon.restart()
         self.zones.clear_live()
         self.state.hold = None
+        self.outbox.forget_speed()
         self._epoch += 1
         self.trigger.restart()
 

@@ -153,6 +153,12 @@ class Limits(ABC):
         """Whether the vehicle's limits changed since the last call (then the guidance is
         configured again with :meth:`within_limits`)."""
 
+    def take_notes(self) -> list[str]:
+        """What the vehicle said of its limits and boundaries since the last call, for
+        the next decision's record: which limits were applied and from where, that they
+        stayed unknown, that the fence could not be read (none by default)."""
+        return []
+
 
 class VehiclePort(Sensors, Commands, Reports, Limits):
     """The vehicle, by concern (see the module docstring), and the port's own I/O."""

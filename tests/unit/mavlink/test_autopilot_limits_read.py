@@ -21,7 +21,8 @@ def known(**values: float) -> AutopilotLimits:
     lim = AutopilotLimits()
     base = {"AIRSPEED_MIN": 12.0, "AIRSPEED_MAX": 30.0, "ROLL_LIMIT_DEG": 35.0,
             "STALL_PREVENTION": 0.0, "Q_ENABLE": 0.0, "FENCE_ENABLE": 0.0, "FENCE_TYPE": 4.0,
-            "FENCE_RADIUS": 300.0}
+            "FENCE_RADIUS": 300.0, "RLL2SRV_TCONST": 0.5, "RLL2SRV_RMAX": 0.0,
+            "TECS_TIME_CONST": 5.0, "WP_LOITER_RAD": 80.0}
     for name, value in {**base, **values}.items():
         lim.on_value(name, value)
     return lim
