@@ -88,7 +88,8 @@ class StepResult:
     fault: str | None
     lost: bool
     record: DecisionRecord
-    #: A new loiter point for the autopilot (north, east m; altitude as the sample's).
+    #: A new loiter point for the autopilot (north, east m; altitude AMSL m: the one at the
+    #: hand-over, or ``fallback.altitude_m``).
     reposition: tuple[float, float, float] | None = None
 
 
@@ -254,9 +255,10 @@ class DecisionStep:
             return None
         uav = snap.sample.state
         near = self._near if self._near is not None else (uav.north, uav.east)
+        altitude = self.fallback.altitude(snap.sample.altitude_m)  # the hand-over's, held
         point = self.fallback.update(near, snap.zones, snap.time,
                                      self.config.guidance.margin_m)
-        return None if point is None else (*point, snap.sample.altitude_m)
+        return None if point is None else (*point, altitude)
 
     @staticmethod
     def _mode(decision: Decision, authority: Authority, lost: bool,

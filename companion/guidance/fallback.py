@@ -46,6 +46,12 @@ class FallbackSettings:
     loiter_radius_m: float = Field(default=60.0, gt=0, le=5000, description="m, the loiter "
                                    "radius sent with the point (ArduPlane's WP_LOITER_RAD "
                                    "default).")
+    altitude_m: float | None = Field(default=None, ge=-500, le=20000, description="m above "
+                                     "mean sea level (DO_REPOSITION's GLOBAL_INT frame), the "
+                                     "altitude every loiter point carries. `null`: the "
+                                     "aircraft's altitude at the GUIDED hand-over, held until "
+                                     "the next hand-over (never the current one: height lost "
+                                     "in turns would never be recovered).")
 
 
 def safe_point(near: tuple[float, float], zones: Sequence[Zone], t: float,
@@ -89,6 +95,7 @@ class FallbackPoint:
     def __init__(self, settings: FallbackSettings) -> None:
         self.settings = settings
         self.sent: tuple[float, float] | None = None
+        self._altitude: float | None = None  # at the hand-over
 
     @property
     def threshold_m(self) -> float:
@@ -97,6 +104,16 @@ class FallbackPoint:
     def forget(self) -> None:
         """The autopilot's point is not ours any more (a new GUIDED entry resets it)."""
         self.sent = None
+        self._altitude = None
+
+    def altitude(self, current_m: float) -> float:
+        """The altitude of the loiter points (AMSL m): ``altitude_m`` when set, else
+        ``current_m`` of the first call since :meth:`forget` (the hand-over), held."""
+        if self.settings.altitude_m is not None:
+            return self.settings.altitude_m
+        if self._altitude is None:
+            self._altitude = current_m
+        return self._altitude
 
     def update(self, near: tuple[float, float], zones: Sequence[Zone], t: float,
                margin_m: float) -> tuple[float, float] | None:
