@@ -94,11 +94,14 @@ class FenceDownloader:
         return False
 
     def on_ack(self, fields: Mapping[str, Any]) -> str:
-        """Take a MISSION_ACK of the fence type during the download: a refusal ends it.
-        Returns the decision-log note of a refusal, "" for anything else. ArduPlane
-        before its mission-protocol fence (4.1: ``GCS_MAVLINK::handle_mission_request_list``
-        with no fence handler) answers MAV_MISSION_UNSUPPORTED."""
-        if (not self._active or int(fields.get("mission_type", 0)) != mc.MAV_MISSION_TYPE_FENCE
+        """Take a MISSION_ACK during the download: a refusal ends it. Returns the
+        decision-log note of a refusal, "" for anything else. ArduPlane before its
+        mission-protocol fence (4.1: ``GCS_MAVLINK::handle_mission_request_list`` with no
+        fence handler) answers MAV_MISSION_UNSUPPORTED with ``mission_type`` 0, not
+        echoing FENCE (seen on the 4.1 SITL); the companion downloads nothing else, so a
+        refusal of type FENCE or 0 while it waits is the answer to it."""
+        kind = int(fields.get("mission_type", 0) or 0)
+        if (not self._active or kind not in (mc.MAV_MISSION_TYPE_FENCE, 0)
                 or int(fields["type"]) == mc.MAV_MISSION_ACCEPTED):
             return ""
         result = int(fields["type"])

@@ -113,8 +113,9 @@ def test_an_unsupported_fence_download_is_said_so() -> None:
     out = Outbox(link, lambda: (1, 1))
     fence, state = FenceDownloader(out.to_autopilot), VehicleState()
     fence.start(0.0)
-    ack = Message("MISSION_ACK", {"type": mc.MAV_MISSION_UNSUPPORTED,
-                                  "mission_type": mc.MAV_MISSION_TYPE_FENCE}, 1, 1)
+    # ArduPlane 4.1 does not echo the mission type: 0 (MISSION), as its SITL answers
+    ack = Message("MISSION_ACK", {"type": mc.MAV_MISSION_UNSUPPORTED, "mission_type": 0},
+                  1, 1)
     on_mission_ack(ack, fence, state, out)
     assert not fence.active and state.notes == [UNSUPPORTED_NOTE]
     texts = [f["text"] for n, f in link.sent if n == "STATUSTEXT"]
@@ -126,7 +127,7 @@ def test_a_mission_ack_of_another_type_is_not_the_fences() -> None:
     fence, state = FenceDownloader(out.to_autopilot), VehicleState()
     fence.start(0.0)
     ack = Message("MISSION_ACK", {"type": mc.MAV_MISSION_UNSUPPORTED,
-                                  "mission_type": mc.MAV_MISSION_TYPE_MISSION}, 1, 1)
+                                  "mission_type": mc.MAV_MISSION_TYPE_RALLY}, 1, 1)
     on_mission_ack(ack, fence, state, out)
     assert fence.active and not state.notes
 
