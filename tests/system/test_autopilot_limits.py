@@ -4,6 +4,7 @@ default field limits (speed_max 30): no airspeed demand above 22, none refused."
 
 from __future__ import annotations
 
+import itertools
 from importlib import resources
 from pathlib import Path
 
@@ -43,6 +44,7 @@ async def test_without_guided_change_speed_airspeeds_go_as_do_change_speed(
     """An ArduPlane built without the GUIDED slew commands answers GUIDED_CHANGE_SPEED
     UNSUPPORTED; the companion then sends DO_CHANGE_SPEED, which the autopilot takes."""
     from companion.mavlink import constants as mc
+    from companion.mavlink.outbox import SPEED_QUANTUM_MPS
     from sim_autopilot.testing.faultproxy import TO_SERVER
 
     text = (resources.files("sim_autopilot") / "scenarios" / "reference.yaml").read_text()
@@ -62,6 +64,10 @@ async def test_without_guided_change_speed_airspeeds_go_as_do_change_speed(
                   if m["command"] == mc.MAV_CMD_GUIDED_CHANGE_SPEED]
     assert s["decisions_missed"] == 0
     assert len(guided) <= 2  # refused once (and perhaps once in flight), then never again
-    assert len(sent) >= 30  # one a decision from then on
+    values = [float(m["param2"]) for m in sent]
+    assert values  # from then on, only on a change (a retry repeats the value)
+    moves = [abs(b - a) for a, b in itertools.pairwise(values) if b != a]
+    assert all(d > SPEED_QUANTUM_MPS for d in moves)
+    assert len(moves) < 30  # not one a decision
     assert all(m["param1"] == 0 and 12.0 <= m["param2"] <= 30.0 for m in sent)  # airspeed
     assert not [k for k in s["commands_rejected"] if k.startswith("cmd_178_")]
