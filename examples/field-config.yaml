@@ -99,6 +99,8 @@ fallback:
                              # loiter point near the target, clear of every danger zone;
                              # on target lost, release the bank and loiter there
   loiter_radius_m: 60.0      # loiter radius sent with the point (ArduPlane WP_LOITER_RAD)
+  altitude_m: null           # AMSL m every loiter point carries; null = the altitude
+                             # at the GUIDED hand-over, held (never the current one)
 
 origin: null                 # local NED origin {lat_deg, lon_deg, alt_m}; null = the
                              # autopilot's HOME_POSITION, else its first position
