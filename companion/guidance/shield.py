@@ -35,7 +35,7 @@ from companion.guidance.backup import (
     simulate_backup,
 )
 from companion.guidance.fallback import safe_point
-from companion.types import UAVState, VehicleLimits, Zone
+from companion.types import FloatArray, UAVState, VehicleLimits, Zone
 from companion.zones import danger_shape
 
 __all__ = ["FELL_BACK", "OVERRIDDEN", "VERIFIED", "Shield", "ShieldOutcome", "Verified",
@@ -78,6 +78,31 @@ def stall_bank_cap(airspeed: float, limits: VehicleLimits) -> float:
     return min(limits.bank_max, max(math.acos(min(1.0, ratio ** -2)), _STALL_MIN_BANK))
 
 
+def _nearest_first(xy: FloatArray, ts: FloatArray, zones: Sequence[Zone], t: float,
+                   margin_m: float) -> list[tuple[float, Zone]]:
+    """The zones with a lower bound of their clearance to the path, smallest first: the
+    gap between the path's bounding box and the box the zone's centre sweeps over the
+    path's time, less the zone's circumradius (r_danger + margin for every shape). An
+    inclusion fence (inside is safe) is bounded by nothing and comes first. A flood of
+    zones far from the path then costs one box test each, not a check of every point."""
+    if len(ts) == 0:
+        return []
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    out: list[tuple[float, Zone]] = []
+    for zone in zones:
+        if zone.inclusion:
+            out.append((-math.inf, zone))
+            continue
+        vel = np.array([zone.vel_north, zone.vel_east])
+        start = zone.centre_at(t) + vel * ts[0]
+        end = zone.centre_at(t) + vel * ts[-1]
+        gap = np.maximum(0.0, np.maximum(np.minimum(start, end) - hi,
+                                         lo - np.maximum(start, end)))
+        out.append((float(np.hypot(gap[0], gap[1])) - (zone.r_danger + margin_m), zone))
+    out.sort(key=lambda pair: pair[0])
+    return out
+
+
 def backup_clearance(backup: Backup, zones: Sequence[Zone], t: float,
                      margin_m: float) -> float:
     """Smallest signed distance (m) of the backup's path to the danger boundaries grown
@@ -85,7 +110,9 @@ def backup_clearance(backup: Backup, zones: Sequence[Zone], t: float,
     ts = backup.t[::_CHECK_EVERY]
     xy = backup.xy[::_CHECK_EVERY]
     best = math.inf
-    for zone in zones:
+    for bound_m, zone in _nearest_first(xy, ts, zones, t, margin_m):
+        if bound_m >= best or best < 0.0:
+            break  # no farther zone can come closer; a failed backup fails already
         vel = np.array([zone.vel_north, zone.vel_east])
         rel = xy - (zone.centre_at(t) + np.outer(ts, vel))
         shape = danger_shape(zone).grown(margin_m)

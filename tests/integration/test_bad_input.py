@@ -368,10 +368,14 @@ async def test_floods_are_survived(kind: str) -> None:
             if i % 1000 == 999:
                 await asyncio.sleep(0)  # the reader gets a turn now and then
         v.heartbeat()
+        # Zones flooded all around the aircraft leave no fallback the shield can verify,
+        # so it sends no bank (an unverified command never goes out): the decisions
+        # are made, and not commanded.
+        made = h.reported if kind in ("zones", "adsb") else h.decided
         v.step(1000)
-        assert await h.decided(1000, timeout=15)
+        assert await made(1000, timeout=15)
         v.step(2000)
-        assert await h.decided(2000, timeout=15)
+        assert await made(2000, timeout=15)
         stats = h.service.stats
         assert len(stats.rejected) <= 257
         rec = h.service.last_record
