@@ -102,6 +102,8 @@ fallback:
                              # loiter point near the target, clear of every danger zone;
                              # on target lost, release the bank and loiter there
   loiter_radius_m: 80.0      # the autopilot's WP_LOITER_RAD (4.1 ignores DO_REPOSITION's)
+  altitude_m: null           # AMSL m every loiter point carries; null = the altitude
+                             # at the GUIDED hand-over, held (never the current one)
 
 origin: null                 # local NED origin {lat_deg, lon_deg, alt_m}; null = the
                              # autopilot's HOME_POSITION, else its first position
