@@ -128,6 +128,8 @@ class DecisionLoop:
             port.release()
         if result.reposition is not None:
             port.reposition(*result.reposition)
+        if result.command is None:
+            port.report_no_command(stamp)  # last: a lockstep sim advances on it
         self.last_record = record
         for sink in self._sinks:
             try:

@@ -214,6 +214,10 @@ GUIDED_FORCED_ROLL_TIMEOUT_S: Final = 3.0
 NAMED_VALUE_DECISION_TIME: Final = "dec_time"
 #: NAMED_VALUE_FLOAT name of the information gain of the chosen plan.
 NAMED_VALUE_INFO_GAIN: Final = "info_gain"
+#: NAMED_VALUE_FLOAT name sent last in a decision that commands no bank (value 1): the
+#: decision of its ``time_boot_ms`` is made, and releases the autopilot (the shield found
+#: no verified backup, or the companion may not command). A lockstep sim advances on it.
+NAMED_VALUE_NO_COMMAND: Final = "no_cmd"
 #: STATUSTEXT prefix the companion sends once at start: ``"policy=<name>"``.
 STATUSTEXT_POLICY_PREFIX: Final = "policy="
 

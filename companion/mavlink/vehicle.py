@@ -201,6 +201,9 @@ class MavlinkVehicle(VehiclePort):
         self.outbox.named_float(mc.NAMED_VALUE_DECISION_TIME, decision_time_s, stamp_ms)
         self.outbox.named_float(mc.NAMED_VALUE_INFO_GAIN, info_gain, stamp_ms)
 
+    def report_no_command(self, stamp_ms: int) -> None:
+        self.outbox.named_float(mc.NAMED_VALUE_NO_COMMAND, 1.0, stamp_ms)
+
     def report_status(self, text: str, severity: Severity = Severity.INFO) -> None:
         self.outbox.statustext(text, int(severity))
 

@@ -132,6 +132,10 @@ class Reports(ABC):
     def report_decision(self, decision_time_s: float, info_gain: float, stamp_ms: int) -> None:
         """Tell the ground how long the decision took and the information it expects."""
 
+    def report_no_command(self, stamp_ms: int) -> None:  # noqa: B027
+        """The decision of ``stamp_ms`` is made and commands no bank (sent last, after any
+        reposition). A port whose peer needs no such word does nothing."""
+
     @abstractmethod
     def report_status(self, text: str, severity: Severity = Severity.INFO) -> None:
         """A status line for the operator (mode changes, faults)."""

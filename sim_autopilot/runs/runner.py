@@ -134,6 +134,7 @@ class SimRunner:
         self.max_airspeed_cmd = 0.0  # the largest GUIDED_CHANGE_SPEED airspeed received
         self.decisions_applied = 0
         self.decisions_missed = 0
+        self.decisions_released = 0  # lockstep: decided without a bank (NAMED_VALUE no_cmd)
         self._awaited_stamp: int | None = None
         self._stamp_arrived = asyncio.Event()
         self._heard_companion = asyncio.Event()
@@ -172,6 +173,7 @@ class SimRunner:
             "policy": self.reports.policy,
             "decisions_applied": self.decisions_applied,
             "decisions_missed": self.decisions_missed,
+            "decisions_released": self.decisions_released,
             "estimates_received": self.reports.estimates_received,
             "commands_rejected": dict(sorted(self.modes.rejected.items())),
             "guided_timeouts": self.modes.guided_timeouts,
@@ -269,6 +271,9 @@ class SimRunner:
             if msg.name == "SET_ATTITUDE_TARGET":
                 self._on_attitude_target(msg)
             else:
+                if msg.name == "NAMED_VALUE_FLOAT" and \
+                        str(msg.get("name", "")) == mc.NAMED_VALUE_NO_COMMAND:
+                    self._on_no_command(int(msg.get("time_boot_ms", -1)))
                 self.endpoint.handle(msg)
                 self.reports.observe(msg)
 
@@ -286,6 +291,14 @@ class SimRunner:
         elif fresh and accepted:
             self.decisions_applied += 1
             self.airframe.apply_setpoint()
+
+    def _on_no_command(self, stamp: int) -> None:
+        """Lockstep: the decision of ``stamp`` is made and commands no bank (a release):
+        simulated time goes on, the autopilot flying what it has."""
+        if self.options.lockstep and stamp == self._awaited_stamp and \
+                not self._stamp_arrived.is_set():
+            self.decisions_released += 1
+            self._stamp_arrived.set()
 
     async def _heartbeat_loop(self) -> None:
         opts = self.options

@@ -299,7 +299,8 @@ async def test_lockstep_applies_every_decision(scenario: Scenario, tmp_path: Pat
     written = json.loads(out.read_text())
     for key in ("run", "seed", "mean_distance_error_m", "mean_decision_time_s",
                 "danger_waypoints", "nofly_waypoints", "min_nofly_clearance_m", "policy",
-                "decisions_applied", "decisions_missed", "estimates_received",
+                "decisions_applied", "decisions_missed", "decisions_released",
+                "estimates_received",
                 "commands_rejected", "guided_timeouts", "max_abs_bank_deg_applied",
                 "sim_time_s", "wall_time_s"):
         assert key in written

@@ -54,12 +54,16 @@ def test_lockstep_matches_the_in_process_campaign(tmp_path: Path,
     assert summary["policy"] == POLICY
     assert summary["nofly_waypoints"] == 0
     assert summary["decisions_missed"] == 0
-    assert summary["decisions_applied"] == 150
+    ref = per_run_in_process(POLICY, SEED, loop.overrides)
+    # A decision whose bank the shield could not verify sends none (it says so last):
+    # as many as the in-process run's, the rest applied.
+    assert summary["decisions_released"] == ref["shield_fell_back"]
+    assert summary["decisions_applied"] == 150 - ref["shield_fell_back"]
     assert summary["estimates_received"] == 150
     assert summary["commands_rejected"] == {}
-    assert summary["guided_timeouts"] == 0
+    # The forced roll lapses into ArduPlane's loiter only after released decisions.
+    assert summary["guided_timeouts"] <= summary["decisions_released"]
     assert summary["max_abs_bank_deg_applied"] <= 35.0 + 1e-4
-    ref = per_run_in_process(POLICY, SEED, loop.overrides)
     assert summary["mean_distance_error_m"] == pytest.approx(
         ref["mean_distance_error_m"], rel=DIST_RTOL, abs=DIST_ATOL)
     assert abs(summary["danger_waypoints"] - ref["danger_waypoints"]) <= COUNT_TOL
