@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from companion.config import FieldConfig
+from companion.guidance.shield import FELL_BACK
 from companion.mavlink import constants as mc
 from companion.mavlink.codec import Codec
 from companion.mavlink.message import Message
@@ -371,6 +372,14 @@ async def soak(seconds: float, seed: int, *, signing: bool = False,
         # heartbeat of the vehicle's own may have reported a failsafe (system_status
         # CRITICAL): the companion then stands down until a fresh hand-over, as it must
         # (AutopilotWatch). So the pilot hands over again first: out of GUIDED, and back.
+        async def released(t: int) -> bool:
+            """Decided at ``t`` and rightly sent no bank: fuzzed zones around the aircraft
+            (kept while they can matter) left no fallback the shield could verify."""
+            if not await h.reported(t, 1.0):
+                return False
+            rec = service.last_record
+            return rec is not None and round(rec.time * 1000) == t and rec.shield == FELL_BACK
+
         vehicle.heartbeat(mode=mc.PLANE_MODE_LOITER)
         await asyncio.sleep(0.05)
         t_ms += 10_000
@@ -379,7 +388,7 @@ async def soak(seconds: float, seed: int, *, signing: bool = False,
                 break
             vehicle.heartbeat()
             vehicle.step(t_ms)
-            if await h.decided(t_ms, 3.0):
+            if await h.decided(t_ms, 3.0) or await released(t_ms):
                 result.live = True
                 break
             t_ms += 1000
