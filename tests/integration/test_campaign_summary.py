@@ -25,21 +25,8 @@ from sim_autopilot.runs.inprocess import RunResult, run_one
 from sim_autopilot.runs.statistics import clopper_pearson_upper
 from sim_autopilot.world.scenario import Scenario, parse_scenario
 
-# A 25 s scenario in which the UAV's natural track crosses a small zone (the
-# unconstrained policy enters it; the avoiding ones must not), with randomized starts.
-SHORT: dict[str, Any] = scenario_dict(
-    "short", 25, description="25 s, a small zone on the UAV's way"
-)
-POLICIES = ["none", "hierarchical"]
-RUNS = 2
-SEED = 11
-COMPARED = ("mean_distance_error_m", "danger_waypoints", "nofly_waypoints",
-            "min_nofly_clearance_m", "min_danger_clearance_m", "mode_switches",
-            "bank_reversals", "position_nees_mean")
-
-SHORT: dict[str, Any] = scenario_dict(
-    "short", 25, description="25 s, a small zone on the UAV's way"
-)
+#: The campaign tests' 25 s scenario: the UAV's natural track crosses a small zone.
+SHORT: dict[str, Any] = scenario_dict("short", 25, description="a small zone on the way")
 
 
 def short_scenario(duration_s: float) -> Scenario:
