@@ -69,9 +69,11 @@ async def test_radar_silence_coasts_then_loiters_then_tracks_again(
         tmp_path: Path) -> None:
     out = await run_radar_silence(tmp_path, start_s=15.0, end_s=35.0, duration_s=45.0)
     rig, s = out.finished()
-    # 30..34 s: the target lost, nothing commanded (the fallback loiter): the lockstep
-    # sim counts those 5 decisions as missed.
-    assert s["decisions_missed"] == 5 and s["nofly_waypoints"] == 0
+    # 30..34 s: the target lost, nothing commanded (the fallback loiter): the companion
+    # says so (NAMED_VALUE_FLOAT no_cmd) and the lockstep sim counts those 5 decisions
+    # as released, none as missed.
+    assert s["decisions_released"] == 5 and s["decisions_missed"] == 0
+    assert s["nofly_waypoints"] == 0
     # Defaults: tracker.stale_after_s = 5, tracker.lost_after_s = 15; the last
     # measurement before the silence is stamped 14 s.
     by_t = {round(d["time"]): d for d in rig.decisions(0)}
